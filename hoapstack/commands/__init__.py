@@ -1,0 +1,1 @@
+"""Subcommands of the ``hoapstack`` CLI, one module each (see :mod:`hoapstack.cli`)."""

@@ -1,0 +1,172 @@
+"""The backend contract every controller talks to.
+
+A backend is a robot, simulated or real, behind one loop::
+
+    backend.configure()          # connect; state readable
+    backend.activate()           # servos on; commands accepted
+    while running:
+        frame = backend.read()   # SensorFrame
+        backend.write(controller.tick(frame, reference))
+        backend.step()           # lock-step: advance one tick; real time: wait for it
+    backend.deactivate(); backend.close()
+
+Subclasses implement ``_read``, ``_write`` and ``_step`` and may override the
+``_on_*`` hooks. The base class owns the lifecycle (:mod:`.lifecycle`), the
+safety clamps (:mod:`.clamps`) and the error state: any exception raised by a
+subclass while active sends the backend to ERROR with the reason attached, and
+``_on_error`` makes the robot side hold or damp.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import numpy as np
+
+from hoapstack.hal.clamps import SafetyClamp
+from hoapstack.hal.exceptions import BackendFault, HalError, LifecycleError
+from hoapstack.hal.lifecycle import READABLE, State
+from hoapstack.hal.types import JointCommand, SensorFrame
+from hoapstack.model import Hoap2Model
+
+DT = 0.001  # command period [s]: the HOAP-2 servo loop runs at 1 kHz
+
+
+class Backend(abc.ABC):
+    """A HOAP-2, simulated or real.
+
+    Args:
+        model: the nominal robot model (names, limits).
+        max_step: cap on the change of a joint target per tick [rad].
+    """
+
+    name = "backend"
+
+    def __init__(self, model: Hoap2Model, max_step: float = 0.01):
+        self.model = model
+        self.dt = DT
+        self.state = State.UNCONFIGURED
+        self.error_reason: str | None = None
+        self.ticks = 0
+        self.clamp = SafetyClamp(model.joint_names, model.lower, model.upper,
+                                 model.velocity_limit, DT, max_step)
+        self.last_frame: SensorFrame | None = None
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.model.joint_names
+
+    # -- lifecycle -------------------------------------------------------------
+    def configure(self) -> None:
+        self._require("configure", (State.UNCONFIGURED,))
+        self._guard(self._on_configure)
+        self.state = State.INACTIVE
+
+    def activate(self) -> None:
+        self._require("activate", (State.INACTIVE,))
+        frame = self.read()
+        self._guard(self._on_activate)
+        self.clamp.reset(frame.q)
+        self.state = State.ACTIVE
+
+    def deactivate(self) -> None:
+        self._require("deactivate", (State.ACTIVE,))
+        self._guard(self._on_deactivate)
+        self.state = State.INACTIVE
+
+    def reset(self) -> None:
+        """Leave the error state for UNCONFIGURED (configure again to reconnect)."""
+        self._require("reset", (State.ERROR,))
+        self._on_reset()
+        self.error_reason = None
+        self.state = State.UNCONFIGURED
+
+    def close(self) -> None:
+        if self.state is State.FINALIZED:
+            return
+        if self.state is State.ACTIVE:
+            self.deactivate()
+        self._on_close()
+        self.state = State.FINALIZED
+
+    def fault(self, reason: str) -> None:
+        """Enter the error state: the robot side holds or damps; ``error_reason`` says why."""
+        if self.state in (State.ERROR, State.FINALIZED):
+            return
+        self.error_reason = reason
+        self.state = State.ERROR
+        self._on_error(reason)
+
+    def __enter__(self):
+        self.configure()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- the loop --------------------------------------------------------------
+    def read(self) -> SensorFrame:
+        """The latest sensor frame (allowed once configured, also in ERROR)."""
+        self._require("read", READABLE)
+        frame = self._guard(self._read)
+        self.last_frame = frame
+        return frame
+
+    def write(self, command: JointCommand) -> JointCommand:
+        """Clamp and send a command; returns the command actually sent."""
+        self._require("write", (State.ACTIVE,))
+        applied = self.clamp.apply(command)
+        self._guard(self._write, applied)
+        return applied
+
+    def step(self) -> None:
+        """Advance one tick: lock-step in simulation, wait for the period on hardware."""
+        self._require("step", (State.INACTIVE, State.ACTIVE, State.ERROR))
+        self._guard(self._step)
+        self.ticks += 1
+
+    def hold_command(self) -> JointCommand:
+        """Hold the last applied target (or the measured posture before any)."""
+        q = self.clamp.previous
+        if q is None:
+            q = self.read().q
+        return JointCommand(np.array(q))
+
+    # -- for subclasses ----------------------------------------------------------
+    @abc.abstractmethod
+    def _read(self) -> SensorFrame: ...
+
+    @abc.abstractmethod
+    def _write(self, command: JointCommand) -> None: ...
+
+    @abc.abstractmethod
+    def _step(self) -> None: ...
+
+    def _on_configure(self) -> None: ...
+
+    def _on_activate(self) -> None: ...
+
+    def _on_deactivate(self) -> None: ...
+
+    def _on_error(self, reason: str) -> None:
+        """Make the robot safe (hold the last target, or damp)."""
+
+    def _on_reset(self) -> None: ...
+
+    def _on_close(self) -> None: ...
+
+    # -- helpers -----------------------------------------------------------------
+    def _require(self, operation: str, allowed) -> None:
+        if self.state not in allowed:
+            raise LifecycleError(operation, self.state, allowed)
+
+    def _guard(self, fn, *args):
+        """Run a subclass call; a fault in it sends the backend to ERROR and re-raises."""
+        try:
+            return fn(*args)
+        except HalError as err:
+            self.fault(str(err))
+            raise
+        except Exception as err:  # a subclass bug or a device fault: fail safe, then report
+            self.fault(f"{type(err).__name__}: {err}")
+            raise BackendFault(self.error_reason or str(err)) from err

@@ -1,0 +1,45 @@
+"""Errors of the hardware abstraction layer."""
+
+from __future__ import annotations
+
+from hoapstack.exceptions import HoapError
+
+
+class HalError(HoapError):
+    """Root of HAL errors."""
+
+
+class LifecycleError(HalError):
+    """An operation the backend's lifecycle state does not allow (e.g. write before activate).
+
+    Attributes:
+        operation: what was attempted.
+        state: the state the backend was in.
+        allowed: the states in which the operation is allowed.
+    """
+
+    def __init__(self, operation: str, state, allowed):
+        self.operation, self.state, self.allowed = operation, state, tuple(allowed)
+        names = ", ".join(s.name for s in self.allowed)
+        super().__init__(f"cannot {operation} in state {state.name}; allowed in: {names}")
+
+
+class CommandError(HalError):
+    """A malformed joint command: wrong length or a non-finite value.
+
+    Attributes:
+        field: "q_target" or "dq_ff".
+        joint: the first offending joint's name, when one is to blame.
+    """
+
+    def __init__(self, message: str, field: str, joint: str | None = None):
+        self.field, self.joint = field, joint
+        super().__init__(message)
+
+
+class BackendFault(HalError):
+    """The backend entered its error state; ``reason`` says why."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
+        super().__init__(reason)
