@@ -14,6 +14,7 @@ offset in counts. The inverse is q_i = (c_k - o_i) s_i pi / (180 n).
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,7 +101,8 @@ def load_calibration(joint_names: tuple[str, ...] | list[str], path: str | Path 
     except OSError as err:
         raise CalibrationError(f"cannot read calibration: {err.strerror}", path=str(path)) from err
     except tomllib.TOMLDecodeError as err:
-        line = getattr(err, "lineno", None)
+        found = re.search(r"at line (\d+)", str(err))  # Python 3.11 has no err.lineno
+        line = int(found.group(1)) if found else None
         raise CalibrationError(f"malformed TOML: {err}", path=str(path), line=line) from err
     return parse_calibration(data, tuple(joint_names), str(path))
 
