@@ -138,14 +138,15 @@ class Hoap2Model:
         return convex_hull(self.sole_corners(q, base)[:, :2])
 
     def standing_base(self, q: np.ndarray) -> pin.SE3:
-        """Torso placement that puts the left sole flat on z = 0 and the soles' midpoint at x = y = 0.
+        """Torso placement: left sole flat on z = 0, the soles' midpoint at x = y = 0.
 
         For a left-right symmetric posture both soles are then flat on the ground.
         """
         self._forward(q, None)
         T_bl = self.data.oMf[self.frame_id("l_sole")]  # left sole in the torso frame
-        T_wb = pin.SE3(np.eye(3), np.zeros(3)) * T_bl.inverse()
-        mid = 0.5 * (self.frame_position("l_sole", q, T_wb) + self.frame_position("r_sole", q, T_wb))
+        T_wb = T_bl.inverse()  # world = the left sole's frame, flat at the origin
+        mid = 0.5 * (self.frame_position("l_sole", q, T_wb)
+                     + self.frame_position("r_sole", q, T_wb))
         T_wb.translation = T_wb.translation - np.array([mid[0], mid[1], 0.0])
         return T_wb
 

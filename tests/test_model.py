@@ -81,7 +81,8 @@ def test_sole_bottom_and_corners_at_zero(model, side):
     q = np.zeros(21)
     sole = model.frame_position(f"{side}_sole", q)
     assert sole[2] == pytest.approx(-0.2955, abs=1e-3)
-    corners = np.array([model.frame_position(f"{side}_fsr_{t}", q) for t in ("fl", "fr", "rl", "rr")])
+    corners = np.array([model.frame_position(f"{side}_fsr_{t}", q)
+                        for t in ("fl", "fr", "rl", "rr")])
     assert np.ptp(corners[:, 0]) == pytest.approx(0.094, abs=1e-9)
     assert np.ptp(corners[:, 1]) == pytest.approx(0.062, abs=1e-9)
     np.testing.assert_allclose(corners[:, 2], -0.2955, atol=1e-9)
@@ -157,7 +158,8 @@ def test_frame_jacobians_match_finite_differences(model, frame):
     h = 1e-6
     fd = np.zeros((6, 21))
     for i, e in enumerate(np.eye(21)):
-        plus, minus = model.frame_placement(frame, q + h * e), model.frame_placement(frame, q - h * e)
+        plus = model.frame_placement(frame, q + h * e)
+        minus = model.frame_placement(frame, q - h * e)
         fd[:3, i] = (plus.translation - minus.translation) / (2 * h)
         # world-aligned angular velocity: log(R+ R-^T) / 2h
         fd[3:, i] = pin.log3(plus.rotation @ minus.rotation.T) / (2 * h)

@@ -156,10 +156,12 @@ def link_xml(b: Body, foot_collision: bool) -> str:
     if foot_collision:
         z = SOLE_Z + SOLE_THICK / 2
         lines += [
-            "    <!-- the only collision geometry: the sole, exact size, bottom face at the sole -->",
+            "    <!-- the only collision geometry: the sole, exact size, bottom face on the"
+            " sole plane -->",
             "    <collision>",
             f'      <origin xyz="{fmt((SOLE_X, 0, z))}" rpy="0 0 0"/>',
-            f'      <geometry><box size="{fmt((SOLE_LENGTH, SOLE_WIDTH, SOLE_THICK))}"/></geometry>',
+            f'      <geometry><box size="{fmt((SOLE_LENGTH, SOLE_WIDTH, SOLE_THICK))}"/>'
+            "</geometry>",
             "    </collision>",
         ]
     lines.append("  </link>")

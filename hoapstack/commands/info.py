@@ -15,8 +15,9 @@ from hoapstack.model import Hoap2Model
 
 def register(sub) -> None:
     p = sub.add_parser("info", help="joints, limits, masses, CoM and support polygon",
-                       description="Show the HOAP-2 model: joints with limits, link masses, "
-                                   "total mass, and CoM and support polygon in the crouched stance.")
+                       description="Show the HOAP-2 model: joints with limits, link "
+                                   "masses, total mass, and CoM and support polygon in the "
+                                   "crouched stance.")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--urdf", help="URDF to load (default: the robot's)")
     p.add_argument("--calibration", help="calibration file (default: the robot's)")

@@ -105,7 +105,7 @@
       <origin xyz="0.011 0 -0.03" rpy="0 0 0"/>
       <geometry><box size="0.094 0.062 0.02"/></geometry>
     </visual>
-    <!-- the only collision geometry: the sole, exact size, bottom face at the sole -->
+    <!-- the only collision geometry: the sole, exact size, bottom face on the sole plane -->
     <collision>
       <origin xyz="0.011 0 -0.038" rpy="0 0 0"/>
       <geometry><box size="0.094 0.062 0.005"/></geometry>
@@ -176,7 +176,7 @@
       <origin xyz="0.011 0 -0.03" rpy="0 0 0"/>
       <geometry><box size="0.094 0.062 0.02"/></geometry>
     </visual>
-    <!-- the only collision geometry: the sole, exact size, bottom face at the sole -->
+    <!-- the only collision geometry: the sole, exact size, bottom face on the sole plane -->
     <collision>
       <origin xyz="0.011 0 -0.038" rpy="0 0 0"/>
       <geometry><box size="0.094 0.062 0.005"/></geometry>
