@@ -1,0 +1,1 @@
+"""Learning the CoM policy: features, Gaussian policy, actor-critic, CMA-ES, task, export."""
