@@ -1,0 +1,253 @@
+"""The ``learned.npz`` format: a learned CoM policy, ready to evaluate or deploy.
+
+An uncompressed ``.npz`` (a zip of ``.npy`` arrays, each with a CRC-32) read with
+``allow_pickle=False``: no Python objects, only numbers and strings.
+
+======================  ============  =================================================
+key                     shape         meaning
+======================  ============  =================================================
+format_version          ()            int, :data:`FORMAT_VERSION`
+kind                    ()            str, :data:`KIND`
+theta                   (n,)          policy weights, mu(x) = theta^T phi(x) [m/s]
+sigma                   ()            exploration noise of the stochastic policy [m/s]
+rbf_com_range           (2,)          RBF centre grid in CoM x [m]
+rbf_t_range             (2,)          RBF centre grid in t [s]
+rbf_shape               (2,)          centres per axis (n = product)
+rbf_width_scale         ()            RBF width / grid spacing
+table_com_x             (Nx,)         feedback table axis, CoM x [m], increasing
+table_t                 (Nt,)         feedback table axis, t [s], increasing
+table_mean              (Nx, Nt)      mu on the grid [m/s] (must match theta)
+nominal_t               (N,)          time of the nominal run [s], 1 ms steps from 0
+nominal_com             (N, 3)        CoM of the deterministic policy's run [m], world
+nominal_q               (N, 21)       joint angles of that run [rad], canonical order
+joint_names             (21,)         str, the canonical joint order
+task_json               ()            str, JSON of the task parameters
+meta_json               ()            str, JSON of how it was made (algo, seed, ...)
+description_hash        ()            str, SHA-256 (hex) of URDF + calibration bytes
+======================  ============  =================================================
+
+:func:`load_learned` checks every key, dtype, shape and finiteness, that the table
+is the policy mean on its axes, and that the hash matches the robot description
+in use; it raises a :class:`LearnedFileError` subclass naming the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hoapstack.exceptions import HoapError
+from hoapstack.learning.features import FeatureError, RbfFeatures
+from hoapstack.learning.policy import GaussianPolicy
+from hoapstack.paths import default_calibration, default_urdf, description_hash
+
+FORMAT_VERSION = 1
+KIND = "hoapstack.learned"
+NOMINAL_DT = 0.001
+N_JOINTS = 21
+
+
+class LearnedFileError(HoapError):
+    """A learned.npz that cannot be used. Attributes: path."""
+
+    def __init__(self, path, message: str):
+        self.path = str(path)
+        super().__init__(f"{path}: {message}")
+
+
+class CorruptLearnedFile(LearnedFileError):
+    """Not a readable npz: truncated, bytes flipped, or not a zip at all."""
+
+
+class MalformedLearnedFile(LearnedFileError):
+    """Readable, but a key is missing or has the wrong type, shape or values."""
+
+
+class LearnedVersionError(LearnedFileError):
+    """A format version this code does not read."""
+
+
+class DescriptionMismatch(LearnedFileError):
+    """Learned on another URDF / calibration than the one in use."""
+
+
+@dataclass(frozen=True, slots=True)
+class Learned:
+    """The validated contents of a learned.npz (arrays read-only)."""
+
+    theta: np.ndarray
+    sigma: float
+    features: RbfFeatures
+    table_com_x: np.ndarray
+    table_t: np.ndarray
+    table_mean: np.ndarray
+    nominal_t: np.ndarray
+    nominal_com: np.ndarray
+    nominal_q: np.ndarray
+    joint_names: tuple[str, ...]
+    task: dict
+    meta: dict
+    description_hash: str
+
+    def policy(self) -> GaussianPolicy:
+        """The Gaussian policy; its ``mean`` is the deterministic feedback law."""
+        return GaussianPolicy(self.features, self.sigma, theta=self.theta)
+
+
+def current_description_hash() -> str:
+    """SHA-256 of the URDF and calibration in use (see :mod:`hoapstack.paths`)."""
+    return description_hash(default_urdf(), default_calibration())
+
+
+def feedback_table(policy: GaussianPolicy, n_com: int = 41, n_t: int = 71,
+                   margin: float = 0.25) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """mu on an even grid covering the RBF box plus ``margin`` of its size on each side."""
+    f = policy.features
+    lo, hi = f.com_range
+    com = np.linspace(lo - margin * (hi - lo), hi + margin * (hi - lo), n_com)
+    t = np.linspace(0.0, f.t_range[1] + margin * (f.t_range[1] - f.t_range[0]), n_t)
+    grid = np.stack(np.meshgrid(com, t, indexing="ij"), axis=-1).reshape(-1, 2)
+    return com, t, policy.mean(grid).reshape(n_com, n_t)
+
+
+def save_learned(path, policy: GaussianPolicy, *, nominal_t, nominal_com, nominal_q,
+                 joint_names, task: dict, meta: dict, desc_hash: str | None = None) -> Path:
+    """Write a learned.npz atomically (temporary file, then rename). Returns the path."""
+    path = Path(path)
+    com, t, table = feedback_table(policy)
+    arrays = {
+        "format_version": np.array(FORMAT_VERSION, dtype=np.int64),
+        "kind": np.array(KIND),
+        "theta": np.asarray(policy.theta, dtype=float),
+        "sigma": np.array(policy.sigma, dtype=float),
+        **policy.features.params(),
+        "table_com_x": com, "table_t": t, "table_mean": table,
+        "nominal_t": np.asarray(nominal_t, dtype=float),
+        "nominal_com": np.asarray(nominal_com, dtype=float),
+        "nominal_q": np.asarray(nominal_q, dtype=float),
+        "joint_names": np.array(list(joint_names), dtype=str),
+        "task_json": np.array(json.dumps(task, sort_keys=True)),
+        "meta_json": np.array(json.dumps(meta, sort_keys=True)),
+        "description_hash": np.array(desc_hash or current_description_hash()),
+    }
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+    os.replace(tmp, path)
+    load_learned(path, expected_hash=str(arrays["description_hash"]))  # never write garbage
+    return path
+
+
+# shape specs: ints are exact sizes, letters are sizes that must agree across keys
+_SPEC = {
+    "format_version": ("i", ()), "kind": ("U", ()), "theta": ("f", ("n",)), "sigma": ("f", ()),
+    "rbf_com_range": ("f", (2,)), "rbf_t_range": ("f", (2,)), "rbf_shape": ("i", (2,)),
+    "rbf_width_scale": ("f", ()), "table_com_x": ("f", ("X",)), "table_t": ("f", ("T",)),
+    "table_mean": ("f", ("X", "T")), "nominal_t": ("f", ("N",)),
+    "nominal_com": ("f", ("N", 3)), "nominal_q": ("f", ("N", N_JOINTS)),
+    "joint_names": ("U", (N_JOINTS,)), "task_json": ("U", ()), "meta_json": ("U", ()),
+    "description_hash": ("U", ()),
+}
+
+
+def _read(path: Path) -> dict[str, np.ndarray]:
+    if not path.is_file():
+        raise LearnedFileError(path, "no such file")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}   # reading every member checks every CRC
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, zlib.error) as err:
+        raise CorruptLearnedFile(path, f"not a readable npz ({type(err).__name__}: {err}); "
+                                       "the file is truncated or damaged") from err
+
+
+def _check_shapes(path: Path, data: dict[str, np.ndarray]) -> None:
+    sizes: dict[str, int] = {}
+    for key, (kind, shape) in _SPEC.items():
+        if key not in data:
+            raise MalformedLearnedFile(path, f"missing key {key!r}")
+        a = data[key]
+        if a.dtype.kind != kind and not (kind == "f" and a.dtype.kind == "i"):
+            raise MalformedLearnedFile(path, f"{key} has dtype {a.dtype}, expected kind {kind!r}")
+        if len(a.shape) != len(shape):
+            raise MalformedLearnedFile(path, f"{key} has shape {a.shape}, expected {shape}")
+        for dim, want in zip(a.shape, shape, strict=True):
+            want = sizes.setdefault(want, dim) if isinstance(want, str) else want
+            if dim != want:
+                raise MalformedLearnedFile(path, f"{key} has shape {a.shape}, expected "
+                                                 f"{tuple(sizes.get(s, s) for s in shape)}")
+        if kind == "f" and not np.all(np.isfinite(a)):
+            raise MalformedLearnedFile(path, f"{key} has non-finite values")
+
+
+def load_learned(path, *, expected_hash: str | None = None, check_hash: bool = True) -> Learned:
+    """Read and validate a learned.npz.
+
+    Args:
+        path: the file.
+        expected_hash: description hash to require (default: that of the URDF and
+            calibration in use).
+        check_hash: set False to load a policy learned on another description.
+
+    Raises:
+        CorruptLearnedFile, MalformedLearnedFile, LearnedVersionError, DescriptionMismatch.
+    """
+    path = Path(path)
+    data = _read(path)
+    if "format_version" in data and data["format_version"].shape == ():
+        version = data["format_version"]
+        if version.dtype.kind != "i" or int(version) != FORMAT_VERSION:
+            raise LearnedVersionError(path, f"format version {version} is not supported "
+                                            f"(this hoapstack reads version {FORMAT_VERSION})")
+    _check_shapes(path, data)
+    if str(data["kind"]) != KIND:
+        raise MalformedLearnedFile(path, f"kind is {str(data['kind'])!r}, expected {KIND!r}")
+    try:
+        features = RbfFeatures.from_params(data)
+    except FeatureError as err:
+        raise MalformedLearnedFile(path, f"bad RBF parameters: {err}") from err
+    if data["theta"].shape != (features.size,):
+        raise MalformedLearnedFile(path, f"theta has {data['theta'].size} weights, the RBF grid "
+                                         f"{features.n_com} x {features.n_t} needs {features.size}")
+    if not float(data["sigma"]) > 0:
+        raise MalformedLearnedFile(path, f"sigma must be > 0, got {float(data['sigma'])}")
+    for key in ("table_com_x", "table_t"):
+        if data[key].size < 2 or np.any(np.diff(data[key]) <= 0):
+            raise MalformedLearnedFile(path, f"{key} must be increasing with >= 2 entries")
+    policy = GaussianPolicy(features, float(data["sigma"]), theta=data["theta"])
+    grid = np.stack(np.meshgrid(data["table_com_x"], data["table_t"], indexing="ij"), axis=-1)
+    if not np.allclose(policy.mean(grid.reshape(-1, 2)).reshape(data["table_mean"].shape),
+                       data["table_mean"], rtol=0, atol=1e-9):
+        raise MalformedLearnedFile(path, "table_mean is not the policy mean on its axes")
+    nt = data["nominal_t"]
+    if nt.size and (abs(nt[0]) > 1e-9 or not np.allclose(np.diff(nt), NOMINAL_DT, atol=1e-9)):
+        raise MalformedLearnedFile(path, f"nominal_t must start at 0 in {NOMINAL_DT} s steps")
+    try:
+        task, meta = json.loads(str(data["task_json"])), json.loads(str(data["meta_json"]))
+    except json.JSONDecodeError as err:
+        raise MalformedLearnedFile(path, f"task_json / meta_json is not JSON: {err}") from err
+    got = str(data["description_hash"])
+    if check_hash:
+        want = expected_hash or current_description_hash()
+        if got != want:
+            raise DescriptionMismatch(path, f"learned on a robot description with hash "
+                                            f"{got[:12]}..., the one in use has {want[:12]}...; "
+                                            "retrain, or pass check_hash=False")
+    return Learned(theta=_ro(data["theta"]), sigma=float(data["sigma"]), features=features,
+                   table_com_x=_ro(data["table_com_x"]), table_t=_ro(data["table_t"]),
+                   table_mean=_ro(data["table_mean"]), nominal_t=_ro(nt),
+                   nominal_com=_ro(data["nominal_com"]), nominal_q=_ro(data["nominal_q"]),
+                   joint_names=tuple(str(n) for n in data["joint_names"]), task=task, meta=meta,
+                   description_hash=got)
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
