@@ -43,3 +43,30 @@ class BackendFault(HalError):
     def __init__(self, reason: str):
         self.reason = reason
         super().__init__(reason)
+
+
+class SimulationDiverged(HalError):
+    """The simulated state became non-finite or exploded.
+
+    Attributes:
+        what: the joint or body to blame ("r_knee", "torso", "ball").
+        quantity: what went wrong ("position", "velocity", "height").
+        value: the offending value.
+        t: simulated time [s].
+    """
+
+    def __init__(self, what: str, quantity: str, value: float, t: float):
+        self.what, self.quantity, self.value, self.t = what, quantity, value, t
+        super().__init__(f"simulation diverged at t = {t:.4f} s: {quantity} of {what!r} "
+                         f"is {value:g}")
+
+
+class UnknownBackend(HalError, KeyError):
+    """A backend name the registry does not know; ``valid`` lists the known ones."""
+
+    def __init__(self, name: str, valid):
+        self.name, self.valid = name, tuple(valid)
+        super().__init__(f"unknown backend {name!r}; valid: {', '.join(self.valid)}")
+
+    def __str__(self) -> str:  # KeyError would quote the whole message
+        return str(self.args[0])

@@ -1,0 +1,368 @@
+"""The DART-simulated HOAP-2 behind the backend contract.
+
+Example::
+
+    from hoapstack.hal.dart_backend import DartBackend
+    with DartBackend() as robot:         # configure: world built, crouched, feet flat
+        robot.activate()
+        for _ in range(1000):            # 1 s of simulated time, lock-stepped
+            frame = robot.read()
+            robot.write(robot.hold_command())
+            robot.step()
+
+The world: the URDF (:func:`~hoapstack.hal.dart_loader.load_skeleton`) on a
+rigid floor (a box whose top is z = 0; only the soles collide), the ball on
+its stand (:mod:`.dart_ball`), gravity -9.81 m/s^2 along z. One command tick
+(1 ms) is five physics steps of 0.2 ms, each with the servo PD law of
+:mod:`.dart_servo`. The robot starts in a calibration posture ("crouched")
+with the torso placed by ``Hoap2Model.standing_base`` so the soles lie flat on
+z = 0, at rest; ``configure()`` then lets it settle for 50 ms with the servos
+holding, so the first frame (t = 0) already reads the contact forces.
+
+Stepping: lock-step by default (``step()`` advances one tick at once); with
+``realtime=True`` each ``step()`` also waits for the wall clock (ticks that
+finish after their deadline set :attr:`Health.LATE`). Deterministic: DART runs
+single-threaded with no randomness, so the same configuration and commands
+give a bit-identical trajectory (:meth:`DartBackend.state_hash`).
+
+Divergence: after every tick the state is checked (finite, joint speeds below
+``max_joint_speed``, torso and ball speeds below ``max_body_speed``); a
+violation raises :class:`~hoapstack.hal.exceptions.SimulationDiverged`
+naming the joint or body, and the backend enters ERROR and stops integrating.
+Non-finite values are caught before DART's collision code sees them; callers
+that must survive a native crash anyway (e.g. a CMA-ES sweep over wild
+parameters) should run each episode in a ``multiprocessing`` worker.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import time
+from dataclasses import dataclass, field
+
+import dartpy as dart
+import numpy as np
+import pinocchio as pin
+
+from hoapstack.calibration import load_calibration
+from hoapstack.hal.backend import DT, Backend
+from hoapstack.hal.dart_ball import BallConfig, FistBallContact, make_ball, make_stand
+from hoapstack.hal.dart_loader import load_skeleton
+from hoapstack.hal.dart_sensors import GRAVITY, Imu, SoleSensors, frame_offset
+from hoapstack.hal.dart_servo import ServoLaw, ServoModel, add_armature
+from hoapstack.hal.exceptions import HalError, SimulationDiverged
+from hoapstack.hal.perturb import LinkPerturbation, apply_to_skeleton, resolve
+from hoapstack.hal.types import GroundTruth, Health, JointCommand, SensorFrame
+from hoapstack.model import Hoap2Model
+
+SETTLE_TICKS = 50  # ticks of servo hold inside configure(), before t = 0
+FIST_NEAR = 0.02  # [m]: closer than this at a tick's start, the fist-ball force is evaluated
+
+
+@dataclass(frozen=True, slots=True)
+class DartConfig:
+    """Everything that defines a simulated run (same config + commands = same trajectory).
+
+    Attributes:
+        physics_dt: physics step [s]; ``substeps * physics_dt`` must be the 1 ms tick.
+        substeps: physics steps per command tick.
+        posture: calibration posture to start in.
+        initial_q: start angles [rad] (21,) overriding ``posture``.
+        servo: servo gains, torque limit and armature.
+        ball: the ball and its contact.
+        model_error: perturbations of the simulated robot (a preset name or LinkPerturbations).
+        floor_friction: Coulomb friction coefficient of floor and soles.
+        realtime: pace ``step()`` to the wall clock.
+        max_joint_speed: above this a joint is declared exploded [rad/s].
+        max_body_speed: above this the torso or ball is declared exploded [m/s].
+        calibration: calibration file (postures), the robot's default when None.
+    """
+
+    physics_dt: float = 0.0002
+    substeps: int = 5
+    posture: str = "crouched"
+    initial_q: tuple[float, ...] | None = None
+    servo: ServoModel = field(default_factory=ServoModel)
+    ball: BallConfig = field(default_factory=BallConfig)
+    model_error: str | tuple[LinkPerturbation, ...] = ()
+    floor_friction: float = 1.0
+    realtime: bool = False
+    max_joint_speed: float = 100.0
+    max_body_speed: float = 20.0
+    calibration: str | None = None
+
+    def __post_init__(self):
+        if self.substeps < 1 or not self.physics_dt > 0:
+            raise HalError(f"physics_dt and substeps must be positive, got {self.physics_dt}, "
+                           f"{self.substeps}")
+        if abs(self.physics_dt * self.substeps - DT) > 1e-12:
+            raise HalError(f"substeps * physics_dt must equal the {DT} s tick, got "
+                           f"{self.substeps} x {self.physics_dt}")
+        resolve(self.model_error)  # fail early on an unknown preset
+
+
+class DartBackend(Backend):
+    """The simulated HOAP-2 (see the module docstring).
+
+    Args:
+        model: the nominal model (joint order, sensor frames, limits); loaded when None.
+        config: the simulation; ``DartConfig()`` when None.
+        max_step: the HAL's per-tick target change cap [rad].
+        **fields: DartConfig fields overriding ``config`` (e.g. ``realtime=True``).
+    """
+
+    name = "dart"
+
+    def __init__(self, model: Hoap2Model | None = None, config: DartConfig | None = None,
+                 max_step: float = 0.01, **fields):
+        model = model if model is not None else Hoap2Model()
+        super().__init__(model, max_step)
+        config = config if config is not None else DartConfig()
+        self.config = dataclasses.replace(config, **fields) if fields else config
+        self.world = None
+        self._frame_tick = -1
+
+    # -- building the world ------------------------------------------------------
+    def _on_configure(self) -> None:
+        cfg, model = self.config, self.model
+        q0 = self._start_posture()
+        robot = load_skeleton(model.urdf_path)
+        apply_to_skeleton(robot, cfg.model_error)
+        add_armature(robot, model.joint_names, cfg.servo.armature)
+        self.dof_index = np.array([robot.getDof(n).getIndexInSkeleton() for n in model.joint_names])
+        for name in model.joint_names:
+            robot.getJoint(name).setLimitEnforcement(True)
+        for i in range(robot.getNumBodyNodes()):
+            for node in robot.getBodyNode(i).getShapeNodes():
+                if node.hasDynamicsAspect():
+                    node.getDynamicsAspect().setFrictionCoeff(cfg.floor_friction)
+        base = model.standing_base(q0)
+        T = dart.math.Isometry3.Identity()
+        T.set_rotation(base.rotation)
+        T.set_translation(base.translation)
+        positions = np.zeros(robot.getNumDofs())
+        positions[:6] = dart.dynamics.FreeJoint.convertToPositions(T)
+        positions[self.dof_index] = q0
+        robot.setPositions(positions)
+        robot.setVelocities(np.zeros(robot.getNumDofs()))
+
+        world = dart.simulation.World()
+        world.setTimeStep(cfg.physics_dt)
+        world.setGravity(GRAVITY)
+        world.addSkeleton(robot)
+        world.addSkeleton(self._make_floor(cfg.floor_friction))
+        self.world, self.robot = world, robot
+        self.torso = robot.getBodyNode("torso")
+        self.servo = ServoLaw(cfg.servo, self.dof_index, robot.getNumDofs())
+        self.soles = SoleSensors(model, (robot.getBodyNode("l_foot"), robot.getBodyNode("r_foot")))
+        self.imu = Imu(model, self.torso, DT)
+        self.ball_skel = self.contact = None
+        if cfg.ball.enabled:
+            self.ball_skel, self.ball, _ = make_ball(cfg.ball)
+            world.addSkeleton(self.ball_skel)
+            if cfg.ball.stand:
+                world.addSkeleton(make_stand(cfg.ball))
+            forearm = robot.getBodyNode("r_forearm")
+            fist = frame_offset(model, "r_fist", "r_forearm")[:3, 3]
+            self.contact = FistBallContact(cfg.ball, forearm, fist, self.ball)
+        self._shape_body = self._shape_names(world)
+        self._q_cmd = q0.copy()
+        self._dq_ff: np.ndarray | None = None
+        self._diverged = False
+        self._ball_touched = False
+        self._late = False
+        self._wall_start: float | None = None
+        self.late_ticks = 0
+        for _ in range(SETTLE_TICKS):  # contacts established: the first frame reads real forces
+            self._physics_tick()
+        self.imu.update()
+        self._sense()
+
+    def _start_posture(self) -> np.ndarray:
+        if self.config.initial_q is not None:
+            q = np.asarray(self.config.initial_q, dtype=float)
+            if q.shape != (len(self.model.joint_names),):
+                raise HalError(f"initial_q must have {len(self.model.joint_names)} values, "
+                               f"got {q.shape}")
+            return q
+        calibration = load_calibration(self.model.joint_names, self.config.calibration)
+        return calibration.posture(self.config.posture)
+
+    @staticmethod
+    def _make_floor(friction: float):
+        floor = dart.dynamics.Skeleton("floor")
+        joint, body = floor.createWeldJointAndBodyNodePair()
+        body.setName("floor")
+        node = body.createShapeNode(dart.dynamics.BoxShape([4.0, 4.0, 0.1]))
+        node.createCollisionAspect()
+        node.createDynamicsAspect().setFrictionCoeff(friction)
+        T = dart.math.Isometry3.Identity()
+        T.set_translation([0.0, 0.0, -0.05])  # top face at z = 0
+        joint.setTransformFromParentBodyNode(T)
+        return floor
+
+    def _shape_names(self, world) -> dict[int, str]:
+        """id(shape node) -> body name, to classify contacts without DART name calls.
+
+        pybind11 hands back the same Python wrapper for a C++ object while one is
+        alive, so the wrappers are kept in ``self._shape_nodes``; a dict lookup by
+        id costs ~0.1 us where ``getName()`` costs ~3 us.
+        """
+        out, self._shape_nodes = {}, []
+        for k in range(world.getNumSkeletons()):
+            skel = world.getSkeleton(k)
+            for i in range(skel.getNumBodyNodes()):
+                body = skel.getBodyNode(i)
+                for node in body.getShapeNodes():
+                    self._shape_nodes.append(node)
+                    out[id(node)] = body.getName()
+        return out
+
+    # -- the contract ------------------------------------------------------------
+    def _write(self, command: JointCommand) -> None:
+        self._q_cmd = np.array(command.q_target, dtype=float)
+        self._dq_ff = None if command.dq_ff is None else np.array(command.dq_ff, dtype=float)
+
+    def _on_activate(self) -> None:
+        self._wall_start = None
+
+    def _on_error(self, reason: str) -> None:
+        """Hold: the servos keep the last target (a diverged world stops integrating)."""
+        self._dq_ff = None
+
+    def _step(self) -> None:
+        if self._diverged:
+            return
+        self._physics_tick()
+        self._check(self.ticks + 1)
+        self.imu.update()
+        self._sense()
+        if self.config.realtime:
+            self._pace()
+
+    def _physics_tick(self) -> None:
+        """One command tick: ``substeps`` physics steps with the servo law and the fist contact."""
+        robot, world, servo = self.robot, self.world, self.servo
+        contact = self.contact
+        near = contact is not None and contact.gap() < FIST_NEAR
+        touched = False
+        for _ in range(self.config.substeps):
+            tau = servo.torques(robot.getPositions(), robot.getVelocities(), self._q_cmd,
+                                self._dq_ff)
+            robot.setForces(tau)
+            if near:
+                touched |= contact.apply()
+            world.step()
+        self._ball_touched = touched
+
+    def _pace(self) -> None:
+        now = time.perf_counter()
+        if self._wall_start is None:
+            self._wall_start = now - DT
+        deadline = self._wall_start + (self.ticks + 1) * DT
+        self._late = now > deadline + DT
+        if self._late:
+            self.late_ticks += 1
+            self._wall_start = now - (self.ticks + 1) * DT  # resync: never run fast to catch up
+        elif deadline > now:
+            time.sleep(deadline - now)
+
+    def _sense(self) -> None:
+        contacts = self.world.getLastCollisionResult().getContacts()
+        self._sole = self.soles.update(contacts, self._shape_body)
+        self._pairs = self.soles.pairs
+
+    def _read(self) -> SensorFrame:
+        robot = self.robot
+        p, v = robot.getPositions(), robot.getVelocities()
+        health = Health.FAULT if self._diverged or self.error_reason else Health.OK
+        if self._late:
+            health |= Health.LATE
+        return SensorFrame(self.ticks * DT, p[self.dof_index], v[self.dof_index], self._sole,
+                           self.imu.gyro, self.imu.accel, health, self.truth())
+
+    def truth(self) -> GroundTruth:
+        """Simulator ground truth (base pose and twist, CoM, ball, contacts)."""
+        T = self.torso.getWorldTransform()
+        quat = pin.Quaternion(np.asarray(T.rotation())).coeffs()  # x, y, z, w
+        pose = np.concatenate([np.asarray(T.translation()), quat])
+        twist = np.concatenate([self.torso.getLinearVelocity(), self.torso.getAngularVelocity()])
+        if self.contact is not None:
+            ball_p = self.ball.getWorldTransform().translation()
+            ball_v = self.ball.getLinearVelocity()
+        else:
+            ball_p = ball_v = np.full(3, np.nan)
+        names = set()
+        for pair in self._pairs:  # (body, body) names of each contact
+            if "floor" in pair:
+                names.update(n for n in pair if n in ("l_foot", "r_foot"))
+            if "ball" in pair:
+                names.add("ball_floor" if "floor" in pair else "ball_stand")
+        if self._ball_touched:
+            names.add("ball")
+        return GroundTruth(pose, twist, self.robot.getCOM(), ball_p, ball_v, frozenset(names))
+
+    # -- simulation extras ---------------------------------------------------------
+    @property
+    def sim_time(self) -> float:
+        """Simulated time since configure [s]."""
+        return self.ticks * DT
+
+    def set_ball_state(self, position, velocity=(0.0, 0.0, 0.0)) -> None:
+        """Place the ball (tests and task resets) [m], [m/s]."""
+        if self.contact is None:
+            raise HalError("this simulation has no ball (BallConfig.enabled = False)")
+        T = dart.math.Isometry3.Identity()
+        T.set_translation(np.asarray(position, dtype=float))
+        self.ball_skel.setPositions(dart.dynamics.FreeJoint.convertToPositions(T))
+        self.ball_skel.setVelocities(np.concatenate([np.zeros(3), np.asarray(velocity, float)]))
+
+    def sole_corner_positions(self) -> np.ndarray:
+        """World positions (8, 3) of the eight sole sensors (ground truth)."""
+        return self.soles.corner_positions()
+
+    def state_hash(self) -> str:
+        """SHA-256 over the full simulated state and the servo targets (hex)."""
+        digest = hashlib.sha256()
+        digest.update(np.int64(self.ticks).tobytes())
+        for k in range(self.world.getNumSkeletons()):
+            skel = self.world.getSkeleton(k)
+            digest.update(np.ascontiguousarray(skel.getPositions()).tobytes())
+            digest.update(np.ascontiguousarray(skel.getVelocities()).tobytes())
+        digest.update(self._q_cmd.tobytes())
+        return digest.hexdigest()
+
+    def _check(self, tick: int) -> None:
+        """Raise SimulationDiverged naming the first non-finite or exploding joint or body."""
+        t = tick * DT
+        p, v = self.robot.getPositions(), self.robot.getVelocities()
+        if not (np.isfinite(p.sum()) and np.isfinite(v.sum())):
+            bad = np.flatnonzero(~(np.isfinite(p) & np.isfinite(v)))[0]
+            self._diverge(self._dof_owner(bad), "state", float(p[bad] if not np.isfinite(p[bad])
+                                                            else v[bad]), t)
+        joint_v = np.abs(v[self.dof_index])
+        worst = int(np.argmax(joint_v))
+        if joint_v[worst] > self.config.max_joint_speed:
+            value = float(v[self.dof_index[worst]])
+            self._diverge(self.model.joint_names[worst], "velocity", value, t)
+        speed = float(np.linalg.norm(v[3:6]))
+        if speed > self.config.max_body_speed:
+            self._diverge("torso", "speed", speed, t)
+        if self.contact is not None:
+            bv = self.ball_skel.getVelocities()
+            bp = self.ball_skel.getPositions()
+            ball_speed = float(np.linalg.norm(bv[3:]))
+            if not (np.isfinite(ball_speed) and np.isfinite(bp.sum())):
+                self._diverge("ball", "state", float("nan"), t)
+            if ball_speed > self.config.max_body_speed:
+                self._diverge("ball", "speed", ball_speed, t)
+
+    def _dof_owner(self, dof: int) -> str:
+        if dof < 6:
+            return "torso"
+        return self.robot.getDof(int(dof)).getName()
+
+    def _diverge(self, what: str, quantity: str, value: float, t: float) -> None:
+        self._diverged = True
+        raise SimulationDiverged(what, quantity, value, t)

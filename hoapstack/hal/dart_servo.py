@@ -1,0 +1,124 @@
+"""The simulated HOAP-2 joint servo: explicit PD on each 0.2 ms physics step, plus armature.
+
+The HOAP-2 is position-controlled at 1 kHz. Its servos are modelled as a
+stiff PD law evaluated on every physics step (five per 1 ms command tick),
+with the torque clipped at the actuator limit:
+
+.. math::
+
+    \\tau_i = \\mathrm{clip}\\big(k_p (q^{cmd}_i - q_i) + k_d (\\dot q^{ff}_i - \\dot q_i),
+              -\\tau^{max}, \\tau^{max}\\big)
+
+Why explicit PD and not DART's alternatives: DART's implicit joint spring
+cannot be torque-limited, large implicit damping gives wrong statics, and
+SERVO actuators add one constraint row per joint to the contact LCP (which
+already dominates the step cost). Explicit PD is stable at dt = 0.2 ms when
+``k_d < 2 I / dt`` and ``k_p < 4 I / dt^2`` for the smallest effective
+inertia I about a joint, so each joint gets a reflected rotor inertia
+(armature) ``I_a``: with I_a = 2e-3 kg m^2 the bounds are k_d < 20 N m s/rad
+and k_p < 2e5 N m/rad, far above the gains used.
+
+DART has no armature API, so the armature is added to the inertia of the
+joint's child link as a thin disc spinning about the joint axis (moment I_a
+about the axis, I_a/2 about the two perpendicular axes: a physical tensor,
+mass and CoM unchanged, so statics are untouched).
+
+Default sim gains (documented choices, not the robot's data sheet):
+k_p = 200 N m/rad, k_d = 2 N m s/rad, tau_max = 4 N m (the URDF's effort
+limit), I_a = 2e-3 kg m^2 (a small DC rotor ~1e-7 kg m^2 behind a ~1:150
+gear). The stance needs about 1.7 N m at each knee, so the static sag is
+about 0.01 rad and the CoM sinks by well under a millimetre. The calibration
+file's [servo] gains (40 N m/rad) are the real robot's controller setting
+and would sag ~0.04 rad in simulation; pass them with
+:meth:`ServoModel.from_calibration` to study that.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class ServoModel:
+    """Per-joint servo gains and limits (scalars apply to every joint).
+
+    Attributes:
+        kp: stiffness [N m/rad].
+        kd: damping [N m s/rad].
+        torque_limit: actuator torque limit [N m].
+        armature: reflected rotor inertia added about each joint axis [kg m^2].
+    """
+
+    kp: float | tuple[float, ...] = 200.0
+    kd: float | tuple[float, ...] = 2.0
+    torque_limit: float = 4.0
+    armature: float = 2e-3
+
+    def __post_init__(self):
+        for name in ("kp", "kd"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if not np.all(np.isfinite(value)) or np.any(value < 0):
+                raise ValueError(f"servo {name} must be finite and >= 0, got {value}")
+        if not (self.torque_limit > 0 and np.isfinite(self.torque_limit)):
+            raise ValueError(f"servo torque_limit must be > 0, got {self.torque_limit}")
+        if not (self.armature >= 0 and np.isfinite(self.armature)):
+            raise ValueError(f"servo armature must be >= 0, got {self.armature}")
+
+    @classmethod
+    def from_calibration(cls, calibration, **overrides) -> ServoModel:
+        """The calibration file's per-joint [servo] gains (model order)."""
+        return cls(kp=tuple(calibration.kp), kd=tuple(calibration.kd), **overrides)
+
+    def stability_margin(self, dt: float) -> float:
+        """Largest k_d dt / (2 I_a) over joints: below 1 is stable by the bound in the docstring."""
+        if self.armature == 0:
+            return float("inf")
+        return float(np.max(np.asarray(self.kd)) * dt / (2.0 * self.armature))
+
+
+def add_armature(skeleton, joint_names, armature: float) -> None:
+    """Add a rotor disc of moment ``armature`` about each joint axis to its child link [kg m^2]."""
+    if armature <= 0:
+        return
+    for name in joint_names:
+        joint = skeleton.getJoint(name)
+        body = joint.getChildBodyNode()
+        axis = np.asarray(joint.getAxis(), dtype=float)  # in the child body frame
+        axis = axis / np.linalg.norm(axis)
+        aat = np.outer(axis, axis)
+        inertia = body.getInertia()
+        inertia.setMoment(np.asarray(inertia.getMoment()) + armature * aat
+                          + 0.5 * armature * (np.eye(3) - aat))
+        body.setInertia(inertia)
+
+
+class ServoLaw:
+    """The PD law in DART's DOF layout, allocation-light for the 5 kHz inner loop.
+
+    Args:
+        servo: gains and limits.
+        dof_index: DART DOF index of each model joint, (21,).
+        n_dofs: number of DART DOFs of the skeleton.
+    """
+
+    def __init__(self, servo: ServoModel, dof_index: np.ndarray, n_dofs: int):
+        n = len(dof_index)
+        self.kp = np.broadcast_to(np.asarray(servo.kp, dtype=float), (n,)).copy()
+        self.kd = np.broadcast_to(np.asarray(servo.kd, dtype=float), (n,)).copy()
+        self.limit = float(servo.torque_limit)
+        self.index = np.asarray(dof_index)
+        self.tau = np.zeros(n_dofs)
+        self.saturated = np.zeros(n, dtype=np.int64)  # physics steps at the torque limit, per joint
+
+    def torques(self, q: np.ndarray, dq: np.ndarray, q_cmd: np.ndarray,
+                dq_ff: np.ndarray | None) -> np.ndarray:
+        """Generalised forces (n_dofs,) for DART's full q, dq; root DOFs get zero."""
+        i = self.index
+        err_v = -dq[i] if dq_ff is None else dq_ff - dq[i]
+        raw = self.kp * (q_cmd - q[i]) + self.kd * err_v
+        clipped = np.clip(raw, -self.limit, self.limit)
+        self.saturated += clipped != raw
+        self.tau[i] = clipped
+        return self.tau
