@@ -1,0 +1,355 @@
+"""The real HOAP-2 behind the backend contract, over a serial link (pyserial).
+
+Example::
+
+    backend = Hoap2Backend(Hoap2Model(), "/dev/ttyUSB0", baud=3_000_000)
+    with backend:                    # configure: open the port, handshake, check the device
+        backend.activate()           # servos on, holding the measured posture
+        for _ in range(1000):
+            frame = backend.read()
+            backend.write(controller.tick(frame, reference))
+            backend.step()           # one TARGET out, one STATE in
+
+Each tick sends one command (TARGET when active, HEARTBEAT otherwise) and waits
+for the STATE that answers it (its ``ack`` equals the command's seq). An answer
+that does not come within ``timeout`` is asked for again with the same seq (the
+device answers a repeat without acting twice), at most ``retries`` times; then
+the tick ends with stale data. The watchdog: when no valid STATE has arrived
+for ``deadline`` seconds the backend enters ERROR and holds (or powers down)
+the servos as configured, and the device's own watchdog does the same on its
+side. Joint values cross the wire as counts (:mod:`hoapstack.calibration`):
+a target is clamped by the base class and checked again in counts here, so no
+count outside the joint limits is ever sent.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from hoapstack.calibration import Calibration, load_calibration
+from hoapstack.hal import protocol as P
+from hoapstack.hal.backend import Backend
+from hoapstack.hal.exceptions import HalError
+from hoapstack.hal.hoap2_session import DeviceMismatch, VersionMismatch, check_device
+from hoapstack.hal.lifecycle import State
+from hoapstack.hal.link import Link, LinkCounters, LinkLost, SerialPort
+from hoapstack.hal.rt import LoopStats, RtOptions, RtReport, apply_rt
+from hoapstack.hal.types import Health, JointCommand, SensorFrame
+from hoapstack.model import Hoap2Model
+
+log = logging.getLogger(__name__)
+ON_LOSS = {"hold": P.OnLoss.HOLD, "power_down": P.OnLoss.POWER_DOWN}
+
+
+class DeviceFault(HalError):
+    """The device reported a fault or a state that stops control (e-stop, its watchdog)."""
+
+
+class Hoap2Backend(Backend):
+    """HOAP-2 over a serial link.
+
+    Args:
+        model: the nominal model (names, limits); loaded when None.
+        port: device path or pyserial URL (required).
+        baud: line rate [bit/s]; 1 kHz STATE + TARGET need about 2.3 Mbit/s.
+        calibration: the robot's calibration; the default file when None.
+        deadline: watchdog: longest time without a valid STATE [s].
+        timeout: wait for one answer before asking again [s].
+        retries: repeats of a command per tick.
+        on_loss: "hold" or "power_down": what the servos do on a fault.
+        device_deadline: the device's own watchdog deadline [s].
+        handshake_timeout: wait for the answer to HELLO [s], per attempt.
+        pace: wait for the 1 ms period in ``step`` (deployment); False runs as
+            fast as the link answers (lock-step against the emulator).
+        rt: real-time options applied on configure.
+        max_step: cap on the change of target per tick [rad].
+    """
+
+    name = "hoap2"
+
+    def __init__(self, model: Hoap2Model | None = None, port: str | None = None,
+                 baud: int = 3_000_000,
+                 calibration: Calibration | None = None, *, deadline: float = 0.02,
+                 timeout: float = 0.002, retries: int = 2, on_loss: str = "hold",
+                 device_deadline: float = 0.1, handshake_timeout: float = 0.25,
+                 pace: bool = False, rt: RtOptions | None = None, max_step: float = 0.01):
+        model = model if model is not None else Hoap2Model()
+        super().__init__(model, max_step)
+        if not port:
+            raise HalError("the hoap2 backend needs a port: a device path or pyserial URL "
+                           "(--port PATH)")
+        if on_loss not in ON_LOSS:
+            raise ValueError(f"on_loss must be one of {', '.join(ON_LOSS)}, got {on_loss!r}")
+        self.port, self.baud = port, baud
+        self.calibration = calibration or load_calibration(model.joint_names)
+        self.deadline, self.timeout, self.retries = deadline, timeout, retries
+        self.on_loss = ON_LOSS[on_loss]
+        self.device_deadline_ms = int(round(device_deadline * 1000))
+        self.handshake_timeout, self.pace, self.rt = handshake_timeout, pace, rt
+        self.counters = LinkCounters()
+        self.loop = LoopStats(self.dt)
+        self.rt_report: RtReport | None = None
+        self.device: P.Version | None = None
+        self.watchdog_late: float | None = None  # detection time past the deadline [s]
+        self.count_clips = 0
+        self.round_trips = np.zeros(65536)  # ring of send -> answer times [s]
+        self.n_round_trips = 0
+        self._link: Link | None = None
+        self._sessions = 0
+        lo = self.calibration.to_counts(model.lower)
+        hi = self.calibration.to_counts(model.upper)
+        self._count_lo, self._count_hi = np.minimum(lo, hi), np.maximum(lo, hi)
+        self._forget_state()
+
+    # -- lifecycle hooks -----------------------------------------------------------
+    def _on_configure(self) -> None:
+        if self.rt is not None and self.rt_report is None:
+            self.rt_report = apply_rt(self.rt)
+        self._forget_state()
+        self._link = Link(SerialPort(self.port, self.baud), counters=self.counters)
+        self._link.port.flush_input()
+        if self._sessions:
+            self.counters.reconnects += 1
+        self._sessions += 1
+        self.device = self._handshake()
+        check_device(self.device, self.calibration, self.port)
+        self._last_valid = time.monotonic()
+        self._exchange(P.Heartbeat())
+        if self._state is None:
+            raise LinkLost(f"{self.port}: no STATE after the handshake")
+        self._tick_start = time.monotonic()
+
+    def _on_activate(self) -> None:
+        if self.device is None:
+            raise DeviceMismatch("activate without a checked device")
+        self._pending = self._state.counts
+        self._command(P.Servo(True, self.device_deadline_ms, self.on_loss), P.Status.SERVO_ON)
+        self._supervise = True  # from now on a report of servos off or holding is a fault
+
+    def _on_deactivate(self) -> None:
+        self._supervise = False
+        self._command(P.Servo(False, self.device_deadline_ms, self.on_loss), None)
+        self._pending = None
+
+    def _on_error(self, reason: str) -> None:
+        self._supervise = False
+        log.error("hoap2: %s; servos %s", reason,
+                  "held" if self.on_loss is P.OnLoss.HOLD else "powered down")
+        if self._link is None:
+            return
+        msg = P.Heartbeat() if self.on_loss is P.OnLoss.HOLD else P.Servo(False, 0, self.on_loss)
+        try:  # best effort: the device's own watchdog does the same if this is lost
+            self._link.send(msg)
+        except LinkLost:
+            pass
+
+    def _on_reset(self) -> None:
+        self._close_link()
+
+    def _on_close(self) -> None:
+        log.info("hoap2: closing; link %s", self.counters.as_dict())
+        self._close_link()
+
+    def reconnect(self, attempts: int = 20, wait: float = 0.05) -> None:
+        """Leave ERROR and configure again, retrying while the device comes back [s]."""
+        if self.state is State.ERROR:
+            self.reset()
+        for attempt in range(attempts):
+            try:
+                self.configure()
+                return
+            except (LinkLost, P.ProtocolError):
+                if attempt == attempts - 1:
+                    raise
+                self.reset()
+                time.sleep(wait)
+
+    def estop(self) -> None:
+        """Engage the device's emergency stop and enter ERROR."""
+        if self._link is not None:
+            self._link.send(P.Estop(True))
+        self.fault("e-stop engaged by the host")
+
+    # -- the loop ------------------------------------------------------------------
+    def _read(self) -> SensorFrame:
+        s = self._state
+        health = Health.OK
+        if not self._fresh:
+            health |= Health.STALE
+        if self.counters.seq_gaps != self._seen_gaps:
+            health |= Health.DROPPED
+        if self.counters.errors != self._seen_errors:
+            health |= Health.LINK_ERROR
+        if s.status & P.Status.ESTOP:
+            health |= Health.ESTOP
+        if self.state is State.ERROR:
+            health |= Health.FAULT
+        self._fresh = False
+        self._seen_gaps, self._seen_errors = self.counters.seq_gaps, self.counters.errors
+        return SensorFrame(self._t, self._q, self._dq,
+                           np.asarray(s.forces, float) * P.FORCE_LSB,
+                           np.asarray(s.gyro, float) * P.GYRO_LSB,
+                           np.asarray(s.accel, float) * P.ACCEL_LSB, health,
+                           link=self.counters.as_dict())
+
+    def _write(self, command: JointCommand) -> None:
+        counts = self.calibration.to_counts(command.q_target)
+        safe = np.clip(counts, self._count_lo, self._count_hi)
+        clipped = int(np.count_nonzero(safe != counts))
+        if clipped:  # the base clamp should make this impossible: count it, never send it
+            self.count_clips += clipped
+            log.warning("hoap2: %d targets outside the limits in counts, clipped", clipped)
+        self._pending = tuple(int(c) for c in safe)
+
+    def _step(self) -> None:
+        if self.state is State.ERROR or self._link is None:
+            return
+        active = self.state is State.ACTIVE and self._pending is not None
+        self._exchange(P.Target(self._pending) if active else P.Heartbeat())
+        done = time.monotonic()
+        self.loop.record(self._tick_start, done)
+        if self.pace:
+            _sleep_until(self._tick_start + self.dt)
+            # an overrun starts the next period now rather than trying to catch up
+            now = time.monotonic()
+            self._tick_start = max(self._tick_start + self.dt, now - self.dt * 0.5)
+        else:
+            self._tick_start = done
+
+    # -- the exchange --------------------------------------------------------------
+    def _exchange(self, msg: P.Message) -> None:
+        """Send ``msg`` and wait for the STATE answering it (retries, watchdog)."""
+        link = self._link
+        seq = None
+        for attempt in range(self.retries + 1):
+            seq = link.send(msg, seq)
+            if attempt:
+                self.counters.retries += 1
+            sent = time.monotonic()
+            if self._await(seq, min(sent + self.timeout, self._last_valid + self.deadline)):
+                self._record_round_trip(time.monotonic() - sent)
+                return
+            self.counters.timeouts += 1
+        log.debug("hoap2: no answer to seq %d after %d tries", seq, self.retries + 1)
+
+    def _await(self, seq: int, until: float) -> bool:
+        """Receive until the STATE acking ``seq`` arrives (True) or ``until`` passes."""
+        link = self._link
+        watchdog = self._last_valid + self.deadline
+        while True:
+            now = time.monotonic()
+            if now >= watchdog:
+                self._trip(now - watchdog)
+            if now >= until:
+                return False
+            for _, msg in link.poll(min(until, watchdog) - now):
+                if isinstance(msg, P.State):
+                    self._take_state(msg)
+                    if msg.ack == seq:
+                        return True
+                elif isinstance(msg, P.Fault):
+                    self._take_fault(msg)
+
+    def _trip(self, late: float) -> None:
+        self.watchdog_late = late
+        self.counters.watchdog_trips += 1
+        raise LinkLost(f"{self.port}: no valid STATE for {(self.deadline + late) * 1e3:.1f} ms "
+                       f"(watchdog deadline {self.deadline * 1e3:.1f} ms)")
+
+    def _take_state(self, s: P.State) -> None:
+        if self._state is not None and s.ack == self._state.ack:
+            self.counters.duplicates += 1
+            return
+        if self._state is not None:
+            self._t_wraps += s.t_us < self._state.t_us
+        t = (self._t_wraps * 2**32 + s.t_us) * 1e-6
+        q = self.calibration.from_counts(np.asarray(s.counts))
+        if self._state is not None and t > self._t:
+            self._dq = (q - self._q) / (t - self._t)
+        self._q, self._t = q, t
+        self._state, self._fresh = s, True
+        self._last_valid = time.monotonic()
+        if self._supervise:
+            self._check_status(s.status)
+
+    def _check_status(self, status: int) -> None:
+        if status & P.Status.ESTOP:
+            raise DeviceFault("device e-stop engaged")
+        if status & (P.Status.HOLDING | P.Status.POWERED_DOWN):
+            what = "holding" if status & P.Status.HOLDING else "powered down"
+            raise DeviceFault(f"device watchdog fired (no command for "
+                              f"{self.device_deadline_ms} ms): servos {what}")
+        if not status & P.Status.SERVO_ON:
+            raise DeviceFault("device reports servos off while active")
+
+    def _take_fault(self, f: P.Fault) -> None:
+        try:
+            code = P.FaultCode(f.code).name
+        except ValueError:
+            code = f"code {f.code}"
+        joint = self.calibration.wire_order[f.slot] if f.slot < len(
+            self.calibration.wire_order) else f"slot {f.slot}"
+        log.warning("hoap2: device fault %s (joint %s, value %d)", code, joint, f.value)
+        self.device_faults.append(f)
+
+    def _command(self, msg: P.Message, expect: P.Status | None) -> None:
+        self._exchange(msg)
+        if expect is not None and not self._state.status & expect:
+            raise DeviceFault(f"device did not confirm {type(msg).__name__} "
+                              f"(status 0x{self._state.status:02x})")
+
+    def _handshake(self) -> P.Version:
+        link = self._link
+        for _ in range(self.retries + 1):
+            link.send(P.Hello())
+            until = time.monotonic() + self.handshake_timeout
+            while (left := until - time.monotonic()) > 0:
+                for _, msg in link.poll(left):
+                    if isinstance(msg, P.Version):
+                        return msg
+                if link.foreign_versions:
+                    break
+            if link.foreign_versions:
+                raise VersionMismatch(self.port, sorted(link.foreign_versions))
+            self.counters.timeouts += 1
+        raise LinkLost(f"{self.port}: no answer to HELLO after {self.retries + 1} tries "
+                       f"of {self.handshake_timeout * 1e3:.0f} ms")
+
+    # -- helpers -------------------------------------------------------------------
+    def _record_round_trip(self, rtt: float) -> None:
+        self.round_trips[self.n_round_trips % len(self.round_trips)] = rtt
+        self.n_round_trips += 1
+
+    def round_trip_samples(self) -> np.ndarray:
+        """The kept send -> answer times [s]."""
+        return self.round_trips[:min(self.n_round_trips, len(self.round_trips))].copy()
+
+    def _forget_state(self) -> None:
+        self._state: P.State | None = None
+        self._pending: tuple[int, ...] | None = None
+        self._fresh = False
+        self._t, self._t_wraps = 0.0, 0
+        self._q = np.zeros(len(self.model.joint_names))
+        self._dq = np.zeros(len(self.model.joint_names))
+        self._seen_gaps = self._seen_errors = 0
+        self._supervise = False
+        self._last_valid = time.monotonic()
+        self._tick_start = time.monotonic()
+        self.device_faults: list[P.Fault] = []
+
+    def _close_link(self) -> None:
+        if self._link is not None:
+            self._link.close()
+            self._link = None
+
+
+def _sleep_until(t: float) -> None:
+    """Sleep to about 0.2 ms before ``t`` [s, monotonic], then spin (sleep is coarse)."""
+    left = t - time.monotonic()
+    if left > 3e-4:
+        time.sleep(left - 2e-4)
+    while time.monotonic() < t:
+        pass
