@@ -167,6 +167,8 @@ class DartBackend(Backend):
             fist = frame_offset(model, "r_fist", "r_forearm")[:3, 3]
             self.contact = FistBallContact(cfg.ball, forearm, fist, self.ball)
         self._shape_body = self._shape_names(world)
+        self.q_start = q0.copy()
+        self.q_start.setflags(write=False)
         self._q_cmd = q0.copy()
         self._dq_ff: np.ndarray | None = None
         self._diverged = False

@@ -1,0 +1,177 @@
+"""A kinematic HOAP-2 for fast tests of everything above the HAL.
+
+Example::
+
+    from hoapstack.hal.mock import MockBackend, MockFaults
+    robot = MockBackend(faults=MockFaults(drop_rate=0.1, seed=1))
+
+Commands become state, optionally through a first-order lag of time constant
+tau (exact discretisation over one tick dt):
+
+.. math::
+
+    q_{k+1} = q_k + (1 - e^{-dt/\\tau}) (q^{cmd}_k - q_k), \\qquad
+    \\dot q_{k+1} = (q_{k+1} - q_k) / dt
+
+The feet stay flat on z = 0 (the torso is placed by ``Hoap2Model.standing_base``
+each tick) and the sole forces are static: the weight m g is split between the
+feet in proportion to where the CoM projection lies between them, and within
+each foot by bilinear corner weights at the CoM's x, so the ZMP computed from
+the eight forces is the CoM's ground projection (clipped to the support area).
+The IMU reads gravity in the torso frame, no rotation rate.
+
+Fault injection (:class:`MockFaults`, seeded): dropped reports (the frame
+repeats the previous state, flagged DROPPED), stale reports (same data,
+STALE), late reports (the frame's stamp lags one tick, LATE), and a hard fault
+at a given tick that sends the backend to ERROR.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from hoapstack.calibration import load_calibration
+from hoapstack.hal.backend import DT, Backend
+from hoapstack.hal.exceptions import HalError
+from hoapstack.hal.lifecycle import State
+from hoapstack.hal.types import GroundTruth, Health, JointCommand, SensorFrame
+from hoapstack.model import Hoap2Model
+
+GRAVITY = 9.81  # [m/s^2]
+
+
+class InjectedFault(HalError):
+    """The mock's scheduled hard fault."""
+
+
+@dataclass(frozen=True, slots=True)
+class MockFaults:
+    """What goes wrong, and when.
+
+    Attributes:
+        drop_rate, stale_rate, late_rate: per-read probabilities in [0, 1].
+        fault_at_tick: raise :class:`InjectedFault` on this step (None: never).
+        seed: random seed of the per-read draws.
+    """
+
+    drop_rate: float = 0.0
+    stale_rate: float = 0.0
+    late_rate: float = 0.0
+    fault_at_tick: int | None = None
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("drop_rate", "stale_rate", "late_rate"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise HalError(f"{name} must be in [0, 1], got {value}")
+
+
+class MockBackend(Backend):
+    """Commands become state (see the module docstring).
+
+    Args:
+        model: the nominal model; loaded when None.
+        lag: first-order time constant tau [s]; 0 follows the command exactly.
+        faults: what to inject.
+        posture: calibration posture to start in.
+        initial_q: start angles [rad] overriding ``posture``.
+        max_step: the HAL's per-tick target change cap [rad].
+    """
+
+    name = "mock"
+
+    def __init__(self, model: Hoap2Model | None = None, lag: float = 0.0,
+                 faults: MockFaults | None = None, posture: str = "crouched",
+                 initial_q=None, max_step: float = 0.01):
+        model = model if model is not None else Hoap2Model()
+        super().__init__(model, max_step)
+        if not (lag >= 0 and math.isfinite(lag)):
+            raise HalError(f"lag must be >= 0, got {lag}")
+        self.alpha = 1.0 if lag == 0 else 1.0 - math.exp(-DT / lag)
+        self.faults = faults if faults is not None else MockFaults()
+        self.posture, self.initial_q = posture, initial_q
+        self.rng = np.random.default_rng(self.faults.seed)
+        self.injected = {"dropped": 0, "stale": 0, "late": 0}
+
+    def _on_configure(self) -> None:
+        if self.initial_q is not None:
+            q = np.array(self.initial_q, dtype=float)
+        else:
+            q = load_calibration(self.model.joint_names).posture(self.posture)
+        self.q, self.dq = q, np.zeros_like(q)
+        self.q_start = q.copy()
+        self.q_start.setflags(write=False)
+        self.q_cmd = q.copy()
+        self._last: SensorFrame | None = None
+        self.rng = np.random.default_rng(self.faults.seed)
+
+    def _write(self, command: JointCommand) -> None:
+        self.q_cmd = np.array(command.q_target, dtype=float)
+
+    def _step(self) -> None:
+        f = self.faults
+        if f.fault_at_tick is not None and self.ticks + 1 >= f.fault_at_tick:
+            raise InjectedFault(f"injected fault at tick {self.ticks + 1}")
+        if self.state is not State.ACTIVE:
+            return  # servos hold: a kinematic robot keeps its posture
+        q_new = self.q + self.alpha * (self.q_cmd - self.q)
+        self.dq = (q_new - self.q) / DT
+        self.q = q_new
+
+    def _read(self) -> SensorFrame:
+        f, last = self.faults, self._last
+        if last is not None and self.state is not State.ERROR:
+            draw = self.rng.random(3)
+            if draw[0] < f.drop_rate:
+                self.injected["dropped"] += 1
+                return _flagged(last, Health.DROPPED, last.t)
+            if draw[1] < f.stale_rate:
+                self.injected["stale"] += 1
+                return _flagged(last, Health.STALE, last.t)
+            if draw[2] < f.late_rate:
+                self.injected["late"] += 1
+                frame = self._fresh()
+                self._last = frame
+                return _flagged(frame, Health.LATE, frame.t - DT)
+        frame = self._fresh()
+        self._last = frame
+        return frame
+
+    def _fresh(self) -> SensorFrame:
+        q, model = self.q, self.model
+        base = model.standing_base(q)
+        com = model.com(q, base)
+        forces = static_sole_forces(model, q, base, com)
+        R = base.rotation
+        accel = R.T @ np.array([0.0, 0.0, GRAVITY])  # torso frame = IMU axes (the URDF's)
+        pose = np.concatenate([base.translation, pin.Quaternion(R).coeffs()])
+        truth = GroundTruth(pose, np.zeros(6), com, np.full(3, np.nan), np.zeros(3),
+                            frozenset({"l_foot", "r_foot"}))
+        health = Health.FAULT if self.error_reason else Health.OK
+        return SensorFrame(self.ticks * DT, q, self.dq, forces, np.zeros(3), accel, health, truth)
+
+
+def _flagged(frame: SensorFrame, flag: Health, t: float) -> SensorFrame:
+    return SensorFrame(t, frame.q, frame.dq, frame.sole_forces, frame.gyro, frame.accel,
+                       frame.health | flag, frame.truth)
+
+
+def static_sole_forces(model: Hoap2Model, q, base, com) -> np.ndarray:
+    """Eight corner forces [N] whose ZMP is the CoM's ground projection (see module docstring)."""
+    corners = model.sole_corners(q, base)  # (8, 3): l fl, fr, rl, rr, then r
+    left, right = corners[:4], corners[4:]
+    yl, yr = left[:, 1].mean(), right[:, 1].mean()
+    share = min(max((com[1] - yr) / (yl - yr), 0.0), 1.0)
+    weight = model.total_mass * GRAVITY
+    out = np.empty(8)
+    for k, (foot, F) in enumerate(((left, share * weight), (right, (1 - share) * weight))):
+        x_front, x_rear = foot[0, 0], foot[2, 0]
+        u = min(max((com[0] - x_rear) / (x_front - x_rear), 0.0), 1.0)
+        v = 0.5  # the foot's share sits on its centre line: y is carried by the split
+        out[4 * k:4 * k + 4] = F * np.array([u * v, u * (1 - v), (1 - u) * v, (1 - u) * (1 - v)])
+    return out
