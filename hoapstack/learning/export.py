@@ -159,6 +159,10 @@ _SPEC = {
 def _read(path: Path) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise LearnedFileError(path, "no such file")
+    with open(path, "rb") as fh:
+        if fh.read(4) != b"PK\x03\x04":
+            raise CorruptLearnedFile(path, "not an npz file (no zip signature); the file is "
+                                           "truncated or damaged, or not a learned policy")
     try:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}   # reading every member checks every CRC

@@ -1,0 +1,65 @@
+"""Evaluation: ball momentum of the initial policy (CoM held still) and of a learned one.
+
+Both run their deterministic mode, mu(x) (the initial policy: mu = 0, the CoM
+held where it started). The simulation is deterministic, so runs differ only
+by their start: run k starts with the CoM offset along the psi line by a
+uniform draw from [-spread, spread] seeded by k (``spread`` = 0 gives identical
+runs). Momentum is the ball's mass times its largest horizontal speed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hoapstack.learning.features import RbfFeatures
+from hoapstack.learning.policy import GaussianPolicy
+from hoapstack.learning.rollout import EnvSpec, Episode, Job, RolloutPool
+
+
+@dataclass(frozen=True, slots=True)
+class Evaluation:
+    """Momentum [kg m/s] of both policies over the runs, and fall rates."""
+
+    momentum_initial: np.ndarray
+    momentum_learned: np.ndarray
+    fell_initial: np.ndarray
+    fell_learned: np.ndarray
+    return_learned: np.ndarray
+
+    def as_dict(self) -> dict:
+        mi, ml = self.momentum_initial, self.momentum_learned
+        return {
+            "runs": int(ml.size),
+            "momentum_initial": float(mi.mean()), "momentum_initial_std": float(mi.std()),
+            "momentum_learned": float(ml.mean()), "momentum_learned_std": float(ml.std()),
+            "ratio": float(ml.mean() / mi.mean()) if mi.mean() > 0 else float("inf"),
+            "fell_rate": float(self.fell_learned.mean()),
+            "fell_rate_initial": float(self.fell_initial.mean()),
+            "return_learned": float(self.return_learned.mean()),
+        }
+
+
+def initial_policy(features: RbfFeatures) -> GaussianPolicy:
+    """theta = 0: desired CoM speed 0, the CoM held still."""
+    return GaussianPolicy(features)
+
+
+def evaluate(policy: GaussianPolicy, spec: EnvSpec, runs: int = 5, spread: float = 0.003,
+             workers: int = 1, seed: int = 1000) -> Evaluation:
+    """Run both policies ``runs`` times each from the same starts."""
+    rng = np.random.default_rng(seed)
+    offsets = rng.uniform(-spread, spread, runs) if spread > 0 else np.zeros(runs)
+    init = initial_policy(policy.features)
+    jobs = [Job(p, False, seed + k, {"com_offset": float(offsets[k])})
+            for p in (init, policy) for k in range(runs)]
+    with RolloutPool(spec, workers) as pool:
+        eps = pool.run(jobs)
+    first, second = eps[:runs], eps[runs:]
+
+    def arr(episodes: list[Episode], attr: str) -> np.ndarray:
+        return np.array([getattr(e, attr) for e in episodes], dtype=float)
+
+    return Evaluation(arr(first, "momentum"), arr(second, "momentum"), arr(first, "fell"),
+                      arr(second, "fell"), arr(second, "ret"))

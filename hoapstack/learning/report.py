@@ -1,0 +1,67 @@
+"""The end of a training run: nominal trajectories, the pictures, and learned.npz.
+
+- the deterministic policy's nominal run, recorded at 1 ms (CoM and joints), goes
+  into learned.npz with the feedback table (:mod:`.export`);
+- ``learning_curve.png`` (reward) and ``momentum_curve.png`` (ball momentum), as
+  the paper's Fig. 5: mean over runs of a 50-episode moving average;
+- ``policy.png``, the mean policy over (CoM x, t), as Fig. 6;
+- ``com_trajectories.png``, CoM x of the learned policy from several initial CoM
+  positions against the initial policy's, as Fig. 8.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from hoapstack.learning import plots
+from hoapstack.learning.evaluate import initial_policy
+from hoapstack.learning.export import feedback_table, save_learned
+from hoapstack.learning.policy import GaussianPolicy
+from hoapstack.learning.rollout import EnvSpec, Job, RolloutPool
+
+STARTS = (-0.02, -0.01, 0.0, 0.01, 0.02)  # initial CoM offsets along psi [m] for Fig. 8
+
+
+def finish(out, run_dir, policy: GaussianPolicy, spec: EnvSpec, runs_returns: list[list[float]],
+           runs_momentum: list[list[float]], meta: dict, workers: int = 1) -> dict:
+    """Record, plot and export; returns a summary of what was written and measured."""
+    run_dir = Path(run_dir)
+    init = initial_policy(policy.features)
+    jobs = [Job(init, False, 0, {"com_offset": 0.0}, record=True),
+            Job(policy, False, 0, {"com_offset": 0.0}, record=True)]
+    jobs += [Job(policy, False, 0, {"com_offset": d}, record=True) for d in STARTS if d != 0.0]
+    with RolloutPool(spec, workers) as pool:
+        eps = pool.run(jobs)
+    base, nominal, others = eps[0], eps[1], eps[2:]
+    trace = nominal.info["trace"]
+    task = nominal.info.get("task", {})
+    path = save_learned(out, policy, nominal_t=trace["t"], nominal_com=trace["com"],
+                        nominal_q=trace["q"], joint_names=trace["joint_names"], task=task,
+                        meta=meta | {"momentum_initial": base.momentum,
+                                     "momentum_nominal": nominal.momentum})
+    plots.learning_curve(run_dir / "learning_curve.png", runs_returns, baseline=base.ret,
+                         title=f"{meta.get('algo', '')}: reward per episode")
+    plots.learning_curve(run_dir / "momentum_curve.png", runs_momentum,
+                         ylabel="ball momentum [kg m/s]", baseline=base.momentum,
+                         title=f"{meta.get('algo', '')}: ball momentum per episode")
+    com, t, _ = feedback_table(policy)
+    plots.policy_heat_map(run_dir / "policy.png", policy, com, t)
+    starts = [0.0] + [d for d in STARTS if d != 0.0]
+    lines = [(base.info["trace"]["t"], base.info["trace"]["com_x"], "initial policy")]
+    for d, ep in zip(starts, [nominal, *others], strict=True):
+        lines.append((ep.info["trace"]["t"], ep.info["trace"]["com_x"],
+                      f"learned, start {d * 1000:+.0f} mm: {ep.momentum:.4f} kg m/s"))
+    plots.com_trajectories(run_dir / "com_trajectories.png", lines, t_hit=task.get("t_b"))
+    return {"out": str(path), "run_dir": str(run_dir),
+            "momentum_initial": base.momentum, "momentum_learned": nominal.momentum,
+            "fell_learned": nominal.fell,
+            "momentum_from_starts": {f"{d:+.3f}": ep.momentum
+                                     for d, ep in zip(starts, [nominal, *others], strict=True)},
+            "fell_from_starts": {f"{d:+.3f}": ep.fell
+                                 for d, ep in zip(starts, [nominal, *others], strict=True)}}
+
+
+def mean_recent(values, n: int = 50) -> float:
+    return float(np.mean(values[-n:])) if len(values) else float("nan")
