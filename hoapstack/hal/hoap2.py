@@ -14,12 +14,15 @@ Each tick sends one command (TARGET when active, HEARTBEAT otherwise) and waits
 for the STATE that answers it (its ``ack`` equals the command's seq). An answer
 that does not come within ``timeout`` is asked for again with the same seq (the
 device answers a repeat without acting twice), at most ``retries`` times; then
-the tick ends with stale data. The watchdog: when no valid STATE has arrived
-for ``deadline`` seconds the backend enters ERROR and holds (or powers down)
-the servos as configured, and the device's own watchdog does the same on its
-side. Joint values cross the wire as counts (:mod:`hoapstack.calibration`):
-a target is clamped by the base class and checked again in counts here, so no
-count outside the joint limits is ever sent.
+the tick ends with stale data. The watchdog: when a command has gone
+``deadline`` seconds without any valid STATE arriving, the backend enters
+ERROR and holds (or powers down) the servos as configured, and the device's
+own watchdog does the same on its side. (The clock starts at the oldest
+unanswered command, so a stall of the host's own loop is not taken for a dead
+link; the device's watchdog covers that one.) Joint values cross the wire as
+counts (:mod:`hoapstack.calibration`): a target is clamped by the base class
+and checked again in counts here, so no count outside the joint limits is
+ever sent.
 """
 
 from __future__ import annotations
@@ -111,15 +114,14 @@ class Hoap2Backend(Backend):
         self._forget_state()
         self._link = Link(SerialPort(self.port, self.baud), counters=self.counters)
         self._link.port.flush_input()
-        if self._sessions:
-            self.counters.reconnects += 1
-        self._sessions += 1
         self.device = self._handshake()
         check_device(self.device, self.calibration, self.port)
-        self._last_valid = time.monotonic()
         self._exchange(P.Heartbeat())
         if self._state is None:
             raise LinkLost(f"{self.port}: no STATE after the handshake")
+        if self._sessions:
+            self.counters.reconnects += 1
+        self._sessions += 1
         self._tick_start = time.monotonic()
 
     def _on_activate(self) -> None:
@@ -166,6 +168,11 @@ class Hoap2Backend(Backend):
                     raise
                 self.reset()
                 time.sleep(wait)
+
+    @property
+    def device_status(self) -> P.Status:
+        """Status bits of the latest STATE (servo on, holding, e-stop, ...)."""
+        return P.Status(self._state.status if self._state is not None else 0)
 
     def estop(self) -> None:
         """Engage the device's emergency stop and enter ERROR."""
@@ -229,7 +236,9 @@ class Hoap2Backend(Backend):
             if attempt:
                 self.counters.retries += 1
             sent = time.monotonic()
-            if self._await(seq, min(sent + self.timeout, self._last_valid + self.deadline)):
+            if self._waiting_since is None:
+                self._waiting_since = sent  # the watchdog runs from the oldest unanswered command
+            if self._await(seq, sent + self.timeout):
                 self._record_round_trip(time.monotonic() - sent)
                 return
             self.counters.timeouts += 1
@@ -238,9 +247,11 @@ class Hoap2Backend(Backend):
     def _await(self, seq: int, until: float) -> bool:
         """Receive until the STATE acking ``seq`` arrives (True) or ``until`` passes."""
         link = self._link
-        watchdog = self._last_valid + self.deadline
         while True:
             now = time.monotonic()
+            if self._waiting_since is None:  # an older report came in: ``seq`` still waits
+                self._waiting_since = now
+            watchdog = self._waiting_since + self.deadline
             if now >= watchdog:
                 self._trip(now - watchdog)
             if now >= until:
@@ -271,7 +282,7 @@ class Hoap2Backend(Backend):
             self._dq = (q - self._q) / (t - self._t)
         self._q, self._t = q, t
         self._state, self._fresh = s, True
-        self._last_valid = time.monotonic()
+        self._waiting_since = None
         if self._supervise:
             self._check_status(s.status)
 
@@ -336,7 +347,7 @@ class Hoap2Backend(Backend):
         self._dq = np.zeros(len(self.model.joint_names))
         self._seen_gaps = self._seen_errors = 0
         self._supervise = False
-        self._last_valid = time.monotonic()
+        self._waiting_since: float | None = None
         self._tick_start = time.monotonic()
         self.device_faults: list[P.Fault] = []
 

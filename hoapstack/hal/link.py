@@ -36,7 +36,7 @@ class LinkCounters:
     ``version_errors`` frames of another protocol version, ``seq_gaps`` frames
     the peer sent that never arrived, ``timeouts`` waits for an answer that
     ran out, ``retries`` commands sent again, ``duplicates`` answers to a
-    command already answered, ``reconnects`` sessions after the first.
+    command already answered, ``reconnects`` sessions opened after the first.
     """
 
     frames: int = 0
