@@ -57,7 +57,7 @@ class KinematicPlant:
         self.t = 0.0
         self.powered = False
         self._step_max = model.velocity_limit * dt
-        self._sensors = model.sensor_frames()
+        self._statics: tuple[bytes, np.ndarray, np.ndarray] | None = None
 
     def servo(self, on: bool) -> None:
         self.powered = on
@@ -70,12 +70,16 @@ class KinematicPlant:
         return self.reading()
 
     def reading(self) -> PlantReading:
-        base = self.model.standing_base(self.q)
-        com = self.model.com(self.q, base)
-        pts = np.array([self.model.frame_position(s, self.q, base)[:2] for s in self._sensors])
-        forces = self.model.total_mass * G * _cop_weights(pts, com[:2])
-        up = base.rotation.T @ np.array([0.0, 0.0, G])  # specific force at rest, IMU = torso axes
-        return PlantReading(self.t, self.q.copy(), forces, np.zeros(3), up)
+        key = self.q.tobytes()
+        if self._statics is None or self._statics[0] != key:  # a robot at rest: reuse the loads
+            base = self.model.standing_base(self.q)
+            com = self.model.com(self.q, base)
+            pts = self.model.sole_corners(self.q, base)[:, :2]
+            forces = self.model.total_mass * G * _cop_weights(pts, com[:2])
+            up = base.rotation.T @ np.array([0.0, 0.0, G])  # specific force at rest, torso axes
+            self._statics = (key, forces, up)
+        _, forces, up = self._statics
+        return PlantReading(self.t, self.q.copy(), forces.copy(), np.zeros(3), up.copy())
 
 
 def _cop_weights(points: np.ndarray, cop: np.ndarray) -> np.ndarray:
