@@ -16,8 +16,10 @@ its stand (:mod:`.dart_ball`), gravity -9.81 m/s^2 along z. One command tick
 (1 ms) is five physics steps of 0.2 ms, each with the servo PD law of
 :mod:`.dart_servo`. The robot starts in a calibration posture ("crouched")
 with the torso placed by ``Hoap2Model.standing_base`` so the soles lie flat on
-z = 0, at rest; ``configure()`` then lets it settle for 50 ms with the servos
-holding, so the first frame (t = 0) already reads the contact forces.
+z = 0, at rest; ``configure()`` then lets it settle for 150 ms with the servos
+holding and heavily damped (k_d = 12), so at t = 0 the robot rests on its servo
+compliance, the contacts are established and the sway excited by the first
+sag has died out (the ZMP is within 0.3 mm of the CoM projection).
 
 Stepping: lock-step by default (``step()`` advances one tick at once); with
 ``realtime=True`` each ``step()`` also waits for the wall clock (ticks that
@@ -56,7 +58,8 @@ from hoapstack.hal.perturb import LinkPerturbation, apply_to_skeleton, resolve
 from hoapstack.hal.types import GroundTruth, Health, JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
 
-SETTLE_TICKS = 50  # ticks of servo hold inside configure(), before t = 0
+SETTLE_TICKS = 150  # ticks of servo hold inside configure(), before t = 0
+SETTLE_KD = 12.0  # servo damping while settling [N m s/rad] (stable: < 2 I_a / dt = 20)
 FIST_NEAR = 0.02  # [m]: closer than this at a tick's start, the fist-ball force is evaluated
 
 
@@ -176,8 +179,15 @@ class DartBackend(Backend):
         self._late = False
         self._wall_start: float | None = None
         self.late_ticks = 0
-        for _ in range(SETTLE_TICKS):  # contacts established: the first frame reads real forces
+        # settle on the servo compliance with heavy damping, so t = 0 starts at rest with
+        # contacts established (the first frame reads real forces and no sway is left)
+        kd = self.servo.kd.copy()
+        self.servo.kd[:] = np.maximum(kd, SETTLE_KD)
+        for _ in range(SETTLE_TICKS):
             self._physics_tick()
+        self.servo.kd[:] = kd
+        if self.contact is not None:  # the ball waited on its stand (or in the air) meanwhile
+            self.set_ball_state(cfg.ball.position)
         self.imu.update()
         self._sense()
 

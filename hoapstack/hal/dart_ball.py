@@ -15,7 +15,9 @@ sphere of radius r. With d = p_ball - p_fist, n = d/|d|:
 F acts on the ball and -F on the forearm at the fist tip. The force is only
 repulsive (clipped at zero), and the damper only removes energy: over one
 contact the spring returns at most what it stored and the clip only removes
-restoring force, so the contact never creates energy.
+restoring force, so the contact never creates energy (in continuous time; at
+the 0.2 ms step a spring-only bounce off a rigid fist returns the ball's speed
+to within 0.02 %, see tests/hal/test_dart_ball.py).
 
 Defaults: k = 5000 N/m, c = 2 N s/m. Then the ball's contact frequency is
 sqrt(k/m) = 224 rad/s (a 14 ms contact, 70 physics steps of 0.2 ms), the
@@ -74,7 +76,9 @@ def make_ball(config: BallConfig):
     shape = dart.dynamics.SphereShape(config.radius)
     node = body.createShapeNode(shape)
     node.createCollisionAspect()
-    node.createDynamicsAspect()
+    # frictionless: DART takes the smaller coefficient of a pair, so the stand (and the
+    # floor) only push along the normal and the fist alone sets the horizontal momentum
+    node.createDynamicsAspect().setFrictionCoeff(0.0)
     inertia = dart.dynamics.Inertia()
     inertia.setMass(config.mass)
     inertia.setMoment(0.4 * config.mass * config.radius ** 2 * np.eye(3))

@@ -24,10 +24,11 @@ about the axis, I_a/2 about the two perpendicular axes: a physical tensor,
 mass and CoM unchanged, so statics are untouched).
 
 Default sim gains (documented choices, not the robot's data sheet):
-k_p = 400 N m/rad, k_d = 2 N m s/rad, tau_max = 4 N m (the URDF's effort
+k_p = 400 N m/rad, k_d = 5 N m s/rad, tau_max = 4 N m (the URDF's effort
 limit), I_a = 2e-3 kg m^2 (a small DC rotor ~1e-7 kg m^2 behind a ~1:150
 gear). Per joint alone that is omega_n = sqrt(k_p / I_a) = 447 rad/s
-(omega_n dt = 0.09) and damping ratio k_d / (2 sqrt(k_p I_a)) = 1.1. The
+(omega_n dt = 0.09), k_d dt / (2 I_a) = 0.25 of the damping bound, and the
+whole-body sway on the ankles (the slowest mode, ~10 Hz) decays in ~0.5 s. The
 crouched stance loads the waist with 1.2 N m and each knee with 0.7 N m, so
 the static sag is at most 0.003 rad: below the HAL's 0.005 rad per-tick step
 cap, so holding the posture never clamps, and the CoM sinks by ~0.1 mm. The
@@ -55,7 +56,7 @@ class ServoModel:
     """
 
     kp: float | tuple[float, ...] = 400.0
-    kd: float | tuple[float, ...] = 2.0
+    kd: float | tuple[float, ...] = 5.0
     torque_limit: float = 4.0
     armature: float = 2e-3
 
