@@ -70,6 +70,8 @@ class EmulatorStats:
     disconnects: int
     limit_faults: int
     link: dict[str, int]
+    start_truth: dict | None = None
+    truth: dict | None = None
 
 
 class Emulator:
@@ -93,6 +95,7 @@ class Emulator:
         self._counts = dict(commands=0, replies=0, dropped=0, corrupted=0, delayed=0,
                             disconnects=0)
         self._silent_until: float | None = None
+        self._start_truth = device.plant.truth()
         if self.link_path.exists() and not self.link_path.is_symlink():
             raise FileExistsError(f"{self.link_path} exists and is not a symlink")
         self._open_pty()
@@ -131,7 +134,11 @@ class Emulator:
         self._stop = True
 
     def run(self, max_seconds: float | None = None) -> EmulatorStats:
-        """Serve until :meth:`stop` (or ``max_seconds``); removes the link on the way out."""
+        """Serve until :meth:`stop` (or ``max_seconds``); removes the link on the way out.
+
+        The returned stats carry the plant's ground truth at the start and the end
+        (DART plant), so a test can judge the robot by its physics, not its reports.
+        """
         end = time.monotonic() + max_seconds if max_seconds is not None else None
         try:
             while not self._stop and (end is None or time.monotonic() < end):
@@ -212,7 +219,8 @@ class Emulator:
         c = self._counts
         return EmulatorStats(c["commands"], c["replies"], self.device.ticks, c["dropped"],
                              c["corrupted"], c["delayed"], c["disconnects"],
-                             self.device.limit_faults, self.link.counters.as_dict())
+                             self.device.limit_faults, self.link.counters.as_dict(),
+                             self._start_truth, self.device.plant.truth())
 
     def close(self) -> None:
         """Remove the link (if it is still ours) and close the pty."""

@@ -81,6 +81,10 @@ class KinematicPlant:
         _, forces, up = self._statics
         return PlantReading(self.t, self.q.copy(), forces.copy(), np.zeros(3), up.copy())
 
+    def truth(self) -> None:
+        """A kinematic plant has no physics to tell the truth about."""
+        return None
+
 
 def _cop_weights(points: np.ndarray, cop: np.ndarray) -> np.ndarray:
     """Weights w >= 0, sum 1, nearest to uniform, whose centroid is ``cop`` (when reachable)."""
@@ -132,6 +136,12 @@ class DartPlant:
             self.backend.write(JointCommand(np.asarray(q_target, dtype=float)))
         self.backend.step()
         return self.reading()
+
+    def truth(self) -> dict:
+        """The simulator's ground truth now: torso pose [m], CoM [m], bodies in contact."""
+        g = self.backend.truth()
+        return {"torso_pose": g.base_pose.tolist(), "com": g.com.tolist(),
+                "contacts": sorted(g.contacts), "t": self.backend.read().t}
 
     def reading(self) -> PlantReading:
         f = self.backend.read()

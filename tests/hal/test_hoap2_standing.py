@@ -1,0 +1,61 @@
+"""Standing for 5 s through the protocol: the backend here, the emulator's DART plant in a child."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hoapstack.geometry import polygon_margin
+from hoapstack.hal.emulator_process import EmulatorProcess
+from hoapstack.hal.hoap2 import Hoap2Backend
+from hoapstack.hal.lifecycle import State
+
+pytestmark = pytest.mark.timeout(120)
+TICKS = 5000
+
+
+def _controller(model, backend):
+    """The controller under test: a joint hold of the crouched posture."""
+    from hoapstack.commands.sim import joint_hold
+
+    return joint_hold(backend)
+
+
+def test_stands_for_5_s_through_the_emulator(tmp_path, model, calibration):
+    """5 s of ticks over the pty: no link fault, the sole ZMP stays inside the support polygon,
+    both feet loaded, and the DART ground truth shows the torso neither dropped nor moved."""
+    weight = model.total_mass * 9.81
+    with EmulatorProcess(tmp_path / "hoap2", plant="dart") as emu:
+        backend = Hoap2Backend(model, str(emu.link), calibration=calibration, deadline=1.0,
+                               device_deadline=5.0, timeout=0.02)
+        with backend:
+            backend.activate()
+            controller = _controller(model, backend)
+            frame = first = backend.read()
+            margins, left, right = [], [], []
+            for _ in range(TICKS):
+                backend.write(controller(frame))
+                backend.step()
+                frame = backend.read()
+                base = model.standing_base(frame.q)
+                corners = model.sole_corners(frame.q, base)[:, :2]
+                f = frame.sole_forces
+                zmp = (f[:, None] * corners).sum(axis=0) / f.sum()
+                margins.append(polygon_margin(zmp, model.support_polygon(frame.q, base)))
+                left.append(f[:4].sum())
+                right.append(f[4:].sum())
+            assert backend.state is State.ACTIVE, backend.error_reason
+            link = frame.link
+        emu.stop()
+    truth = json.loads(emu.stdout)
+    assert frame.t - first.t == pytest.approx(TICKS * 0.001, abs=1e-6)
+    assert link["crc_errors"] == link["watchdog_trips"] == 0
+    assert min(margins) > 0.005  # [m]: the measured ZMP never came near the polygon's edge
+    assert min(left) > 0.2 * weight and min(right) > 0.2 * weight
+    start = np.array(truth["start_truth"]["torso_pose"])
+    end = np.array(truth["truth"]["torso_pose"])
+    assert abs(end[2] - start[2]) < 0.005  # [m] torso height
+    assert np.linalg.norm(np.array(truth["truth"]["com"]) - truth["start_truth"]["com"]) < 0.01
+    assert {"l_foot", "r_foot"} <= set(truth["truth"]["contacts"])
