@@ -1,0 +1,186 @@
+"""CoM-Jacobian redundancy resolution in double support (Sugihara & Nakamura 2002).
+
+Torso frame as base, both feet on the ground. A foot that stays still in the
+world while the torso translates without rotating sees the CoM move by the
+world CoM velocity: d/dt (r_C - r_f) = v_C (torso axes). Holding the feet
+also in orientation means each foot's angular velocity relative to the torso
+is zero, which (both feet fixed in the world) keeps the torso from rotating
+and makes the torso axes a fixed rotation of the world's. The primary task
+(12 rows) is therefore
+
+.. math::
+
+    J = \\begin{bmatrix} J_C - J_{r,v} \\\\ J_C - J_{l,v} \\\\ J_{r,\\omega} \\\\ J_{l,\\omega}
+        \\end{bmatrix},\\quad
+    r' = \\begin{bmatrix} v_C + e_r \\\\ v_C + e_l \\\\ \\omega_r \\\\ \\omega_l \\end{bmatrix}
+
+where e_r, e_l, w_r, w_l are small feedback terms that remove the drift of the
+integrated posture (the feet's relative position and orientation kept at
+their values at :meth:`ComIk.hold_feet`). Solution with the right-arm
+(fist position) task in the null space:
+
+.. math::
+
+    q' = J^\\# r' + N k,\\quad J^\\# = W^{-1} J^T (J W^{-1} J^T + \\lambda^2 I)^{-1},
+    \\quad N = I - J^\\# J
+
+    k = \\hat J^\\#_a (r_a' - J_a J^\\# r'),\\quad \\hat J_a = J_a N
+
+Weight convention: **w_i is a cost** (a large w_i moves joint i less); the
+code stores and applies W^{-1}. CoM task: right-arm joints cost 100 (the
+paper's 0.01 used as an inverse weight), others 1. Arm task: waist cost 3,
+others 1 (the paper's numbers as costs). Damping: lambda^2 grows as the
+smallest eigenvalue s of J W^{-1} J^T (estimated as 1/||(J W^{-1} J^T)^{-1}||_F)
+falls below eps^2 (Nakamura): lambda^2 = lambda_max^2 (1 - s / eps^2).
+
+Joint limits: a joint whose next target would pass within ``limit_margin``
+of a limit while moving outwards is locked for this tick (its inverse
+weight set to 0 in both tasks and the solution recomputed), and counted in
+``limit_counts``. Nothing is clipped afterwards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from hoapstack.model import Hoap2Model
+from hoapstack.wholebody.kinematics import Kinematics
+
+RIGHT_ARM = ("r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow")
+
+
+@dataclass(frozen=True, slots=True)
+class IkWeights:
+    """Joint costs (large = moves less) of the two tasks."""
+
+    com_right_arm: float = 100.0
+    arm_waist: float = 3.0
+    other: float = 1.0
+
+
+def _damped_inverse(A: np.ndarray, eps2: float, lam2_max: float):
+    """(A + lambda^2 I)^-1 of a symmetric PSD matrix, lambda^2 = lam2_max (1 - s/eps2) for s < eps2.
+
+    s is estimated cheaply as 1 / ||A^-1||_F, a lower bound on the smallest
+    eigenvalue within a factor sqrt(n) (no eigen-decomposition in the 1 kHz path).
+
+    Returns the inverse and the estimate s.
+    """
+    try:
+        inv = np.linalg.inv(A)
+        s = 1.0 / float(np.sqrt(np.einsum("ij,ij->", inv, inv)))
+    except np.linalg.LinAlgError:
+        s = 0.0
+    if s < eps2:
+        lam2 = lam2_max * (1.0 - s / eps2)
+        inv = np.linalg.inv(A + lam2 * np.eye(len(A)))
+    return inv, s
+
+
+class ComIk:
+    """One tick of the whole-body redundancy resolution.
+
+    Args:
+        model: the nominal model.
+        dt: tick [s] (for the joint-limit look-ahead).
+        weights: joint costs.
+        feedback: gain [1/s] of the feet drift correction.
+        eps: singular-value threshold below which damping starts [m/rad].
+        lam_max: maximum damping.
+        limit_margin: distance to a joint limit [rad] at which an outward-moving joint locks.
+    """
+
+    def __init__(self, model: Hoap2Model, dt: float = 0.001, weights: IkWeights = IkWeights(),
+                 feedback: float = 20.0, eps: float = 0.02, lam_max: float = 0.01,
+                 limit_margin: float = 0.005):
+        self.model, self.dt, self.weights, self.feedback = model, dt, weights, feedback
+        self.eps2, self.lam2_max = eps * eps, lam_max * lam_max
+        n = len(model.joint_names)
+        arm = [model.joint_index(j) for j in RIGHT_ARM]
+        waist = model.joint_index("waist")
+        self.w_com = np.full(n, 1.0 / weights.other)
+        self.w_com[arm] = 1.0 / weights.com_right_arm
+        self.w_arm = np.full(n, 1.0 / weights.other)
+        self.w_arm[waist] = 1.0 / weights.arm_waist
+        self.lo = model.lower + limit_margin
+        self.hi = model.upper - limit_margin
+        self.kin = Kinematics(model)
+        self.J = np.zeros((12, n))
+        self.r = np.zeros(12)
+        self.limit_counts = np.zeros(n, dtype=int)
+        self.min_eig = np.inf  # smallest eigenvalue of J W^-1 J^T seen in the last solve
+        self._feet_rel = np.zeros(3)     # held p_l - p_r (torso axes)
+        self._feet_rot = np.zeros((2, 3, 3))
+
+    def hold_feet(self, q: np.ndarray) -> None:
+        """Take the feet's relative placement at posture q as the one to hold."""
+        k = self.kin
+        k.update(q)
+        self._feet_rel[:] = k.sole_pos[k.LEFT] - k.sole_pos[k.RIGHT]
+        self._feet_rot[:] = k.sole_rot
+
+    def solve(self, q: np.ndarray, v_com: np.ndarray, v_fist: np.ndarray | None = None):
+        """Joint velocities q' [rad/s], (21,) for CoM velocity v_com [m/s] (torso axes).
+
+        Args:
+            q: current target posture [rad], (21,).
+            v_com: desired CoM velocity over the feet [m/s], (3,), torso axes.
+            v_fist: desired right-fist velocity [m/s], (3,), torso frame; None for no arm task.
+
+        Returns:
+            q' (21,) and the number of joints locked at a limit in this tick.
+        """
+        k = self.kin
+        k.update(q, fist=v_fist is not None)
+        self._build_task(v_com)
+        w_com, w_arm = self.w_com.copy(), self.w_arm.copy()
+        locked = 0
+        for _ in range(3):
+            qd = self._solve_weighted(w_com, w_arm, v_fist)
+            nxt = q + qd * self.dt
+            out = ((nxt > self.hi) & (qd > 0)) | ((nxt < self.lo) & (qd < 0))
+            out &= w_com > 0
+            if not out.any():
+                break
+            w_com[out] = 0.0
+            w_arm[out] = 0.0
+            self.limit_counts += out
+            locked += int(out.sum())
+        else:  # still moving outwards after locking: stop those joints
+            qd = self._solve_weighted(w_com, w_arm, v_fist)
+        return qd, locked
+
+    # -- internals -------------------------------------------------------------
+    def _build_task(self, v_com: np.ndarray) -> None:
+        k, J, r, K = self.kin, self.J, self.r, self.feedback
+        L, R = k.LEFT, k.RIGHT
+        np.subtract(k.J_com, k.J_sole[R, :3], out=J[0:3])
+        np.subtract(k.J_com, k.J_sole[L, :3], out=J[3:6])
+        J[6:9] = k.J_sole[R, 3:]
+        J[9:12] = k.J_sole[L, 3:]
+        # drift: d/dt (p_l - p_r) = rows_r - rows_l should be -K e
+        e = (k.sole_pos[L] - k.sole_pos[R]) - self._feet_rel
+        r[0:3] = v_com - 0.5 * K * e
+        r[3:6] = v_com + 0.5 * K * e
+        for row, foot in ((6, R), (9, L)):
+            # orientation error in torso axes: log of R_now R_held^T; w = -K err
+            err = pin.log3(k.sole_rot[foot] @ self._feet_rot[foot].T)
+            r[row:row + 3] = -K * err
+
+    def _solve_weighted(self, w_com, w_arm, v_fist):
+        J, r = self.J, self.r
+        JW = J * w_com                     # J W^-1, (12, 21)
+        Ainv, self.min_eig = _damped_inverse(JW @ J.T, self.eps2, self.lam2_max)
+        Jp = JW.T @ Ainv                   # J#, (21, 12)
+        qd = Jp @ r
+        if v_fist is None:
+            return qd
+        Ja = self.kin.J_fist
+        Jhat = Ja - (Ja @ Jp) @ J          # J_a N, (3, 21)
+        JhW = Jhat * w_arm
+        Binv, _ = _damped_inverse(JhW @ Jhat.T, self.eps2, self.lam2_max)
+        kvec = JhW.T @ (Binv @ (v_fist - Ja @ qd))
+        return qd + kvec - Jp @ (J @ kvec)  # + N k

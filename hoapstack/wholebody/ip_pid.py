@@ -1,0 +1,94 @@
+"""Objective ZMP from an inverted-pendulum PID on the CoM velocity.
+
+Derivation. Under ZMP compensation the CoM is an inverted pendulum on the
+objective ZMP p_o: x'' = w^2 (x - p_o). Differentiating with w constant,
+v'' = w^2 (v - p_o') for the CoM velocity v = x'. Choose
+
+.. math::
+
+    p_o' = K_P (v - v_{ref}) + K_I \\int (v - v_{ref})\\,dt + K_D (v' - v'_{ref})
+
+With e = v - v_ref, E = int e dt and v_ref constant, v'' = e'' gives
+
+.. math::
+
+    E''' + \\omega^2 K_D E'' + \\omega^2 (K_P - 1) E' + \\omega^2 K_I E = \\omega^2 v_{ref}
+
+Routh-Hurwitz: stable iff K_D > 0, K_P > 1, K_I > 0 and
+w^2 K_D (K_P - 1) > K_I; then e = E' -> 0 (the final value of a stable loop
+with constant input), i.e. v -> v_ref. The signs say: to speed up forwards
+the ZMP must move backwards behind the CoM. Placing the three poles at -lam:
+K_D = 3 lam / w^2, K_P = 1 + 3 lam^2 / w^2, K_I = lam^3 / w^2.
+
+The CoM acceleration v' fed to the D term is the one ZMP compensation
+commands (what the robot does when the inner loop works; the measured
+w^2 (x - p) carries the servo-compliance rocking mode).
+Position mode: v_ref = v_ff + K_C (x_ref - x).
+The objective ZMP is kept inside a (shrunk) support polygon; while it is held
+at the edge the integral does not wind up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class PidGains:
+    """Gains of the inverted-pendulum PID (per axis, same for x and y)."""
+
+    kp: float
+    ki: float
+    kd: float
+
+    @classmethod
+    def from_poles(cls, lam: float, omega2: float) -> PidGains:
+        """Triple closed-loop pole at -lam [1/s] for a pendulum of w^2 = omega2 [1/s^2]."""
+        return cls(kp=1.0 + 3.0 * lam * lam / omega2, ki=lam ** 3 / omega2, kd=3.0 * lam / omega2)
+
+    def is_stable(self, omega2: float) -> bool:
+        """Routh-Hurwitz condition of the closed loop above."""
+        return (self.kd > 0 and self.kp > 1 and self.ki > 0
+                and omega2 * self.kd * (self.kp - 1.0) > self.ki)
+
+
+class InvertedPendulumPid:
+    """Integrates p_o' into the objective ZMP, both axes at once.
+
+    Args:
+        gains: PID gains.
+        dt: tick [s].
+    """
+
+    def __init__(self, gains: PidGains, dt: float = 0.001):
+        self.gains, self.dt = gains, dt
+        self.zmp_objective = np.zeros(2)
+        self.integral = np.zeros(2)  # int (v - v_ref) dt [m]
+        self._e = np.zeros(2)
+
+    def reset(self, zmp_objective: np.ndarray) -> None:
+        """Start with p_o at a point [m] (the measured ZMP) and no integral."""
+        self.zmp_objective[:] = zmp_objective[:2]
+        self.integral[:] = 0.0
+
+    def step(self, v: np.ndarray, a: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray,
+             polygon=None) -> np.ndarray:
+        """One tick: returns the objective ZMP [m], (2,) (a view).
+
+        Args:
+            v, a: measured CoM velocity [m/s] and acceleration [m/s^2] (x, y).
+            v_ref, a_ref: reference CoM velocity and its derivative.
+            polygon: a :class:`~hoapstack.wholebody.zmp.SupportPolygon` to keep p_o in.
+        """
+        g, dt, e = self.gains, self.dt, self._e
+        np.subtract(v[:2], v_ref[:2], out=e)
+        rate = g.kp * e + g.ki * (self.integral + e * dt) + g.kd * (a[:2] - a_ref[:2])
+        new = self.zmp_objective + rate * dt
+        if polygon is not None and polygon.margin(new) < 0.0:
+            new = polygon.project(new)  # held at the edge: freeze the integral (anti-windup)
+        else:
+            self.integral += e * dt
+        self.zmp_objective[:] = new
+        return self.zmp_objective

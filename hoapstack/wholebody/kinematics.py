@@ -1,0 +1,71 @@
+"""Torso-fixed kinematics for the 1 kHz path: one pinocchio pass per posture.
+
+The torso (the URDF root) is the base: pinocchio's free-flyer is kept at the
+identity and its six columns are dropped, so every quantity is in the torso
+frame and every Jacobian maps the 21 joint velocities (torso fixed) to
+velocities in torso axes. :meth:`Kinematics.update` runs forward kinematics
+and the joint Jacobians once; the CoM, the soles, the fist and their
+Jacobians are then read from pinocchio's buffers without recomputation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from hoapstack.model import BASE_NQ, BASE_NV, Hoap2Model
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class Kinematics:
+    """CoM, soles and right fist with their Jacobians at one posture, torso frame.
+
+    Args:
+        model: the nominal robot model.
+
+    Attributes (valid after :meth:`update`):
+        com: CoM [m], (3,).
+        J_com: CoM Jacobian, (3, 21).
+        sole_pos: positions of the left and right sole frames [m], (2, 3).
+        sole_rot: their rotations, (2, 3, 3).
+        J_sole: their Jacobians [v; w], (2, 6, 21).
+        fist: right fist position [m], (3,); J_fist its linear Jacobian (3, 21).
+    """
+
+    LEFT, RIGHT = 0, 1
+
+    def __init__(self, model: Hoap2Model):
+        self.model = model
+        self.pm = model.pin_model
+        self.data = self.pm.createData()
+        self._q = np.zeros(self.pm.nq)
+        self._q[6] = 1.0  # identity quaternion (x, y, z, w)
+        self._soles = (model.frame_id("l_sole"), model.frame_id("r_sole"))
+        self._fist = model.frame_id("r_fist")
+        n = self.pm.nv - BASE_NV
+        self.com = np.zeros(3)
+        self.J_com = np.zeros((3, n))
+        self.sole_pos = np.zeros((2, 3))
+        self.sole_rot = np.zeros((2, 3, 3))
+        self.J_sole = np.zeros((2, 6, n))
+        self.fist = np.zeros(3)
+        self.J_fist = np.zeros((3, n))
+
+    def update(self, q: np.ndarray, fist: bool = True) -> None:
+        """Forward kinematics and Jacobians at joint angles q [rad], (21,)."""
+        pm, d = self.pm, self.data
+        self._q[BASE_NQ:] = q
+        pin.computeJointJacobians(pm, d, self._q)
+        pin.updateFramePlacements(pm, d)
+        Jc = pin.jacobianCenterOfMass(pm, d, False)
+        self.J_com[:] = Jc[:, BASE_NV:]
+        self.com[:] = d.com[0]
+        for k, fid in enumerate(self._soles):
+            M = d.oMf[fid]
+            self.sole_pos[k] = M.translation
+            self.sole_rot[k] = M.rotation
+            self.J_sole[k] = pin.getFrameJacobian(pm, d, fid, _LWA)[:, BASE_NV:]
+        if fist:
+            self.fist[:] = d.oMf[self._fist].translation
+            self.J_fist[:] = pin.getFrameJacobian(pm, d, self._fist, _LWA)[:3, BASE_NV:]

@@ -1,0 +1,82 @@
+"""The right-fist target trajectory of the ball punch, in the torso (base) frame.
+
+Three phases:
+
+1. raise [t_raise, t_raise + T_raise]: a minimum-jerk straight line from the
+   fist's starting position to the pre-punch point (arm raised forward,
+   elbow bent), s(u) = 10 u^3 - 15 u^4 + 6 u^5, u = (t - t_raise) / T_raise;
+2. hold until t_a;
+3. punch: x(t) = p sin(2 pi f (t - t_a)) + q for half a period (out to
+   q + p and back), y and z held, then held at q (the paper's form; its
+   p = 0.03, q = 0.21 do not fit this model's reach, whose fully stretched
+   fist is at x = 0.213 m; the second half-period's back-swing to q - p would
+   drive the elbow into its flexion limit, so the fist stops at q).
+
+The fitted numbers: pre-punch point (0.13, -0.10, 0.06) m (0.16 m from the
+shoulder), p = 0.06 m so the peak x = q + p = 0.19 m stays at 95 % of the
+arm's reach (clear of the stretched-arm singularity), f = 1.5 Hz as in the
+paper, t_a = 2.1 s so that the fist meets a ball placed at x = q + 0.75 p
+(phase 49 deg, 0.09 s after t_a, fist at 0.37 m/s) near 2.2 s, like the
+paper's snapshots.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class PunchParams:
+    """Parameters of the fist trajectory (torso frame, [m], [s], [Hz])."""
+
+    pre_punch: tuple[float, float, float] = (0.13, -0.10, 0.06)
+    t_raise: float = 0.3
+    raise_duration: float = 1.2
+    t_a: float = 2.1
+    p: float = 0.06
+    frequency: float = 1.5
+
+    @property
+    def q(self) -> float:
+        """The sinusoid's offset: the pre-punch x [m]."""
+        return self.pre_punch[0]
+
+    def contact_x(self, fraction: float = 0.75) -> float:
+        """Fist x [m] at which a ball should be met: q + fraction * p."""
+        return self.q + fraction * self.p
+
+
+class PunchTrajectory:
+    """Fist target position and velocity at time t.
+
+    Args:
+        start: fist position at the start of the run [m], (3,), torso frame.
+        params: the trajectory parameters.
+    """
+
+    def __init__(self, start: np.ndarray, params: PunchParams = PunchParams()):
+        self.start = np.array(start, dtype=float)
+        self.params = params
+        self.pre = np.array(params.pre_punch, dtype=float)
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Target fist position [m] and velocity [m/s], (3,) each."""
+        P = self.params
+        u = (t - P.t_raise) / P.raise_duration
+        if u <= 0.0:
+            return self.start.copy(), np.zeros(3)
+        if u < 1.0:
+            s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+            ds = 30.0 * u * u * (1.0 - u) ** 2 / P.raise_duration
+            d = self.pre - self.start
+            return self.start + s * d, ds * d
+        pos, vel = self.pre.copy(), np.zeros(3)
+        tau = t - P.t_a
+        if 0.0 < tau < 0.5 / P.frequency:
+            w = 2.0 * math.pi * P.frequency
+            pos[0] = P.p * math.sin(w * tau) + P.q
+            vel[0] = P.p * w * math.cos(w * tau)
+        return pos, vel

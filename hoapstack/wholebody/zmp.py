@@ -1,0 +1,117 @@
+"""The ZMP measured from the eight sole force sensors, and the support polygon.
+
+With the feet flat on the ground (z = 0) each sensor i at the fixed ground
+point s_i measures a normal force f_i >= 0. The ground reaction is then a
+set of parallel vertical forces; its centre of pressure is the point about
+which their horizontal moment vanishes, which for flat feet is the ZMP:
+
+.. math::
+
+    \\sum_i f_i\\,(s_i - p) \\times e_z = 0
+    \\;\\Rightarrow\\; p = \\frac{\\sum_i f_i s_i}{\\sum_i f_i}
+
+The support polygon is the convex hull of the sensor points (the sole
+corners); its half-planes n_k . x <= b_k give the margin of a point,
+min_k (b_k - n_k . p), positive inside.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hoapstack.geometry import convex_hull
+from hoapstack.hal.types import SOLE_FORCE_ORDER
+
+
+class SupportPolygon:
+    """A convex CCW polygon with precomputed edge half-planes.
+
+    Args:
+        vertices: hull vertices [m], (k, 2), counter-clockwise.
+    """
+
+    def __init__(self, vertices: np.ndarray):
+        v = np.asarray(vertices, dtype=float)
+        if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3:
+            raise ValueError(f"a support polygon needs >= 3 vertices (k, 2), got {v.shape}")
+        self.vertices = v
+        d = np.roll(v, -1, axis=0) - v
+        self.normals = np.stack([d[:, 1], -d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
+        self.offsets = np.einsum("ij,ij->i", self.normals, v)  # n_k . a_k = b_k
+
+    def margin(self, p: np.ndarray) -> float:
+        """Signed distance [m] from p to the nearest edge line; positive inside."""
+        return float(np.min(self.offsets - self.normals @ p[:2]))
+
+    def shrunk(self, by: float) -> SupportPolygon:
+        """The polygon with every edge moved inwards by ``by`` [m] (stays convex)."""
+        c = self.vertices.mean(axis=0)
+        # move each vertex towards the centroid far enough that both its edges move by `by`
+        k = len(self.vertices)
+        out = np.empty_like(self.vertices)
+        for i in range(k):
+            n1, n2 = self.normals[i - 1], self.normals[i]
+            b1, b2 = self.offsets[i - 1] - by, self.offsets[i] - by
+            A = np.array([n1, n2])
+            if abs(np.linalg.det(A)) < 1e-12:
+                d = c - self.vertices[i]
+                out[i] = self.vertices[i] + by * d / np.linalg.norm(d)
+            else:
+                out[i] = np.linalg.solve(A, [b1, b2])
+        return SupportPolygon(out)
+
+    def project(self, p: np.ndarray) -> np.ndarray:
+        """The point itself when inside, else the nearest point of the polygon (2,) [m].
+
+        Exact for points outside a single edge or a corner; adequate for clamping
+        an objective ZMP that only ever leaves the polygon by a little.
+        """
+        q = np.array(p[:2], dtype=float)
+        for _ in range(3):  # at most two edges are violated near a corner
+            viol = self.normals @ q - self.offsets
+            k = int(np.argmax(viol))
+            if viol[k] <= 0.0:
+                break
+            q -= viol[k] * self.normals[k]
+        return q
+
+
+@dataclass(frozen=True, slots=True)
+class SoleSensors:
+    """Ground positions of the eight sole sensors [m], (8, 2), order SOLE_FORCE_ORDER."""
+
+    points: np.ndarray
+
+    @classmethod
+    def from_model(cls, model, q: np.ndarray, base) -> SoleSensors:
+        """Sensor points from the model frames ``l_fsr_*``, ``r_fsr_*`` at q, base placed."""
+        corners = model.sole_corners(q, base)
+        names = model.sensor_frames()
+        order = [names.index(n) for n in SOLE_FORCE_ORDER]
+        pts = np.ascontiguousarray(corners[order, :2])
+        pts.setflags(write=False)
+        return cls(pts)
+
+    def polygon(self) -> SupportPolygon:
+        """Double-support polygon: the hull of the sensor points."""
+        return SupportPolygon(convex_hull(self.points))
+
+
+def zmp_from_forces(forces: np.ndarray, points: np.ndarray, min_force: float = 1e-6):
+    """Centre of pressure of the sole forces: p = sum f_i s_i / sum f_i.
+
+    Args:
+        forces: normal forces [N], (8,); negative readings count as 0 (a sensor cannot pull).
+        points: sensor ground points [m], (8, 2).
+        min_force: below this total [N] there is no contact and no ZMP.
+
+    Returns:
+        (p, f_total): ZMP [m], (2,), or None without contact; total normal force [N].
+    """
+    f = np.maximum(forces, 0.0)
+    total = float(f.sum())
+    if total < min_force:
+        return None, total
+    return (f @ points) / total, total

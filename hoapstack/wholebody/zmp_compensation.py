@@ -1,0 +1,119 @@
+r"""ZMP compensation (Nagasaka): drive the measured ZMP to an objective ZMP by shifting the CoM.
+
+Derivation (cart-table / mass-concentrated model, per unit mass). The moment
+of the gravity-plus-inertia force f = (-m x'', -m(g + z'')) of the CoM about
+a ground point p vanishes in y exactly when p is the ZMP:
+
+.. math::
+
+    p = x - \frac{z - z_p}{g + z''}\,x''
+    \quad\Longleftrightarrow\quad
+    x'' = \omega^2 (x - p), \qquad \omega^2 = \frac{g + z''}{z - z_p}
+
+So with the CoM at x accelerating at x'', the measured ZMP is p. To see the
+objective ZMP p_o instead the CoM must accelerate at x''* = w^2 (x - p_o),
+that is x''* = x'' + w^2 (p - p_o): the current acceleration plus a correction
+proportional to the ZMP error (x itself cancels, so no CoM estimate is
+needed). Writing the CoM displacement commanded in tick i of length dt as
+Delta r_i, the commanded acceleration is (Delta r_i - Delta r_{i-1}) / dt^2,
+and the law per tick is
+
+.. math::
+
+    \Delta r_{i+1} = \Delta r_i + (\Delta r_i - \Delta r_{i-1})
+                     + k\,K\,(p_i - p_o), \qquad K = \omega^2 dt^2
+                     = \frac{(g + z'')\,dt^2}{z - z_p}
+
+in x and in y. With k = 1 and an ideal servo this is dead-beat (the next
+ZMP is p_o); 0 < k < 1 makes the commanded acceleration a first-order lag
+of time constant dt / k towards w^2 (x - p_o). Under this law the robot
+behaves as an inverted pendulum standing on p_o, which the inverted-pendulum
+PID (:mod:`.ip_pid`) then moves to balance it.
+
+A position-servoed robot is not a rigid cart: its servos' compliance gives a
+lightly damped whole-body rocking mode (4-7 Hz in the DART model) in which
+the ZMP swings by centimetres while the CoM moves by a fraction of a
+millimetre (angular momentum, p = x - (z/g) x'' - L'/(m g)). Fed back at full
+gain, the ZMP error excites that mode. The law therefore blends the ZMP
+feedback with the same correction predicted from the model, where the
+predicted ZMP is p^ = x - a_i / w^2 with the measured CoM x:
+
+.. math::
+
+    a_{i+1} = a_i + k\,[\beta\,\omega^2 (p_i - p_o)
+              + (1 - \beta)\,\omega^2 (\hat p_i - p_o)],
+    \qquad \omega^2(\hat p_i - p_o) = \omega^2 (x_i - p_o) - a_i
+
+beta = 1 is the pure measured-ZMP law above; the default beta = 0.25 keeps a
+quarter of the measured feedback, which removes model errors (a biased CoM
+shifts the measured ZMP, not the predicted one) without exciting the mode.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+G = 9.81  # [m/s^2]
+
+
+class ZmpCompensator:
+    """Per-tick CoM displacement from the ZMP error.
+
+    Args:
+        dt: tick [s].
+        gain: k in (0, 1]: fraction of the dead-beat acceleration correction per tick.
+        beta: share of measured-ZMP feedback in [0, 1] (1: the pure law).
+        max_speed: cap on |Delta r| / dt [m/s]; reaching it is counted in ``saturations``.
+    """
+
+    def __init__(self, dt: float = 0.001, gain: float = 0.05, beta: float = 0.25,
+                 max_speed: float = 0.3):
+        if not 0.0 < gain <= 1.0:
+            raise ValueError(f"gain must be in (0, 1], got {gain}")
+        if not 0.0 <= beta <= 1.0:
+            raise ValueError(f"beta must be in [0, 1], got {beta}")
+        self.dt, self.gain, self.beta, self.max_speed = dt, gain, beta, max_speed
+        self.delta = np.zeros(2)        # Delta r_i [m]
+        self.delta_prev = np.zeros(2)   # Delta r_{i-1} [m]
+        self.saturations = 0
+
+    def reset(self, velocity: np.ndarray | None = None) -> None:
+        """Start from a commanded CoM velocity [m/s] (zero: at rest, zero acceleration)."""
+        v = np.zeros(2) if velocity is None else np.asarray(velocity, dtype=float)[:2]
+        self.delta[:] = v * self.dt
+        self.delta_prev[:] = self.delta
+
+    def step(self, zmp: np.ndarray, zmp_objective: np.ndarray, omega2: float,
+             com: np.ndarray | None = None) -> np.ndarray:
+        """Advance one tick; returns Delta r_{i+1} [m], (2,) (a view: copy to keep it).
+
+        Args:
+            zmp: measured ZMP p_i [m], (2,).
+            zmp_objective: objective ZMP p_o [m], (2,).
+            omega2: w^2 = (g + z'') / (z - z_p) [1/s^2].
+            com: measured CoM x_i [m] for the model share; None uses the pure law (beta = 1).
+        """
+        K = self.gain * omega2 * self.dt * self.dt
+        acc_dt2 = self.delta - self.delta_prev  # a_i dt^2
+        new = self.delta + acc_dt2
+        new += K * (zmp[:2] - zmp_objective[:2]) if com is None else (
+            self.beta * K * (zmp[:2] - zmp_objective[:2])
+            + (1.0 - self.beta) * (K * (com[:2] - zmp_objective[:2]) - self.gain * acc_dt2))
+        cap = self.max_speed * self.dt
+        n = float(np.hypot(new[0], new[1]))
+        if n > cap:
+            new *= cap / n
+            self.saturations += 1
+        self.delta_prev[:] = self.delta
+        self.delta[:] = new
+        return self.delta
+
+    @property
+    def acceleration(self) -> np.ndarray:
+        """Commanded CoM acceleration (Delta r_{i+1} - Delta r_i) / dt^2 [m/s^2], (2,)."""
+        return (self.delta - self.delta_prev) / (self.dt * self.dt)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Commanded CoM velocity Delta r_{i+1} / dt [m/s], (2,)."""
+        return self.delta / self.dt
