@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from hoapstack.commands import serial_options
 from hoapstack.commands.common import positive_float, print_json
 from hoapstack.hal.backend import DT
 from hoapstack.hal.exceptions import HalError
@@ -53,17 +54,8 @@ def _mock_options(args) -> dict:
     return {}
 
 
-def _hoap2_options(args) -> dict:
-    if not args.port:
-        raise HalError("--backend hoap2 needs --port PATH (a device path or pyserial URL, e.g. "
-                       "the --link of `hoapstack emulate`)")
-    if args.model_error:
-        raise HalError("--model-error needs a simulated robot (--backend dart)")
-    return {"port": args.port, "baud": args.baud, "pace": args.realtime}
-
-
 BACKEND_OPTIONS: dict[str, Callable] = {"dart": _dart_options, "mock": _mock_options,
-                                        "hoap2": _hoap2_options}
+                                        "hoap2": serial_options.backend_options}
 
 
 def joint_hold(backend, args=None) -> Controller:
@@ -186,9 +178,7 @@ def add_arguments(p) -> None:
     p.add_argument("--model-error", metavar="PRESET",
                    help="perturb the simulated robot: right_hand_mass_x2, body_com_x_plus_1cm")
     p.add_argument("--realtime", action="store_true", help="pace to the wall clock")
-    p.add_argument("--port", metavar="PATH",
-                   help="hoap2: serial device or pyserial URL (e.g. the emulator's --link)")
-    p.add_argument("--baud", type=int, default=3_000_000, help="hoap2: line rate [bit/s]")
+    serial_options.add_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
