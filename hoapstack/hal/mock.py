@@ -135,9 +135,9 @@ class MockBackend(Backend):
                 return _flagged(last, Health.STALE, last.t)
             if draw[2] < f.late_rate:
                 self.injected["late"] += 1
-                frame = self._fresh()
-                self._last = frame
-                return _flagged(frame, Health.LATE, frame.t - DT)
+                fresh = self._fresh()
+                self._last = _flagged(fresh, Health.LATE, fresh.t - DT)
+                return self._last
         frame = self._fresh()
         self._last = frame
         return frame
@@ -157,8 +157,9 @@ class MockBackend(Backend):
 
 
 def _flagged(frame: SensorFrame, flag: Health, t: float) -> SensorFrame:
+    """The frame's data, stamped t, its health the one flag (plus FAULT if it had it)."""
     return SensorFrame(t, frame.q, frame.dq, frame.sole_forces, frame.gyro, frame.accel,
-                       frame.health | flag, frame.truth)
+                       (frame.health & Health.FAULT) | flag, frame.truth)
 
 
 def static_sole_forces(model: Hoap2Model, q, base, com) -> np.ndarray:
