@@ -178,6 +178,7 @@ class DartBackend(Backend):
         self._ball_touched = False
         self._late = False
         self._wall_start: float | None = None
+        self._push_ticks, self._push_body, self._push_force = 0, None, np.zeros(3)
         self.late_ticks = 0
         # settle on the servo compliance with heavy damping, so t = 0 starts at rest with
         # contacts established (the first frame reads real forces and no sway is left)
@@ -265,7 +266,10 @@ class DartBackend(Backend):
             robot.setForces(tau)
             if near:
                 touched |= contact.apply()
+            if self._push_ticks > 0:  # world.step() clears external forces: add them each step
+                self._push_body.addExtForce(self._push_force)
             world.step()
+        self._push_ticks = max(0, self._push_ticks - 1)
         self._ball_touched = touched
 
     def _pace(self) -> None:
@@ -329,6 +333,19 @@ class DartBackend(Backend):
         T.set_translation(np.asarray(position, dtype=float))
         self.ball_skel.setPositions(dart.dynamics.FreeJoint.convertToPositions(T))
         self.ball_skel.setVelocities(np.concatenate([np.zeros(3), np.asarray(velocity, float)]))
+
+    def push(self, force, duration: float, body: str = "torso") -> None:
+        """Apply a constant world-frame force [N] at a body's origin for ``duration`` [s]
+        from the next tick on (impulse = force * duration; tests and ``sim --push``)."""
+        f = np.asarray(force, dtype=float)
+        if f.shape != (3,) or not np.all(np.isfinite(f)) or not duration > 0:
+            raise HalError(f"push needs a finite 3-vector force and duration > 0, got {force}, "
+                           f"{duration}")
+        node = self.robot.getBodyNode(body)
+        if node is None:
+            raise HalError(f"no body {body!r} to push")
+        self._push_body, self._push_force = node, f
+        self._push_ticks = int(round(duration / DT))
 
     def sole_corner_positions(self) -> np.ndarray:
         """World positions (8, 3) of the eight sole sensors (ground truth)."""
