@@ -47,7 +47,9 @@ class BallConfig:
         enabled: simulate the ball at all.
     """
 
-    position: tuple[float, float, float] = (0.20, -0.10, 0.37)
+    # where the whole-body punch (hoapstack.wholebody.punch.PunchParams) meets it: fist at
+    # x = q + 0.75 p = 0.175 m in the torso frame of the crouched stance, plus the radius
+    position: tuple[float, float, float] = (0.228, -0.10, 0.336)
     radius: float = 0.02
     mass: float = 0.1
     stiffness: float = 5000.0
