@@ -36,6 +36,7 @@ Controller = Callable[[SensorFrame], JointCommand]
 
 CONTROLLERS: dict[str, str] = {
     "hold": "hoapstack.commands.sim:joint_hold",
+    "wholebody": "hoapstack.wholebody.scenario:make_sim_controller",
 }
 
 FALL_HEIGHT_RATIO = 0.7  # fallen: torso below 70 % of its start height (or no load on the soles)
@@ -174,12 +175,29 @@ def add_arguments(p) -> None:
                    help="seconds to run (> 0, default 10)")
     p.add_argument("--backend", choices=names(), default="dart", help="robot backend")
     p.add_argument("--controller", choices=tuple(CONTROLLERS), default="hold",
-                   help="controller (hold: joint hold of the start posture)")
+                   help="controller (hold: joint hold of the start posture; wholebody: "
+                        "the CoM/ZMP controller)")
+    _wholebody_arguments(p)
     p.add_argument("--model-error", metavar="PRESET",
                    help="perturb the simulated robot: right_hand_mass_x2, body_com_x_plus_1cm")
     p.add_argument("--realtime", action="store_true", help="pace to the wall clock")
     serial_options.add_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _wholebody_arguments(p) -> None:
+    """Options of ``--controller wholebody`` (see hoapstack.wholebody.scenario)."""
+    g = p.add_argument_group("wholebody controller")
+    g.add_argument("--com-ref", metavar="REF", default="hold",
+                   help="CoM reference along the psi line: hold | step:SIZE_M[:T0_S] | "
+                        "sine:AMP_M:FREQ_HZ[:T0_S] (default hold)")
+    g.add_argument("--push", type=positive_float, metavar="IMPULSE_NS",
+                   help="push the torso with this impulse [N s] over 0.1 s")
+    g.add_argument("--push-dir", choices=("x", "y"), default="x", help="push direction")
+    g.add_argument("--push-at", type=positive_float, default=1.0, metavar="S",
+                   help="push time [s] (default 1)")
+    g.add_argument("--punch", action="store_true", help="run the right-arm punch at the ball")
+    g.add_argument("--log", metavar="PATH", help="write the run log (.npz) for hoapstack plot")
 
 
 def register(sub) -> None:
@@ -205,6 +223,12 @@ def run(args) -> int:
     out = {"backend": args.backend, "controller": args.controller,
            "model_error": args.model_error, **asdict(result),
            "real_time_factor": result.real_time_factor}
+    if hasattr(controller, "summary"):  # the wholebody run's metrics
+        out.update(controller.summary())
+    if getattr(args, "log", None):
+        if not hasattr(controller, "save"):
+            raise HalError(f"--log needs --controller wholebody, not {args.controller!r}")
+        controller.save(args.log)
     if args.json:
         print_json(out)
     else:

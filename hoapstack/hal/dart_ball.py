@@ -48,8 +48,8 @@ class BallConfig:
     """
 
     # where the whole-body punch (hoapstack.wholebody.punch.PunchParams) meets it: fist at
-    # x = q + 0.75 p = 0.175 m in the torso frame of the crouched stance, plus the radius
-    position: tuple[float, float, float] = (0.228, -0.10, 0.336)
+    # x = q + 0.75 p = 0.164 m in the torso frame of the crouched stance, plus the radius
+    position: tuple[float, float, float] = (0.2175, -0.10, 0.336)
     radius: float = 0.02
     mass: float = 0.1
     stiffness: float = 5000.0
@@ -91,6 +91,23 @@ def make_ball(config: BallConfig):
     return skel, body, node
 
 
+def ball_state(skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """World position [m] and velocity [m/s] of the ball from its FreeJoint coordinates.
+
+    FreeJoint coordinates are (rotation vector, translation) and the body-frame
+    twist (angular, linear); the linear part is rotated to the world. (The ball
+    never spins: every force on it, frictionless contacts and the fist's, acts
+    through its centre.) Two cheap getters instead of the ~5 us frame getters.
+    """
+    q, dq = skeleton.getPositions(), skeleton.getVelocities()
+    rotvec = q[:3]
+    if not rotvec.any():
+        return q[3:].copy(), dq[3:].copy()
+    import pinocchio as pin
+
+    return q[3:].copy(), pin.exp3(rotvec) @ dq[3:]
+
+
 def make_stand(config: BallConfig):
     """A static, frictionless post whose top touches the ball's bottom."""
     x, y, z = config.position
@@ -130,7 +147,7 @@ class FistBallContact:
 
     def gap(self) -> float:
         """Distance from the fist tip to the ball's surface [m] (negative: penetrating)."""
-        d = np.asarray(self.ball.getWorldTransform().translation()) - self.fist_position()
+        d = self.ball.getSkeleton().getPositions()[3:] - self.fist_position()
         return float(np.linalg.norm(d)) - self.r
 
     def apply(self) -> bool:

@@ -36,7 +36,10 @@ falls below eps^2 (Nakamura): lambda^2 = lambda_max^2 (1 - s / eps^2).
 Joint limits: a joint whose next target would pass within ``limit_margin``
 of a limit while moving outwards is locked for this tick (its inverse
 weight set to 0 in both tasks and the solution recomputed), and counted in
-``limit_counts``. Nothing is clipped afterwards.
+``limit_counts``. Velocity limits: when the arm task would drive a joint past
+its velocity limit, the null-space (arm) part is scaled down, q' = q'_1 + s N k
+with the largest s <= 1 that fits, counted in ``speed_scalings``; the
+balance (primary) part is never scaled. Nothing is clipped afterwards.
 """
 
 from __future__ import annotations
@@ -111,7 +114,10 @@ class ComIk:
         self.J = np.zeros((12, n))
         self.r = np.zeros(12)
         self.limit_counts = np.zeros(n, dtype=int)
-        self.min_eig = np.inf  # smallest eigenvalue of J W^-1 J^T seen in the last solve
+        self.speed_scalings = 0
+        self.vmax = np.asarray(model.velocity_limit, dtype=float) * 0.98
+        self.min_eig = np.inf  # smallest eigenvalue estimate of J W^-1 J^T in the last solve
+        self._arm: np.ndarray | None = None  # the null-space (arm) part of the last solution
         self._feet_rel = np.zeros(3)     # held p_l - p_r (torso axes)
         self._feet_rot = np.zeros((2, 3, 3))
 
@@ -140,6 +146,7 @@ class ComIk:
         locked = 0
         for _ in range(3):
             qd = self._solve_weighted(w_com, w_arm, v_fist)
+            qd = self._fit_speed(qd)
             nxt = q + qd * self.dt
             out = ((nxt > self.hi) & (qd > 0)) | ((nxt < self.lo) & (qd < 0))
             out &= w_com > 0
@@ -150,8 +157,24 @@ class ComIk:
             self.limit_counts += out
             locked += int(out.sum())
         else:  # still moving outwards after locking: stop those joints
-            qd = self._solve_weighted(w_com, w_arm, v_fist)
+            qd = self._fit_speed(self._solve_weighted(w_com, w_arm, v_fist))
         return qd, locked
+
+    def _fit_speed(self, qd: np.ndarray) -> np.ndarray:
+        """Scale the null-space part (``self._arm``) so that |q'_i| <= the velocity limit."""
+        over = np.abs(qd) > self.vmax
+        if not over.any() or self._arm is None:
+            return qd
+        base, arm = qd - self._arm, self._arm
+        # largest s in [0, 1] with |base + s arm| <= vmax for every joint
+        s = 1.0
+        for i in np.flatnonzero(over):
+            if arm[i] == 0.0:
+                continue
+            bound = (np.sign(arm[i]) * self.vmax[i] - base[i]) / arm[i]
+            s = min(s, max(0.0, bound))
+        self.speed_scalings += 1
+        return base + s * arm
 
     # -- internals -------------------------------------------------------------
     def _build_task(self, v_com: np.ndarray) -> None:
@@ -176,6 +199,7 @@ class ComIk:
         Ainv, self.min_eig = _damped_inverse(JW @ J.T, self.eps2, self.lam2_max)
         Jp = JW.T @ Ainv                   # J#, (21, 12)
         qd = Jp @ r
+        self._arm = None
         if v_fist is None:
             return qd
         Ja = self.kin.J_fist
@@ -183,4 +207,5 @@ class ComIk:
         JhW = Jhat * w_arm
         Binv, _ = _damped_inverse(JhW @ Jhat.T, self.eps2, self.lam2_max)
         kvec = JhW.T @ (Binv @ (v_fist - Ja @ qd))
-        return qd + kvec - Jp @ (J @ kvec)  # + N k
+        self._arm = kvec - Jp @ (J @ kvec)  # N k
+        return qd + self._arm

@@ -6,18 +6,20 @@ Three phases:
    fist's starting position to the pre-punch point (arm raised forward,
    elbow bent), s(u) = 10 u^3 - 15 u^4 + 6 u^5, u = (t - t_raise) / T_raise;
 2. hold until t_a;
-3. punch: x(t) = p sin(2 pi f (t - t_a)) + q for half a period (out to
-   q + p and back), y and z held, then held at q (the paper's form; its
+3. punch: x(t) = p sin(2 pi f (t - t_a)) + q, y and z held, for the
+   out-stroke (a quarter period, to the peak q + p, after the impact); then
+   back to q by minimum jerk over ``return_duration``. (The paper's form; its
    p = 0.03, q = 0.21 do not fit this model's reach, whose fully stretched
-   fist is at x = 0.213 m; the second half-period's back-swing to q - p would
-   drive the elbow into its flexion limit, so the fist stops at q).
+   fist is at x = 0.213 m. Following the sinusoid further would stop the fist
+   at 0.57 m/s at q or drive the elbow into its flexion limit at q - p.)
 
 The fitted numbers: pre-punch point (0.13, -0.10, 0.06) m (0.16 m from the
-shoulder), p = 0.06 m so the peak x = q + p = 0.19 m stays at 95 % of the
-arm's reach (clear of the stretched-arm singularity), f = 1.5 Hz as in the
-paper, t_a = 2.1 s so that the fist meets a ball placed at x = q + 0.75 p
-(phase 49 deg, 0.09 s after t_a, fist at 0.37 m/s) near 2.2 s, like the
-paper's snapshots.
+shoulder; upper arm down-forward, elbow bent), f = 1.5 Hz as in the paper and
+p = 0.045 m, the largest stroke whose start (fist at p 2 pi f = 0.42 m/s)
+stays within the joints' 5 rad/s limit; the peak x = q + p = 0.175 m is well
+inside the reach. t_a = 2.1 s, and the ball is placed where the fist is at
+x = q + 0.75 p (phase 49 deg, 0.09 s after t_a, fist at 0.28 m/s), so the
+impact is near 2.2 s like the paper's snapshots.
 """
 
 from __future__ import annotations
@@ -36,8 +38,9 @@ class PunchParams:
     t_raise: float = 0.3
     raise_duration: float = 1.2
     t_a: float = 2.1
-    p: float = 0.06
+    p: float = 0.045
     frequency: float = 1.5
+    return_duration: float = 0.5
 
     @property
     def q(self) -> float:
@@ -75,8 +78,14 @@ class PunchTrajectory:
             return self.start + s * d, ds * d
         pos, vel = self.pre.copy(), np.zeros(3)
         tau = t - P.t_a
-        if 0.0 < tau < 0.5 / P.frequency:
+        quarter = 0.25 / P.frequency
+        if 0.0 < tau <= quarter:
             w = 2.0 * math.pi * P.frequency
             pos[0] = P.p * math.sin(w * tau) + P.q
             vel[0] = P.p * w * math.cos(w * tau)
+        elif quarter < tau < quarter + P.return_duration:
+            u = (tau - quarter) / P.return_duration
+            s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+            pos[0] = P.q + P.p * (1.0 - s)
+            vel[0] = -P.p * 30.0 * u * u * (1.0 - u) ** 2 / P.return_duration
         return pos, vel
