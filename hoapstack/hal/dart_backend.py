@@ -49,7 +49,13 @@ import pinocchio as pin
 
 from hoapstack.calibration import load_calibration
 from hoapstack.hal.backend import DT, Backend
-from hoapstack.hal.dart_ball import BallConfig, FistBallContact, make_ball, make_stand
+from hoapstack.hal.dart_ball import (
+    BallConfig,
+    FistBallContact,
+    ball_state,
+    make_ball,
+    make_stand,
+)
 from hoapstack.hal.dart_loader import load_skeleton
 from hoapstack.hal.dart_sensors import GRAVITY, Imu, SoleSensors, frame_offset
 from hoapstack.hal.dart_servo import ServoLaw, ServoModel, add_armature
@@ -158,7 +164,8 @@ class DartBackend(Backend):
         self.world, self.robot = world, robot
         self.torso = robot.getBodyNode("torso")
         self.servo = ServoLaw(cfg.servo, self.dof_index, robot.getNumDofs())
-        self.soles = SoleSensors(model, (robot.getBodyNode("l_foot"), robot.getBodyNode("r_foot")))
+        self.soles = SoleSensors(model, robot, (robot.getBodyNode("l_foot"),
+                                                robot.getBodyNode("r_foot")))
         self.imu = Imu(model, self.torso, DT)
         self.ball_skel = self.contact = None
         if cfg.ball.enabled:
@@ -169,7 +176,7 @@ class DartBackend(Backend):
             forearm = robot.getBodyNode("r_forearm")
             fist = frame_offset(model, "r_fist", "r_forearm")[:3, 3]
             self.contact = FistBallContact(cfg.ball, forearm, fist, self.ball)
-        self._shape_body = self._shape_names(world)
+        self._body_name = self._body_names(world)
         self.q_start = q0.copy()
         self.q_start.setflags(write=False)
         self._q_cmd = q0.copy()
@@ -189,7 +196,6 @@ class DartBackend(Backend):
         self.servo.kd[:] = kd
         if self.contact is not None:  # the ball waited on its stand (or in the air) meanwhile
             self.set_ball_state(cfg.ball.position)
-        self.imu.update()
         self._sense()
 
     def _start_posture(self) -> np.ndarray:
@@ -215,21 +221,20 @@ class DartBackend(Backend):
         joint.setTransformFromParentBodyNode(T)
         return floor
 
-    def _shape_names(self, world) -> dict[int, str]:
-        """id(shape node) -> body name, to classify contacts without DART name calls.
+    def _body_names(self, world) -> dict[int, str]:
+        """id(body node) -> name, to classify colliding bodies without DART name calls.
 
         pybind11 hands back the same Python wrapper for a C++ object while one is
-        alive, so the wrappers are kept in ``self._shape_nodes``; a dict lookup by
-        id costs ~0.1 us where ``getName()`` costs ~3 us.
+        alive, so the wrappers are kept in ``self._bodies``; a dict lookup by id
+        costs ~0.1 us where ``getName()`` costs ~3 us.
         """
-        out, self._shape_nodes = {}, []
+        out, self._bodies = {}, []
         for k in range(world.getNumSkeletons()):
             skel = world.getSkeleton(k)
             for i in range(skel.getNumBodyNodes()):
                 body = skel.getBodyNode(i)
-                for node in body.getShapeNodes():
-                    self._shape_nodes.append(node)
-                    out[id(node)] = body.getName()
+                self._bodies.append(body)
+                out[id(body)] = body.getName()
         return out
 
     # -- the contract ------------------------------------------------------------
@@ -249,7 +254,6 @@ class DartBackend(Backend):
             return
         self._physics_tick()
         self._check(self.ticks + 1)
-        self.imu.update()
         self._sense()
         if self.config.realtime:
             self._pace()
@@ -285,9 +289,17 @@ class DartBackend(Backend):
             time.sleep(deadline - now)
 
     def _sense(self) -> None:
-        contacts = self.world.getLastCollisionResult().getContacts()
-        self._sole = self.soles.update(contacts, self._shape_body)
-        self._pairs = self.soles.pairs
+        """Sample every sensor and the ground truth once per tick (DART getters cost ~1-5 us
+        each from Python, so each is called once and shared)."""
+        T = self.torso.getWorldTransform()
+        R, p = np.asarray(T.rotation()), np.asarray(T.translation())
+        w, v = self.torso.getAngularVelocity(), self.torso.getLinearVelocity()
+        self.imu.update(R, w, v)
+        self._torso = (R, p, w, v)
+        self._sole = self.soles.update()
+        colliding = self.world.getLastCollisionResult().getCollidingBodyNodes()
+        self._colliding = frozenset(self._body_name[id(b)] for b in colliding
+                                    if id(b) in self._body_name)
 
     def _read(self) -> SensorFrame:
         robot = self.robot
@@ -300,21 +312,16 @@ class DartBackend(Backend):
 
     def truth(self) -> GroundTruth:
         """Simulator ground truth (base pose and twist, CoM, ball, contacts)."""
-        T = self.torso.getWorldTransform()
-        quat = pin.Quaternion(np.asarray(T.rotation())).coeffs()  # x, y, z, w
-        pose = np.concatenate([np.asarray(T.translation()), quat])
-        twist = np.concatenate([self.torso.getLinearVelocity(), self.torso.getAngularVelocity()])
+        R, p, w, v = self._torso
+        pose = np.concatenate([p, pin.Quaternion(R).coeffs()])  # xyz, quaternion x, y, z, w
+        twist = np.concatenate([v, w])
         if self.contact is not None:
-            ball_p = self.ball.getWorldTransform().translation()
-            ball_v = self.ball.getLinearVelocity()
+            ball_p, ball_v = ball_state(self.ball_skel)
         else:
             ball_p = ball_v = np.full(3, np.nan)
-        names = set()
-        for pair in self._pairs:  # (body, body) names of each contact
-            if "floor" in pair:
-                names.update(n for n in pair if n in ("l_foot", "r_foot"))
-            if "ball" in pair:
-                names.add("ball_floor" if "floor" in pair else "ball_stand")
+        names = set(self._colliding & {"l_foot", "r_foot"})
+        if "ball" in self._colliding:  # the stand touches only the ball; else it is the floor
+            names.add("ball_stand" if "ball_stand" in self._colliding else "ball_floor")
         if self._ball_touched:
             names.add("ball")
         return GroundTruth(pose, twist, self.robot.getCOM(), ball_p, ball_v, frozenset(names))

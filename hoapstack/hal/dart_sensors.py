@@ -1,15 +1,8 @@
 """Simulated sensors: the eight sole force sensors and the torso IMU.
 
-Sole sensors. DART fills each contact's ``force`` after a step (verified: the
-normal forces of the last step sum to m g in quiet stance, see
-tests/hal/test_dart.py). Per foot, the contact forces are reduced to the
-normal force F and the centre of pressure p (in the foot frame):
-
-.. math::
-
-    F = \\sum_j f_j \\cdot n, \\qquad p = \\sum_j (f_j \\cdot n)\\, x_j / F
-
-and F is split over the four corner sensors with bilinear weights, u along x
+Sole sensors. Per foot, the ground's push on the sole is reduced to its
+normal force F and centre of pressure p (foot frame, on the sole plane), and
+F is split over the four corner sensors with bilinear weights, u along x
 (rear -> front) and v along y (right -> left) of the sole rectangle:
 
 .. math::
@@ -21,6 +14,22 @@ controller computes from the eight forces and the corner positions,
 sum_k f_k r_k / sum_k f_k, equals the contact centre of pressure exactly
 (on the sole plane). The corner offsets in the foot frame come from the
 pinocchio model's l_fsr_* / r_fsr_* frames.
+
+F and p come from the ground wrench on each foot. Two ways, which agree to
+1e-9 N (tests/hal/test_dart_sensors.py):
+
+- :meth:`SoleSensors.from_contacts`: DART fills each contact's ``force`` after
+  a step (verified: they sum to m g in quiet stance); F = sum_j f_j . n and
+  p = sum_j (f_j . n) x_j / F over the foot's contact points. This walks the
+  Python contact list, ~10 us per contact point.
+- :meth:`SoleSensors.update` (used every tick): the leg's joint-space
+  constraint forces tau_c (``Skeleton.getConstraintForces``, the contact
+  impulses / dt) are J_leg^T w for the foot wrench w = (n_o, f) at the sole
+  centre o, so w = J_leg^{-T} tau_c with the 6 x 6 Jacobian of the leg's six
+  joints; then in the foot frame F = f_z and p = o + (-n_y / F, n_x / F).
+  ~15 us per tick for both feet. It assumes the only constraints on a leg are
+  its sole contacts: while a leg joint sits on its position limit the limit's
+  torque would be read as sole load (not the case in stance).
 
 IMU. Gyro: the torso's angular velocity in the IMU frame. Accelerometer: the
 specific force of the IMU point, a - g, in the IMU frame, with a the mean
@@ -37,6 +46,7 @@ from hoapstack.hal.types import SOLE_FORCE_ORDER
 from hoapstack.model import FEET, Hoap2Model
 
 GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2]
+LEG_JOINTS = ("hip_yaw", "hip_pitch", "hip_roll", "knee", "ankle_pitch", "ankle_roll")
 
 
 def frame_offset(model: Hoap2Model, frame: str, parent: str) -> np.ndarray:
@@ -47,80 +57,88 @@ def frame_offset(model: Hoap2Model, frame: str, parent: str) -> np.ndarray:
 
 
 class SoleSensors:
-    """Eight corner force sensors emulated from DART's contact forces.
+    """Eight corner force sensors emulated from the simulated ground reaction.
 
     Args:
-        model: the nominal model (corner offsets in the foot frames).
+        model: the nominal model (corner and sole-centre offsets in the foot frames).
+        robot: the DART skeleton.
         feet: the DART foot bodies, left then right.
     """
 
-    def __init__(self, model: Hoap2Model, feet):
+    def __init__(self, model: Hoap2Model, robot, feet):
+        self.robot = robot
         self.feet = tuple(feet)
         self.foot_names = tuple(f.getName() for f in self.feet)
-        corners = []
-        for foot, name in zip(FEET, self.foot_names, strict=True):
+        corners, centres, dofs, cols = [], [], [], []
+        for foot, name, body in zip(FEET, self.foot_names, self.feet, strict=True):
             tags = [s for s in SOLE_FORCE_ORDER if s.startswith(foot + "_")]
             corners.append(np.array([frame_offset(model, t, name)[:3, 3] for t in tags]))
+            centres.append(frame_offset(model, f"{foot}_sole", name)[:3, 3])
+            leg = [robot.getDof(f"{foot}_{j}").getIndexInSkeleton() for j in LEG_JOINTS]
+            dependent = [body.getDependentGenCoordIndex(i)
+                         for i in range(body.getNumDependentGenCoords())]
+            dofs.append(np.array(leg))
+            cols.append(np.array([dependent.index(d) for d in leg]))
         self.corners = np.array(corners)  # (2, 4, 3) in each foot frame: fl, fr, rl, rr
+        self.centres = np.array(centres)  # (2, 3) sole centres in the foot frames
+        self.leg_dofs, self.leg_cols = dofs, cols
         c = self.corners[0]
         self.x_rear, self.x_front = c[2, 0], c[0, 0]
         self.y_right, self.y_left = c[1, 1], c[0, 1]
         self.forces = np.zeros(8)
         self.in_contact = [False, False]
-        self.pairs: set[tuple[str, str]] = set()
-        self._foot_index = {name: k for k, name in enumerate(self.foot_names)}
 
-    def update(self, contacts, shape_body: dict[int, str]) -> np.ndarray:
-        """Sensor forces [N] (8,) from the contacts of the last physics step.
+    def update(self) -> np.ndarray:
+        """Sensor forces [N] (8,) from the legs' constraint forces of the last physics step."""
+        tau_c = self.robot.getConstraintForces()
+        out = self.forces
+        for k, foot in enumerate(self.feet):
+            J = foot.getWorldJacobian(self.centres[k])[:, self.leg_cols[k]]  # (6, 6) [w; v]
+            wrench = np.linalg.solve(J.T, tau_c[self.leg_dofs[k]])  # (n_o, f) world, at o
+            R = np.asarray(foot.getWorldTransform().rotation())
+            n, f = R.T @ wrench[:3], R.T @ wrench[3:]
+            F = f[2]
+            if F <= 1e-9:
+                self.in_contact[k] = False
+                out[4 * k:4 * k + 4] = 0.0
+                continue
+            self.in_contact[k] = True
+            p = self.centres[k] + np.array([-n[1] / F, n[0] / F, 0.0])
+            out[4 * k:4 * k + 4] = self._split(F, p)
+        return out.copy()
+
+    def from_contacts(self, contacts, shape_body: dict[int, str]) -> np.ndarray:
+        """Sensor forces [N] (8,) from the contact list of the last physics step (reference).
 
         Args:
             contacts: DART contacts of the last step.
             shape_body: id(shape node) -> body name (see ``DartBackend._shape_names``).
-
-        Also sets :attr:`pairs`, the set of touching (body, body) name pairs.
         """
-        pairs = set()
-        foot_of = self._foot_index
-        which, signs, forces, points = [], [], [], []
-        for c in contacts:
-            name1 = shape_body.get(id(c.collisionObject1.getShapeFrame()), "")
-            name2 = shape_body.get(id(c.collisionObject2.getShapeFrame()), "")
-            pairs.add((name1, name2))
-            # DART's contact force acts on object 1; the foot gets its negative when it is object 2
-            k = foot_of.get(name1)
-            sign = 1.0
-            if k is None:
-                k, sign = foot_of.get(name2), -1.0
-                if k is None:
-                    continue
-            which.append(k)
-            signs.append(sign)
-            forces.append(c.force)
-            points.append(c.point)
-        self.pairs = pairs
-        F = np.zeros(2)
-        cop = np.zeros((2, 3))
-        if which:
-            which_a = np.array(which)
-            normals = np.array([np.asarray(f.getWorldTransform().rotation())[:, 2]
-                                for f in self.feet])
-            fn = np.array(signs) * np.einsum("ij,ij->i", np.array(forces), normals[which_a])
-            fn = np.maximum(fn, 0.0)
-            np.add.at(F, which_a, fn)
-            np.add.at(cop, which_a, fn[:, None] * np.array(points))
-        out = self.forces
-        for k in range(2):
-            self.in_contact[k] = F[k] > 0.0
-            if F[k] <= 0.0:
-                out[4 * k:4 * k + 4] = 0.0
-                continue
-            T = self.feet[k].getWorldTransform()
-            p = np.asarray(T.rotation()).T @ (cop[k] / F[k] - np.asarray(T.translation()))
-            u = min(max((p[0] - self.x_rear) / (self.x_front - self.x_rear), 0.0), 1.0)
-            v = min(max((p[1] - self.y_right) / (self.y_left - self.y_right), 0.0), 1.0)
-            out[4 * k:4 * k + 4] = F[k] * np.array([u * v, u * (1 - v), (1 - u) * v,
-                                                    (1 - u) * (1 - v)])
-        return out.copy()
+        out = np.zeros(8)
+        for k, foot in enumerate(self.feet):
+            T = foot.getWorldTransform()
+            R = np.asarray(T.rotation())
+            F, moment = 0.0, np.zeros(3)
+            for c in contacts:
+                name1 = shape_body.get(id(c.collisionObject1.getShapeFrame()), "")
+                name2 = shape_body.get(id(c.collisionObject2.getShapeFrame()), "")
+                # DART's contact force acts on object 1; the foot gets its negative as object 2
+                sign = 1.0 if name1 == self.foot_names[k] else (
+                    -1.0 if name2 == self.foot_names[k] else 0.0)
+                fn = sign * float(np.dot(c.force, R[:, 2]))
+                if fn > 0.0:
+                    F += fn
+                    moment += fn * np.asarray(c.point)
+            if F > 0.0:
+                p = R.T @ (moment / F - np.asarray(T.translation()))
+                out[4 * k:4 * k + 4] = self._split(F, p)
+        return out
+
+    def _split(self, F: float, p: np.ndarray) -> np.ndarray:
+        """Bilinear corner weights of the CoP p (foot frame), clipped to the sole."""
+        u = min(max((p[0] - self.x_rear) / (self.x_front - self.x_rear), 0.0), 1.0)
+        v = min(max((p[1] - self.y_right) / (self.y_left - self.y_right), 0.0), 1.0)
+        return F * np.array([u * v, u * (1 - v), (1 - u) * v, (1 - u) * (1 - v)])
 
     def corner_positions(self) -> np.ndarray:
         """World positions (8, 3) of the sensor corners, :data:`SOLE_FORCE_ORDER`."""
@@ -150,11 +168,11 @@ class Imu:
         self.accel = -GRAVITY.copy()
         self.gyro = np.zeros(3)
 
-    def update(self) -> None:
-        """Sample at the end of a tick."""
-        R = np.asarray(self.torso.getWorldTransform().rotation()) @ self.R_ti
-        w = np.asarray(self.torso.getAngularVelocity())
-        v = np.asarray(self.torso.getLinearVelocity(self.offset))
+    def update(self, R_torso: np.ndarray, w: np.ndarray, v_torso: np.ndarray) -> None:
+        """Sample at the end of a tick from the torso's rotation, angular velocity and origin
+        velocity (world): v_imu = v + w x (R r_imu)."""
+        R = R_torso @ self.R_ti
+        v = v_torso + np.cross(w, R_torso @ self.offset)
         a = np.zeros(3) if self.v_prev is None else (v - self.v_prev) / self.dt
         self.v_prev = v
         self.gyro = R.T @ w

@@ -121,8 +121,10 @@ class ServoLaw:
         """Generalised forces (n_dofs,) for DART's full q, dq; root DOFs get zero."""
         i = self.index
         err_v = -dq[i] if dq_ff is None else dq_ff - dq[i]
-        raw = self.kp * (q_cmd - q[i]) + self.kd * err_v
-        clipped = np.clip(raw, -self.limit, self.limit)
-        self.saturated += clipped != raw
-        self.tau[i] = clipped
+        tau = self.kp * (q_cmd - q[i]) + self.kd * err_v
+        over = np.abs(tau) > self.limit
+        if over.any():  # rare: skip the clip's cost on the common path
+            self.saturated += over
+            np.clip(tau, -self.limit, self.limit, out=tau)
+        self.tau[i] = tau
         return self.tau
