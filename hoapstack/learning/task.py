@@ -1,0 +1,262 @@
+"""The ball-punching task as a Gymnasium environment (Matsubara et al. 2008, sec. 5).
+
+Each episode builds a fresh DART world (:class:`~hoapstack.hal.dart_backend.DartBackend`,
+0.2 ms physics, 1 ms ticks) and a fresh whole-body controller
+(:class:`~hoapstack.wholebody.controller.Controller`, nominal model, the punch
+enabled), lock-stepped. Time t [s] is the simulated time since the reset.
+
+- Settle, t in [0, t_start): the controller holds the CoM at its start plus
+  ``com_offset`` along the psi line (position mode): the episode's initial CoM.
+- Decisions, t in [t_start, t_end): every 50 ms the action a [m/s] becomes the
+  CoM velocity reference along psi = pi/3 (x' = sin(psi) a, y' = cos(psi) a),
+  held for the 50 ticks.
+- Observation x = (CoM x [m], t [s]): the controller's own CoM estimate from
+  joint angles (feet flat, soles' midpoint at x = 0), what the robot would know.
+
+Reward (the paper's combination is garbled; this one serves its purposes). With
+s(t) = |v_b,xy(t)|^2 the ball's squared horizontal speed [m^2/s^2] and S(t) its
+running maximum, a decision interval pays
+
+.. math::
+
+    c = k \\sum_{ticks} g(t)\\,(S(t) - S(t - 1\\,\\mathrm{ms})), \\qquad
+    g(t) = +1 \\text{ if } |t - t_b| \\le w, \\; -1 \\text{ otherwise}
+
+so an episode's return is k S(T) when the ball is struck near the planned impact
+t_b and -k S(T) when it is struck at another time (a fall or a lunge onto the ball,
+which ignores the punch's timing). The ball's momentum m_b sqrt(S(T)) is what
+learning is judged by. Speed only counts horizontally: a ball falling off its
+stand gains vertical speed that no punch gave it.
+
+Termination (reward ``fall_penalty`` = -5, ``fell`` in the info): both feet off the
+ground (every sole sensor below 0.5 N for 5 ticks), the torso lower than
+``min_torso_height`` or tilted more than ``max_tilt``, the controller's safety
+monitor tripping (ZMP at the polygon edge, feet unloading, CoM run away), or the
+simulation diverging. Truncation at ``t_end``.
+
+Model errors (``model_error``): the simulated robot is perturbed
+(:mod:`hoapstack.hal.perturb`); the controller keeps the nominal model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from hoapstack.hal.dart_backend import DartBackend
+from hoapstack.hal.dart_ball import BallConfig
+from hoapstack.hal.exceptions import HalError
+from hoapstack.hal.perturb import resolve
+from hoapstack.model import Hoap2Model
+from hoapstack.wholebody.controller import Controller, ControllerConfig
+from hoapstack.wholebody.punch import PunchParams
+from hoapstack.wholebody.references import PSI_DIR, ComReference
+
+TICK = 0.001
+
+
+@dataclass(frozen=True, slots=True)
+class TaskConfig:
+    """The task's numbers ([m], [s], [m/s]).
+
+    Attributes:
+        t_start: first decision (the RBF grid starts at 0.5 s too).
+        t_end: episode end (truncation).
+        decision_dt: time between decisions (50 ms in the paper).
+        v_max: bound of the action |a|.
+        window: half-width w of the positive-reward window around t_b.
+        reward_scale: k [s^2/m^2].
+        fall_penalty: reward on termination.
+        min_torso_height, max_tilt: fall thresholds [m], [rad].
+        init_spread: reset draws com_offset uniformly in [-spread, spread] unless given.
+        contact_fraction: where the ball's surface meets the fist with the CoM held
+            still: at x = q + fraction * p of the punch stroke (torso frame). Near 1
+            the ball is at the end of the still robot's reach, as in the paper, where
+            the CoM must come forward (about +0.02 m) for the arm to reach the ball.
+        ball_radius: [m]; the CoM moves along psi, so the torso and fist also move
+            sideways (y' = cos(psi) a, 0.58 m per m of x): a ball of a few cm still
+            meets a fist that came forward 2-3 cm.
+    """
+
+    t_start: float = 0.5
+    t_end: float = 2.4
+    decision_dt: float = 0.05
+    v_max: float = 0.2
+    window: float = 0.2
+    reward_scale: float = 10.0
+    fall_penalty: float = -5.0
+    min_torso_height: float = 0.2
+    max_tilt: float = 0.5
+    init_spread: float = 0.0
+    contact_fraction: float = 0.8
+    ball_radius: float = 0.035
+
+
+class PunchEnv(gym.Env):
+    """The punching task (see the module docstring).
+
+    Args:
+        model_error: a :mod:`hoapstack.hal.perturb` preset name (or perturbations).
+        task: the task's numbers.
+        punch: the fist trajectory.
+        controller: controller options (its ``punch`` is replaced by ``punch``).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, model_error="nominal", task: TaskConfig | None = None,
+                 punch: PunchParams | None = None, controller: ControllerConfig | None = None):
+        self.task = task or TaskConfig()
+        self.punch = punch or PunchParams()
+        self.model_error = model_error
+        resolve(() if model_error == "nominal" else model_error)
+        base = controller or ControllerConfig()
+        self.controller_config = ControllerConfig(**{
+            f: getattr(base, f) for f in base.__dataclass_fields__} | {"punch": self.punch})
+        self.model = Hoap2Model()
+        self.ball = self._place_ball()
+        T = self.task
+        self.t_b = self._impact_time()
+        self.observation_space = gym.spaces.Box(np.array([-0.2, 0.0]),
+                                                np.array([0.2, T.t_end + 1.0]), dtype=np.float64)
+        self.action_space = gym.spaces.Box(-T.v_max, T.v_max, shape=(1,), dtype=np.float64)
+        self.backend: DartBackend | None = None
+
+    # -- setup ----------------------------------------------------------------------
+    def _place_ball(self) -> BallConfig:
+        """Ball centre: the fist's planned contact point (torso frame, crouched start) plus
+        one radius (and ``ball_ahead``) along torso x, in the world."""
+        from hoapstack.calibration import load_calibration
+        q0 = load_calibration(self.model.joint_names).posture("crouched")
+        base = self.model.standing_base(q0)
+        r = self.task.ball_radius
+        y, z = self.punch.pre_punch[1], self.punch.pre_punch[2]
+        contact = np.array([self.punch.contact_x(self.task.contact_fraction) + r, y, z])
+        centre = base.rotation @ contact + base.translation
+        return BallConfig(position=tuple(float(v) for v in centre), radius=r)
+
+    def _impact_time(self) -> float:
+        """Planned impact t_b [s]: when the fist target reaches the contact point."""
+        P = self.punch
+        phase = math.asin(min(1.0, self.task.contact_fraction))
+        return P.t_a + phase / (2.0 * math.pi * P.frequency)
+
+    def task_dict(self) -> dict:
+        """The task's parameters (JSON-able), for learned.npz."""
+        me = self.model_error if isinstance(self.model_error, str) else repr(self.model_error)
+        return {"task": asdict(self.task), "punch": asdict(self.punch), "t_b": self.t_b,
+                "ball_position": list(self.ball.position), "psi_dir": PSI_DIR.tolist(),
+                "model_error": me, "tick": TICK, "physics_dt": 0.0002}
+
+    # -- gymnasium --------------------------------------------------------------------
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        options = options or {}
+        T = self.task
+        offset = options.get("com_offset")
+        if offset is None:
+            offset = self.np_random.uniform(-T.init_spread, T.init_spread) if T.init_spread else 0.0
+        self.close()
+        me = () if self.model_error == "nominal" else self.model_error
+        self.backend = DartBackend(self.model, ball=self.ball, model_error=me)
+        self.backend.configure()
+        self.backend.activate()
+        self.controller = Controller(self.model, self.controller_config)
+        self._record = bool(options.get("record", False))
+        self._trace = {"t": [], "com": [], "q": [], "com_x": []}
+        self._s_max, self._airborne, self._k = 0.0, 0, 0
+        self._ended: str | None = None
+        self._offset = float(offset)
+        self._tick(None)  # the first tick fixes the controller's origin
+        target = self.controller.com_origin[:2] + self._offset * PSI_DIR
+        hold = ComReference.hold(target)
+        while self._k * TICK < T.t_start - 1e-9 and self._ended is None:
+            self._tick(hold)
+        return self._obs(), {}
+
+    def step(self, action):
+        T = self.task
+        a = float(np.clip(np.asarray(action, dtype=float).reshape(-1)[0], -T.v_max, T.v_max))
+        ref = ComReference.along_psi(a)
+        reward = 0.0
+        n = int(round(T.decision_dt / TICK))
+        for _ in range(n):
+            if self._ended is not None or self._k * TICK >= T.t_end - 1e-9:
+                break
+            reward += self._tick(ref)
+        terminated = self._ended is not None
+        truncated = not terminated and self._k * TICK >= T.t_end - 1e-9
+        if terminated:
+            reward += T.fall_penalty
+        info = {}
+        if terminated or truncated:
+            info = self._final_info()
+        return self._obs(), float(reward), terminated, truncated, info
+
+    def close(self):
+        if self.backend is not None:
+            self.backend.close()
+            self.backend = None
+
+    # -- internals ---------------------------------------------------------------------
+    def _obs(self) -> np.ndarray:
+        x = float(np.clip(self.controller.state.com[0], -0.2, 0.2))
+        return np.array([x, self._k * TICK])
+
+    def _tick(self, ref: ComReference | None) -> float:
+        """One 1 ms tick; returns its reward share (before k)."""
+        b, T = self.backend, self.task
+        try:
+            frame = b.read()
+            b.write(self.controller.tick(frame, ref))
+            b.step()
+        except HalError as err:
+            self._ended = f"simulation: {err}"
+            self._k += 1
+            return 0.0
+        t = self._k * TICK
+        self._k += 1
+        truth = frame.truth
+        if self._record:
+            self._trace["t"].append(t)
+            self._trace["com"].append(truth.com)
+            self._trace["q"].append(frame.q)
+            self._trace["com_x"].append(self.controller.state.com[0])
+        self._check_fall(frame)
+        s = float(truth.ball_velocity[0] ** 2 + truth.ball_velocity[1] ** 2)
+        if s <= self._s_max:
+            return 0.0
+        gain, self._s_max = s - self._s_max, s
+        weight = 1.0 if abs(t - self.t_b) <= T.window else -1.0
+        return T.reward_scale * weight * gain
+
+    def _check_fall(self, frame) -> None:
+        T = self.task
+        if self._ended is not None:
+            return
+        feet_off = frame.sole_forces.max() < 0.5
+        self._airborne = self._airborne + 1 if feet_off else 0
+        pose = frame.truth.base_pose
+        qx, qy = pose[3], pose[4]
+        tilt = 2.0 * math.asin(min(1.0, math.hypot(qx, qy)))
+        if self._airborne >= 5:
+            self._ended = "both feet off the ground"
+        elif pose[2] < T.min_torso_height or tilt > T.max_tilt:
+            self._ended = f"fell (torso at {pose[2]:.3f} m, tilt {tilt:.2f} rad)"
+        elif self.controller.tripped:
+            self._ended = f"controller safety: {self.controller.tripped}"
+
+    def _final_info(self) -> dict:
+        info = {"momentum": self.ball.mass * math.sqrt(self._s_max),
+                "ball_speed": math.sqrt(self._s_max), "fell": self._ended is not None,
+                "end_reason": self._ended or "time", "com_offset": self._offset,
+                "task": self.task_dict()}
+        if self._record:
+            tr = self._trace
+            info["trace"] = {"t": np.array(tr["t"]), "com": np.array(tr["com"]),
+                             "q": np.array(tr["q"]), "com_x": np.array(tr["com_x"]),
+                             "joint_names": list(self.model.joint_names)}
+        return info

@@ -1,0 +1,100 @@
+"""Tests of the punching environment on real DART physics (a shortened punch schedule)."""
+
+import math
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from hoapstack.hal.perturb import PerturbationError
+from hoapstack.learning.task import PunchEnv, TaskConfig
+from hoapstack.wholebody.punch import PunchParams
+from hoapstack.wholebody.references import PSI_DIR
+
+# the punch 1.2 s earlier than the default so that an episode takes 1.2 s of simulated time
+SHORT_PUNCH = PunchParams(t_raise=0.1, raise_duration=0.6, t_a=0.9)
+SHORT_TASK = TaskConfig(t_start=0.3, t_end=1.2)
+
+
+def short_env(**kw):
+    return PunchEnv(task=SHORT_TASK, punch=SHORT_PUNCH, **kw)
+
+
+def _episode(env, policy, seed=0, options=None):
+    obs, _ = env.reset(seed=seed, options=options)
+    ret, steps, obs_list = 0.0, 0, [obs]
+    while True:
+        obs, r, term, trunc, info = env.step(np.array([policy(obs)]))
+        ret += r
+        steps += 1
+        obs_list.append(obs)
+        if term or trunc:
+            return ret, term, trunc, info, np.array(obs_list)
+
+
+def test_env_passes_the_gymnasium_checker():
+    """gymnasium's env_checker accepts the environment (spaces, seeding, step API)."""
+    env = short_env()
+    check_env(env, skip_render_check=True)
+    env.close()
+
+
+def test_com_held_still_lands_the_punch_and_is_deterministic():
+    """With the CoM held the fist strikes the ball near t_b, nothing falls, runs are identical."""
+    env = short_env()
+    ret, term, trunc, info, obs = _episode(env, lambda o: 0.0)
+    assert trunc and not term and not info["fell"]
+    np.testing.assert_allclose(np.diff(obs[:, 1]), 0.05, atol=1e-9)
+    assert obs[0, 1] == pytest.approx(0.3) and obs[-1, 1] == pytest.approx(1.2)
+    assert 0.01 < info["momentum"] < 0.2          # 0.1 kg ball at 0.1-2 m/s
+    # struck inside the window: the return is k * (max horizontal speed)^2
+    assert ret == pytest.approx(SHORT_TASK.reward_scale * info["ball_speed"] ** 2, rel=1e-9)
+    again = _episode(env, lambda o: 0.0)
+    assert again[0] == ret and again[3]["momentum"] == info["momentum"]
+    env.close()
+
+
+def test_action_moves_the_com_along_psi():
+    """a = 0.05 m/s for 0.3 s moves the CoM about a t (sin psi, cos psi) in x and y."""
+    env = short_env()
+    obs, _ = env.reset(seed=0)
+    com0 = env.backend.read().truth.com.copy()
+    x0 = obs[0]
+    for _ in range(6):
+        obs, *_ = env.step(np.array([0.05]))
+    com1 = env.backend.read().truth.com
+    dx, dy = com1[0] - com0[0], com1[1] - com0[1]
+    want = 0.05 * 0.3 * PSI_DIR
+    assert dx == pytest.approx(want[0], rel=0.4) and dy == pytest.approx(want[1], rel=0.4)
+    assert obs[0] - x0 == pytest.approx(dx, abs=0.003)   # the observation is the CoM x
+    env.close()
+
+
+def test_reset_option_sets_the_initial_com():
+    """com_offset moves the CoM along psi before the first decision, either way."""
+    env = short_env()
+    x = {d: env.reset(seed=0, options={"com_offset": d})[0][0] for d in (-0.01, 0.0, 0.01)}
+    assert x[0.01] - x[0.0] > 0.5 * 0.01 * PSI_DIR[0]
+    assert x[0.0] - x[-0.01] > 0.5 * 0.01 * PSI_DIR[0]
+    env.close()
+
+
+def test_lunging_forward_terminates_with_the_penalty():
+    """Driving the CoM forward at full speed ends the episode early with reward -5 and fell."""
+    env = short_env()
+    ret, term, trunc, info, obs = _episode(env, lambda o: SHORT_TASK.v_max)
+    assert term and not trunc and info["fell"]
+    assert obs[-1, 1] < SHORT_TASK.t_end
+    assert ret <= SHORT_TASK.fall_penalty + SHORT_TASK.reward_scale * info["ball_speed"] ** 2
+    assert info["end_reason"] != "time"
+    env.close()
+
+
+def test_model_error_changes_the_simulated_robot_only():
+    """The right-hand-mass preset changes the punch's outcome; unknown presets are refused."""
+    nominal, heavy = short_env(), short_env(model_error="right_hand_mass_x2")
+    m0 = _episode(nominal, lambda o: 0.0)[3]["momentum"]
+    m1 = _episode(heavy, lambda o: 0.0)[3]["momentum"]
+    assert m1 > 0 and not math.isclose(m0, m1, rel_tol=1e-3)
+    with pytest.raises(PerturbationError, match="valid"):
+        short_env(model_error="heavier")
