@@ -14,6 +14,7 @@ the link exists, and a summary when it stops (``--json``: one JSON object).
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import signal
 import sys
@@ -102,3 +103,22 @@ def run(args) -> int:
               f"{stats.dropped} dropped, {stats.corrupted} corrupted, {stats.delayed} delayed, "
               f"{stats.disconnects} disconnects", file=sys.stderr)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the emulator alone (``python -m hoapstack.commands.emulate --link PATH``).
+
+    Child processes use this entry so that they need nothing else of the CLI.
+    """
+    parser = argparse.ArgumentParser(prog="hoapstack")
+    register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["emulate", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return run(args)
+    except HoapError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hoapstack.commands.common import positive_int
 from hoapstack.hal.backend import DT
 from hoapstack.hal.emulator_process import EmulatorProcess
 from hoapstack.hal.hoap2 import Hoap2Backend
@@ -68,8 +69,18 @@ def bench_serial(ticks: int = 5000, plant: str = "kinematic", progress=None) -> 
                        loop, link)
 
 
+def register(sub) -> None:
+    """Add ``serial`` under ``hoapstack bench``."""
+    p = sub.add_parser("serial", help="round trip per tick over the pty (p50/p99 us)",
+                       description="Time the TARGET -> STATE round trip of the serial backend "
+                                   "against the emulator on a pseudo-terminal.")
+    add_arguments(p)
+    p.set_defaults(func=run)
+
+
 def add_arguments(p) -> None:
-    p.add_argument("--ticks", type=int, default=5000, help="active ticks to time (default 5000)")
+    p.add_argument("--ticks", type=positive_int, default=5000,
+                   help="active ticks to time (default 5000)")
     p.add_argument("--plant", choices=("kinematic", "dart"), default="kinematic",
                    help="the emulator's plant (default kinematic: the link's own cost)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

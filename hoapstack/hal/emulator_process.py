@@ -42,7 +42,7 @@ class EmulatorProcess:
     def __init__(self, link: str | Path, plant: str = "kinematic", fault: str | None = None,
                  extra: list[str] | None = None, start_timeout: float = 60.0):
         self.link = Path(link)
-        self.args = [sys.executable, "-m", "hoapstack.cli", "emulate", "--link", str(self.link),
+        self.args = [sys.executable, "-m", "hoapstack.commands.emulate", "--link", str(self.link),
                      "--plant", plant, "--json"]
         if fault:
             self.args += ["--fault", fault]

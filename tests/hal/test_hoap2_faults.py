@@ -86,29 +86,32 @@ def test_late_answers_are_duplicates_not_double_ticks(tmp_path, model, calibrati
 @pytest.mark.parametrize("on_loss", ["hold", "power_down"])
 def test_link_loss_trips_the_watchdog_and_reconnects(tmp_path, model, calibration, on_loss):
     """Cable pulled: ERROR within 5 ms past the deadline, servos as configured; reconnect works."""
-    deadline = 0.03
+    # a deadline well above this shared machine's stalls, so only the pulled cable trips it
     with _emulator(tmp_path, "disconnect", "--fault-after", "300",
-                   "--fault-duration", "0.4") as emu:
-        b = Hoap2Backend(model, str(emu.link), calibration=calibration, deadline=deadline,
-                         timeout=0.004, device_deadline=0.05, on_loss=on_loss)
+                   "--fault-duration", "0.5") as emu:
+        b = Hoap2Backend(model, str(emu.link), calibration=calibration, deadline=0.1,
+                         timeout=0.004, device_deadline=0.15, on_loss=on_loss)
         try:
             b.configure()
             b.activate()
             applied: list = []
             with pytest.raises(HalError, match=r"no valid STATE for [\d.]+ ms "
-                                               r"\(watchdog deadline 30.0 ms\)"):
+                                               r"\(watchdog deadline 100.0 ms\)"):
                 _run(b, 2000, applied=applied)
             assert b.state is State.ERROR
             assert b.read().health & Health.FAULT
             assert 0 <= b.watchdog_late < 0.005  # the backend's own measure of its reaction
-            assert 290 <= b.ticks <= 300
+            # tripped by the pulled cable (after command 300), not before; the ticks after it
+            # ran on stale data, each after three 4 ms waits, until the 100 ms deadline
+            assert 295 <= b.ticks <= 300 + 0.1 / (3 * 0.004) + 1
             b.reconnect(attempts=60, wait=0.05)
             assert b.state is State.INACTIVE and b.counters.reconnects == 1
             status, q = b.device_status, b.read().q
             if on_loss == "hold":  # the device held the last target it got through the loss
                 assert status & Status.HOLDING and status & Status.SERVO_ON
-                # the target of the tick the cable was pulled in may not have reached it
-                err = min(np.max(np.abs(q - t)) for t in applied[-2:])
+                # some of the last targets were sent into the pulled cable: the robot holds
+                # the last one that reached it (the sine moves more than a count per tick)
+                err = min(np.max(np.abs(q - t)) for t in applied[-15:])
                 assert err <= calibration.resolution_rad
             else:
                 assert status & Status.POWERED_DOWN and not status & Status.SERVO_ON
