@@ -93,6 +93,7 @@ class Hoap2Backend(Backend):
         self.device_deadline_ms = int(round(device_deadline * 1000))
         self.handshake_timeout, self.pace, self.rt = handshake_timeout, pace, rt
         self.counters = LinkCounters()
+        self._logged: dict[str, int] = {}
         self.loop = LoopStats(self.dt)
         self.rt_report: RtReport | None = None
         self.device: P.Version | None = None
@@ -218,6 +219,8 @@ class Hoap2Backend(Backend):
         self._exchange(P.Target(self._pending) if active else P.Heartbeat())
         done = time.monotonic()
         self.loop.record(self._tick_start, done)
+        if self.loop.ticks % 1000 == 0:
+            self._log_link()
         if self.pace:
             _sleep_until(self._tick_start + self.dt)
             # an overrun starts the next period now rather than trying to catch up
@@ -330,6 +333,16 @@ class Hoap2Backend(Backend):
                        f"of {self.handshake_timeout * 1e3:.0f} ms")
 
     # -- helpers -------------------------------------------------------------------
+    def _log_link(self) -> None:
+        """Once a second: log what went wrong on the link since the last time, if anything."""
+        now = self.counters.as_dict()
+        grew = {k: v - self._logged.get(k, 0) for k, v in now.items()
+                if k != "frames" and v != self._logged.get(k, 0)}
+        if grew:
+            log.warning("hoap2: link in the last %d ticks: %s", 1000,
+                        ", ".join(f"+{v} {k}" for k, v in grew.items()))
+        self._logged = now
+
     def _record_round_trip(self, rtt: float) -> None:
         self.round_trips[self.n_round_trips % len(self.round_trips)] = rtt
         self.n_round_trips += 1

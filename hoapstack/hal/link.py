@@ -12,7 +12,7 @@ from __future__ import annotations
 import errno
 import os
 import select
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 from hoapstack.hal import protocol as P
 from hoapstack.hal.exceptions import HalError
@@ -55,7 +55,7 @@ class LinkCounters:
     watchdog_trips: int = 0
 
     def as_dict(self) -> dict[str, int]:
-        return asdict(self)
+        return dict(self.__dict__)  # a copy; dataclasses.asdict costs ~20 us, this ~0.3 us
 
     @property
     def errors(self) -> int:
