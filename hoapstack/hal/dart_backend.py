@@ -181,6 +181,7 @@ class DartBackend(Backend):
         self.q_start.setflags(write=False)
         self._q_cmd = q0.copy()
         self._dq_ff: np.ndarray | None = None
+        self.servo.set_target(self._q_cmd, None)
         self._diverged = False
         self._ball_touched = False
         self._late = False
@@ -189,11 +190,11 @@ class DartBackend(Backend):
         self.late_ticks = 0
         # settle on the servo compliance with heavy damping, so t = 0 starts at rest with
         # contacts established (the first frame reads real forces and no sway is left)
-        kd = self.servo.kd.copy()
-        self.servo.kd[:] = np.maximum(kd, SETTLE_KD)
+        kd = self.servo.kd
+        self.servo.set_gains(kd=np.maximum(kd, SETTLE_KD))
         for _ in range(SETTLE_TICKS):
             self._physics_tick()
-        self.servo.kd[:] = kd
+        self.servo.set_gains(kd=kd)
         if self.contact is not None:  # the ball waited on its stand (or in the air) meanwhile
             self.set_ball_state(cfg.ball.position)
         self._sense()
@@ -241,6 +242,7 @@ class DartBackend(Backend):
     def _write(self, command: JointCommand) -> None:
         self._q_cmd = np.array(command.q_target, dtype=float)
         self._dq_ff = None if command.dq_ff is None else np.array(command.dq_ff, dtype=float)
+        self.servo.set_target(self._q_cmd, self._dq_ff)
 
     def _on_activate(self) -> None:
         self._wall_start = None
@@ -248,6 +250,7 @@ class DartBackend(Backend):
     def _on_error(self, reason: str) -> None:
         """Hold: the servos keep the last target (a diverged world stops integrating)."""
         self._dq_ff = None
+        self.servo.set_target(self._q_cmd, None)
 
     def _step(self) -> None:
         if self._diverged:
@@ -265,9 +268,7 @@ class DartBackend(Backend):
         near = contact is not None and contact.gap() < FIST_NEAR
         touched = False
         for _ in range(self.config.substeps):
-            tau = servo.torques(robot.getPositions(), robot.getVelocities(), self._q_cmd,
-                                self._dq_ff)
-            robot.setForces(tau)
+            robot.setForces(servo.torques(robot.getPositions(), robot.getVelocities()))
             if near:
                 touched |= contact.apply()
             if self._push_ticks > 0:  # world.step() clears external forces: add them each step

@@ -137,6 +137,7 @@ class FistBallContact:
     def __init__(self, config: BallConfig, forearm, fist_offset: np.ndarray, ball):
         self.k, self.c, self.r = config.stiffness, config.damping, config.radius
         self.forearm, self.ball = forearm, ball
+        self._ball_skel = ball.getSkeleton()
         self.offset = np.asarray(fist_offset, dtype=float)
         self.force = np.zeros(3)  # last force on the ball [N]
         self.touching = False
@@ -147,8 +148,8 @@ class FistBallContact:
 
     def gap(self) -> float:
         """Distance from the fist tip to the ball's surface [m] (negative: penetrating)."""
-        d = self.ball.getSkeleton().getPositions()[3:] - self.fist_position()
-        return float(np.linalg.norm(d)) - self.r
+        d = self._ball_skel.getPositions()[3:] - self.fist_position()
+        return float(np.sqrt(d @ d)) - self.r
 
     def apply(self) -> bool:
         """Compute the force for this physics step and add it to both bodies; True if touching."""

@@ -49,6 +49,12 @@ GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2]
 LEG_JOINTS = ("hip_yaw", "hip_pitch", "hip_roll", "knee", "ankle_pitch", "ankle_roll")
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors (np.cross costs ~20 us of argument handling)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def frame_offset(model: Hoap2Model, frame: str, parent: str) -> np.ndarray:
     """Placement (4x4) of a model frame in a parent link's frame (constant: a fixed joint)."""
     q = np.zeros(len(model.joint_names))
@@ -92,9 +98,12 @@ class SoleSensors:
         """Sensor forces [N] (8,) from the legs' constraint forces of the last physics step."""
         tau_c = self.robot.getConstraintForces()
         out = self.forces
+        JT = np.array([foot.getWorldJacobian(self.centres[k])[:, self.leg_cols[k]].T
+                       for k, foot in enumerate(self.feet)])  # (2, 6, 6), rows of [w; v]
+        tau = np.array([tau_c[d] for d in self.leg_dofs])[:, :, None]
+        wrenches = np.linalg.solve(JT, tau)[:, :, 0]  # (n_o, f) per foot, world, at o
         for k, foot in enumerate(self.feet):
-            J = foot.getWorldJacobian(self.centres[k])[:, self.leg_cols[k]]  # (6, 6) [w; v]
-            wrench = np.linalg.solve(J.T, tau_c[self.leg_dofs[k]])  # (n_o, f) world, at o
+            wrench = wrenches[k]
             R = np.asarray(foot.getWorldTransform().rotation())
             n, f = R.T @ wrench[:3], R.T @ wrench[3:]
             F = f[2]
@@ -172,7 +181,8 @@ class Imu:
         """Sample at the end of a tick from the torso's rotation, angular velocity and origin
         velocity (world): v_imu = v + w x (R r_imu)."""
         R = R_torso @ self.R_ti
-        v = v_torso + np.cross(w, R_torso @ self.offset)
+        r = R_torso @ self.offset
+        v = v_torso + _cross(w, r)
         a = np.zeros(3) if self.v_prev is None else (v - self.v_prev) / self.dt
         self.v_prev = v
         self.gyro = R.T @ w

@@ -101,6 +101,10 @@ def add_armature(skeleton, joint_names, armature: float) -> None:
 class ServoLaw:
     """The PD law in DART's DOF layout, allocation-light for the 5 kHz inner loop.
 
+    Gains and targets are kept as full-length DOF vectors (zero on the six root
+    DOFs), so each physics step is four vector operations on DART's own arrays
+    with no fancy indexing.
+
     Args:
         servo: gains and limits.
         dof_index: DART DOF index of each model joint, (21,).
@@ -109,22 +113,41 @@ class ServoLaw:
 
     def __init__(self, servo: ServoModel, dof_index: np.ndarray, n_dofs: int):
         n = len(dof_index)
-        self.kp = np.broadcast_to(np.asarray(servo.kp, dtype=float), (n,)).copy()
-        self.kd = np.broadcast_to(np.asarray(servo.kd, dtype=float), (n,)).copy()
-        self.limit = float(servo.torque_limit)
         self.index = np.asarray(dof_index)
-        self.tau = np.zeros(n_dofs)
+        self.limit = float(servo.torque_limit)
+        self._kp, self._kd = np.zeros(n_dofs), np.zeros(n_dofs)
+        self._q, self._dq = np.zeros(n_dofs), np.zeros(n_dofs)
+        self.set_gains(np.broadcast_to(np.asarray(servo.kp, dtype=float), (n,)),
+                       np.broadcast_to(np.asarray(servo.kd, dtype=float), (n,)))
         self.saturated = np.zeros(n, dtype=np.int64)  # physics steps at the torque limit, per joint
 
-    def torques(self, q: np.ndarray, dq: np.ndarray, q_cmd: np.ndarray,
-                dq_ff: np.ndarray | None) -> np.ndarray:
+    @property
+    def kp(self) -> np.ndarray:
+        """Stiffness per joint, model order [N m/rad] (a copy)."""
+        return self._kp[self.index]
+
+    @property
+    def kd(self) -> np.ndarray:
+        """Damping per joint, model order [N m s/rad] (a copy)."""
+        return self._kd[self.index]
+
+    def set_gains(self, kp: np.ndarray | None = None, kd: np.ndarray | None = None) -> None:
+        """Replace the per-joint gains (model order)."""
+        if kp is not None:
+            self._kp[self.index] = kp
+        if kd is not None:
+            self._kd[self.index] = kd
+
+    def set_target(self, q_cmd: np.ndarray, dq_ff: np.ndarray | None) -> None:
+        """The servo targets [rad], [rad/s] (model order) until the next call."""
+        self._q[self.index] = q_cmd
+        self._dq[self.index] = 0.0 if dq_ff is None else dq_ff
+
+    def torques(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Generalised forces (n_dofs,) for DART's full q, dq; root DOFs get zero."""
-        i = self.index
-        err_v = -dq[i] if dq_ff is None else dq_ff - dq[i]
-        tau = self.kp * (q_cmd - q[i]) + self.kd * err_v
+        tau = self._kp * (self._q - q) + self._kd * (self._dq - dq)
         over = np.abs(tau) > self.limit
         if over.any():  # rare: skip the clip's cost on the common path
-            self.saturated += over
+            self.saturated += over[self.index]
             np.clip(tau, -self.limit, self.limit, out=tau)
-        self.tau[i] = tau
-        return self.tau
+        return tau
