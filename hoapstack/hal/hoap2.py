@@ -117,7 +117,7 @@ class Hoap2Backend(Backend):
         self._link.port.flush_input()
         self.device = self._handshake()
         check_device(self.device, self.calibration, self.port)
-        self._exchange(P.Heartbeat())
+        self._exchange(P.Heartbeat(), slow=True)
         if self._state is None:
             raise LinkLost(f"{self.port}: no STATE after the handshake")
         if self._sessions:
@@ -230,8 +230,16 @@ class Hoap2Backend(Backend):
             self._tick_start = done
 
     # -- the exchange --------------------------------------------------------------
-    def _exchange(self, msg: P.Message) -> None:
-        """Send ``msg`` and wait for the STATE answering it (retries, watchdog)."""
+    def _exchange(self, msg: P.Message, slow: bool = False) -> None:
+        """Send ``msg`` and wait for the STATE answering it (retries, watchdog).
+
+        ``slow``: a session command (SERVO, the first HEARTBEAT), which the device
+        may take longer to act on than a tick; it waits ``handshake_timeout`` per
+        try and is judged by that rather than the tick's watchdog deadline.
+        """
+        timeout = self.handshake_timeout if slow else self.timeout
+        self._deadline_now = max(self.deadline, timeout * (self.retries + 1)) if slow \
+            else self.deadline
         link = self._link
         seq = None
         for attempt in range(self.retries + 1):
@@ -241,7 +249,7 @@ class Hoap2Backend(Backend):
             sent = time.monotonic()
             if self._waiting_since is None:
                 self._waiting_since = sent  # the watchdog runs from the oldest unanswered command
-            if self._await(seq, sent + self.timeout):
+            if self._await(seq, sent + timeout):
                 self._record_round_trip(time.monotonic() - sent)
                 return
             self.counters.timeouts += 1
@@ -254,7 +262,7 @@ class Hoap2Backend(Backend):
             now = time.monotonic()
             if self._waiting_since is None:  # an older report came in: ``seq`` still waits
                 self._waiting_since = now
-            watchdog = self._waiting_since + self.deadline
+            watchdog = self._waiting_since + self._deadline_now
             if now >= watchdog:
                 self._trip(now - watchdog)
             if now >= until:
@@ -270,8 +278,9 @@ class Hoap2Backend(Backend):
     def _trip(self, late: float) -> None:
         self.watchdog_late = late
         self.counters.watchdog_trips += 1
-        raise LinkLost(f"{self.port}: no valid STATE for {(self.deadline + late) * 1e3:.1f} ms "
-                       f"(watchdog deadline {self.deadline * 1e3:.1f} ms)")
+        deadline = self._deadline_now
+        raise LinkLost(f"{self.port}: no valid STATE for {(deadline + late) * 1e3:.1f} ms "
+                       f"(watchdog deadline {deadline * 1e3:.1f} ms)")
 
     def _take_state(self, s: P.State) -> None:
         if self._state is not None and s.ack == self._state.ack:
@@ -310,7 +319,7 @@ class Hoap2Backend(Backend):
         self.device_faults.append(f)
 
     def _command(self, msg: P.Message, expect: P.Status | None) -> None:
-        self._exchange(msg)
+        self._exchange(msg, slow=True)
         if expect is not None and not self._state.status & expect:
             raise DeviceFault(f"device did not confirm {type(msg).__name__} "
                               f"(status 0x{self._state.status:02x})")
@@ -361,6 +370,7 @@ class Hoap2Backend(Backend):
         self._seen_gaps = self._seen_errors = 0
         self._supervise = False
         self._waiting_since: float | None = None
+        self._deadline_now = self.deadline
         self._tick_start = time.monotonic()
         self.device_faults: list[P.Fault] = []
 

@@ -1,4 +1,8 @@
-"""Standing for 5 s through the protocol: the backend here, the emulator's DART plant in a child."""
+"""The whole-body controller keeps the robot standing for 5 s through the protocol and emulator.
+
+Two processes: the backend and the controller here, the emulator with its DART
+plant in a child, a real pseudo-terminal between them.
+"""
 
 from __future__ import annotations
 
@@ -16,15 +20,15 @@ pytestmark = pytest.mark.timeout(120)
 TICKS = 5000
 
 
-def _controller(model, backend):
-    """The controller under test: a joint hold of the crouched posture."""
-    from hoapstack.commands.sim import joint_hold
+def _controller(backend):
+    """The controller under test: the whole-body CoM/ZMP controller holding the CoM."""
+    from hoapstack.wholebody.scenario import make_sim_controller
 
-    return joint_hold(backend)
+    return make_sim_controller(backend, None)
 
 
-def test_stands_for_5_s_through_the_emulator(tmp_path, model, calibration):
-    """5 s of ticks over the pty: no link fault, the sole ZMP stays inside the support polygon,
+def test_wholebody_stands_for_5_s_through_the_emulator(tmp_path, model, calibration):
+    """Whole-body control over the pty for 5 s: the sole ZMP stays inside the support polygon,
     both feet loaded, and the DART ground truth shows the torso neither dropped nor moved."""
     weight = model.total_mass * 9.81
     with EmulatorProcess(tmp_path / "hoap2", plant="dart") as emu:
@@ -32,7 +36,7 @@ def test_stands_for_5_s_through_the_emulator(tmp_path, model, calibration):
                                device_deadline=5.0, timeout=0.02)
         with backend:
             backend.activate()
-            controller = _controller(model, backend)
+            controller = _controller(backend)
             frame = first = backend.read()
             margins, left, right = [], [], []
             for _ in range(TICKS):
@@ -48,10 +52,13 @@ def test_stands_for_5_s_through_the_emulator(tmp_path, model, calibration):
                 right.append(f[4:].sum())
             assert backend.state is State.ACTIVE, backend.error_reason
             link = frame.link
+            summary = controller.summary()
         emu.stop()
     truth = json.loads(emu.stdout)
     assert frame.t - first.t == pytest.approx(TICKS * 0.001, abs=1e-6)
     assert link["crc_errors"] == link["watchdog_trips"] == 0
+    assert summary["safety_trip"] is None and summary["controller_ticks"] == TICKS
+    assert summary["com_max_error_m"] < 0.005  # the controller's CoM estimate held its reference
     assert min(margins) > 0.005  # [m]: the measured ZMP never came near the polygon's edge
     assert min(left) > 0.2 * weight and min(right) > 0.2 * weight
     start = np.array(truth["start_truth"]["torso_pose"])
