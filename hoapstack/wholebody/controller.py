@@ -53,6 +53,7 @@ class ControllerConfig:
     k_fist: float = 30.0          # [1/s] fist position feedback
     zmp_feedback: float = 0.25    # beta: share of measured-ZMP feedback (zmp_compensation)
     zmp_inset: float = 0.012      # [m] objective ZMP kept this far inside the polygon
+    zmp_objective: tuple[float, float] | None = None  # fixed p_o [m] (no PID): ZMP tests
     weights: IkWeights = IkWeights()
     safety: SafetyLimits = SafetyLimits()
     punch: PunchParams | None = None  # None: hold the fist where it starts
@@ -198,7 +199,10 @@ class Controller:
             v_ref = ref.velocity + cfg.k_com * (ref.position - x[:2])
         else:
             v_ref = ref.velocity
-        p_o = self.pid.step(v, a, v_ref, ref.acceleration, self._inner)
+        if cfg.zmp_objective is None:
+            p_o = self.pid.step(v, a, v_ref, ref.acceleration, self._inner)
+        else:
+            p_o = np.asarray(cfg.zmp_objective, dtype=float)
         s.zmp_objective[:] = p_o
         delta = self.compensator.step(s.zmp, p_o, omega2, x)
         # CoM height of the commanded posture over the left sole, world axes (kin: last solve)

@@ -3,9 +3,12 @@
 Checks, each tick, in this order: the backend's health bits (ESTOP, FAULT),
 ground contact (total sole force below a fraction of the weight: the feet
 are leaving the ground), the ZMP margin to the support polygon edge,
-and the CoM error. Contact, margin and CoM error must stay past their threshold for
-``persistence`` consecutive ticks (single-sample force spikes at contact
-changes should not trip it). A trip latches until :meth:`reset`.
+and the CoM error. Contact and CoM error must stay past their threshold for ``persistence``
+consecutive ticks (single-sample force spikes at contact changes should not
+trip it), the ZMP margin for ``margin_persistence`` ticks: the ZMP sits on the
+sole edge for the whole of a survivable 1 N s, 0.1 s push at the torso (its
+moment alone shifts the ZMP by F h / (m g) = 4 cm), so only a tipping that
+lasts longer than such a push counts. A trip latches until :meth:`reset`.
 """
 
 from __future__ import annotations
@@ -19,9 +22,10 @@ from hoapstack.hal.types import Health
 class SafetyLimits:
     """Thresholds of the monitor."""
 
-    zmp_margin_min: float = 0.003     # [m] ZMP closer than this to the edge ...
+    zmp_margin_min: float = 0.001     # [m] ZMP closer than this to the edge ...
+    margin_persistence: int = 200     # ... for this many consecutive ticks
     com_error_max: float = 0.03       # [m] CoM farther than this from its reference ...
-    min_force_fraction: float = 0.3   # total sole force below this fraction of m g
+    min_force_fraction: float = 0.3   # (or total sole force below this fraction of m g)
     persistence: int = 10             # ... for this many consecutive ticks
 
 
@@ -72,7 +76,7 @@ class SafetyMonitor:
         elif not low:
             self._margin_ticks = self._margin_ticks + 1 if zmp_margin < L.zmp_margin_min else 0
             self._com_ticks = self._com_ticks + 1 if com_error > L.com_error_max else 0
-            if self._margin_ticks >= L.persistence:
+            if self._margin_ticks >= L.margin_persistence:
                 self.trip(t, f"ZMP margin {zmp_margin * 1000:.1f} mm < "
                              f"{L.zmp_margin_min * 1000:.1f} mm")
             elif self._com_ticks >= L.persistence:

@@ -80,12 +80,12 @@ def test_punch_is_reachable_with_the_com_still(model, crouched):
 @pytest.mark.parametrize("kwargs,needle", [
     (dict(health=Health.ESTOP), "ESTOP"),
     (dict(force_total=5.0), "feet leaving"),
-    (dict(zmp_margin=0.001), "ZMP margin"),
+    (dict(zmp_margin=0.0005), "ZMP margin"),
     (dict(com_error=0.05), "CoM error"),
 ])
 def test_safety_trips_and_latches(kwargs, needle):
     """Each condition trips the monitor (after its persistence), says why, and latches."""
-    mon = SafetyMonitor(SafetyLimits(persistence=3), weight=70.0)
+    mon = SafetyMonitor(SafetyLimits(persistence=3, margin_persistence=3), weight=70.0)
     base = dict(health=Health.OK, force_total=70.0, zmp_margin=0.02, com_error=0.0)
     args = {**base, **kwargs}
     trips = [mon.check(i * 0.001, **args) for i in range(3)]
@@ -97,7 +97,7 @@ def test_safety_trips_and_latches(kwargs, needle):
 
 def test_safety_ignores_a_single_spike():
     """One bad sample below the persistence does not trip it."""
-    mon = SafetyMonitor(SafetyLimits(persistence=3), weight=70.0)
+    mon = SafetyMonitor(SafetyLimits(persistence=3, margin_persistence=3), weight=70.0)
     ok = dict(health=Health.OK, force_total=70.0, zmp_margin=0.02, com_error=0.0)
     mon.check(0.0, **{**ok, "zmp_margin": -0.01})
     assert not mon.check(0.001, **ok)
