@@ -16,6 +16,7 @@ import importlib
 
 BENCHES = (
     "hoapstack.hal.bench_sim",
+    "hoapstack.hal.bench_serial",
 )
 
 

@@ -88,11 +88,23 @@ def _sim_json(*args) -> dict:
 
 
 def test_sim_over_hoap2_prints_the_dart_keys(tmp_path):
-    """``sim --backend hoap2 --port`` against the emulator prints the DART run's keys."""
+    """``sim --backend hoap2 --port --controller wholebody`` prints the DART run's keys."""
     with EmulatorProcess(tmp_path / "hoap2", plant="dart"):
         serial = _sim_json("--backend", "hoap2", "--port", str(tmp_path / "hoap2"),
-                           "--deadline", "1.0", "--duration", "0.3")
-    dart = _sim_json("--backend", "dart", "--duration", "0.05")
+                           "--controller", "wholebody", "--deadline", "1.0", "--duration", "0.3")
+    dart = _sim_json("--backend", "dart", "--controller", "wholebody", "--duration", "0.05")
     assert set(serial) == set(dart)
     assert serial["backend"] == "hoap2" and serial["error"] is None and not serial["fell"]
     assert serial["sim_seconds"] == pytest.approx(0.3, abs=1e-6)
+
+
+def test_bench_serial_reports_its_figures():
+    """The serial benchmark runs a short round and reports ordered percentiles (not asserted
+    against any speed)."""
+    from hoapstack.hal.bench_serial import bench_serial
+
+    r = bench_serial(ticks=200)
+    assert r.ticks == 200 and r.loop["ticks"] == 200
+    assert 0 < r.rtt_p50_us <= r.rtt_p99_us <= r.rtt_max_us
+    assert r.budget_share_p50 == pytest.approx(r.rtt_p50_us / 1000.0)
+    assert r.link["crc_errors"] == 0
