@@ -17,6 +17,7 @@ import importlib
 BENCHES = (
     "hoapstack.hal.bench_sim",
     "hoapstack.hal.bench_serial",
+    "hoapstack.wholebody.bench",
 )
 
 

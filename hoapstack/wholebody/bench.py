@@ -1,0 +1,87 @@
+"""``hoapstack bench controller``: time of one whole-body controller tick [us].
+
+Example::
+
+    hoapstack bench controller --json
+
+Runs the DART robot lock-stepped under the whole-body controller (punch
+scenario by default, so the arm task and the velocity scaling run too) and
+times only ``Controller.tick`` with ``time.perf_counter_ns`` around each
+call. Prints p50, p99, max and mean. The goal on this project's 2-core
+machine is p50 <= 50 us and p99 <= 150 us; figures are measured, never
+asserted.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from hoapstack.commands.common import positive_int, print_json
+
+GOAL_P50_US, GOAL_P99_US = 50.0, 150.0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("controller", help="whole-body controller tick time (p50/p99 us)",
+                       description="Time Controller.tick on the DART robot (lock-stepped), "
+                                   "tick only, in microseconds.")
+    p.add_argument("--ticks", type=positive_int, default=3000,
+                   help="ticks to time (default 3000 = the 3 s punch)")
+    p.add_argument("--no-punch", action="store_true", help="quiet stance instead of the punch")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def measure(ticks: int = 3000, punch: bool = True, progress=None) -> dict:
+    """Tick times [us] of the controller driving the DART robot."""
+    from hoapstack.hal.dart_backend import DartBackend
+    from hoapstack.wholebody.controller import Controller, ControllerConfig
+    from hoapstack.wholebody.punch import PunchParams
+
+    backend = DartBackend()
+    backend.configure()
+    backend.activate()
+    controller = Controller(backend.model,
+                            ControllerConfig(punch=PunchParams() if punch else None))
+    times = np.zeros(ticks)
+    clock = time.perf_counter_ns
+    for k in range(ticks):
+        frame = backend.read()
+        t0 = clock()
+        command = controller.tick(frame)
+        times[k] = (clock() - t0) * 1e-3
+        backend.write(command)
+        backend.step()
+        if progress is not None and (k + 1) % 100 == 0:
+            progress.update(100)
+    backend.close()
+    times = times[1:]  # the first tick builds the controller's world frame
+    return {
+        "tick_us_p50": float(np.percentile(times, 50)),
+        "tick_us_p99": float(np.percentile(times, 99)),
+        "tick_us_max": float(times.max()),
+        "tick_us_mean": float(times.mean()),
+        "ticks": int(len(times)),
+        "scenario": "punch" if punch else "stance",
+        "goal_us": {"p50": GOAL_P50_US, "p99": GOAL_P99_US},
+        "tripped": controller.tripped,
+    }
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    with tqdm(total=args.ticks, unit="tick", file=sys.stderr, leave=False,
+              mininterval=0.5) as bar:
+        out = measure(args.ticks, not args.no_punch, bar)
+    if args.json:
+        print_json(out)
+    else:
+        print(f"controller tick ({out['scenario']}, {out['ticks']} ticks): "
+              f"p50 {out['tick_us_p50']:.1f} us, p99 {out['tick_us_p99']:.1f} us, "
+              f"max {out['tick_us_max']:.1f} us (goal p50 <= {GOAL_P50_US:.0f}, "
+              f"p99 <= {GOAL_P99_US:.0f})")
+    return 0
