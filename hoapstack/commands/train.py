@@ -21,7 +21,7 @@ from pathlib import Path
 from hoapstack.commands.common import positive_int, print_json
 from hoapstack.learning.report import finish
 from hoapstack.learning.rollout import EnvSpec
-from hoapstack.learning.train import ALGOS, TrainConfig, Trainer
+from hoapstack.learning.train import ALGOS, TrainConfig, Trainer, saved_config
 
 DEFAULT_EPISODES = {"ac": 2000, "cmaes": 500}
 
@@ -36,13 +36,16 @@ def register(sub) -> None:
     p.add_argument("--episodes", type=positive_int,
                    help="episodes (default: 2000 for ac, 500 for cmaes)")
     p.add_argument("--seed", type=int, default=0, help="seed of everything random (default 0)")
-    p.add_argument("--workers", type=positive_int, default=os.cpu_count() or 1,
-                   help="rollout processes (default: the number of cores)")
+    p.add_argument("--workers", type=positive_int,
+                   help="rollout processes (default: the number of cores; on --resume: the "
+                        "run's)")
     p.add_argument("--model-error", default="nominal",
                    help="simulated model error: nominal, right_hand_mass_x2, body_com_x_plus_1cm")
     p.add_argument("--out", type=Path, default=Path("learned.npz"), help="learned policy file")
     p.add_argument("--run-dir", type=Path, help="checkpoints and PNGs (default: <out>_run)")
-    p.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR")
+    p.add_argument("--resume", type=Path, metavar="DIR",
+                   help="continue the run in DIR with its settings (--episodes: the new total; "
+                        "as many as done: just export)")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     p.set_defaults(func=run)
 
@@ -51,10 +54,15 @@ def run(args) -> int:
     from hoapstack.hal.perturb import preset
     preset(args.model_error)  # unknown names fail here, with the valid ones listed
     run_dir = args.resume or args.run_dir or args.out.with_name(args.out.stem + "_run")
-    episodes = args.episodes or DEFAULT_EPISODES[args.algo]
-    spec = EnvSpec("punch", {"model_error": args.model_error})
-    config = TrainConfig(algo=args.algo, episodes=episodes, seed=args.seed, workers=args.workers,
-                         env=spec)
+    if args.resume:
+        saved = saved_config(args.resume)
+        config = TrainConfig(**{f: getattr(saved, f) for f in saved.__dataclass_fields__}
+                             | {"episodes": args.episodes or saved.episodes,
+                                "workers": args.workers or saved.workers})
+    else:
+        config = TrainConfig(algo=args.algo, episodes=args.episodes or DEFAULT_EPISODES[args.algo],
+                             seed=args.seed, workers=args.workers or os.cpu_count() or 1,
+                             env=EnvSpec("punch", {"model_error": args.model_error}))
     trainer = Trainer(config, run_dir, resume=args.resume is not None)
     c = trainer.config
     print(f"training {c.algo} for {c.episodes} episodes (seed {c.seed}, {c.workers} workers, "

@@ -57,6 +57,12 @@ from hoapstack.wholebody.references import PSI_DIR, ComReference
 
 TICK = 0.001
 
+# The punch of the task: the whole-body controller's fist trajectory, raised and struck
+# 0.8 s earlier than its default (impact near 1.40 s instead of 2.2 s). The paper's
+# horizon (t up to 4 s) holds nothing after the punch; a shorter episode makes the
+# 2000-episode learning run affordable on two cores.
+TASK_PUNCH = PunchParams(t_raise=0.1, raise_duration=0.8, t_a=1.3)
+
 
 @dataclass(frozen=True, slots=True)
 class TaskConfig:
@@ -82,7 +88,7 @@ class TaskConfig:
     """
 
     t_start: float = 0.5
-    t_end: float = 2.4
+    t_end: float = 1.6
     decision_dt: float = 0.05
     v_max: float = 0.2
     window: float = 0.2
@@ -101,7 +107,7 @@ class PunchEnv(gym.Env):
     Args:
         model_error: a :mod:`hoapstack.hal.perturb` preset name (or perturbations).
         task: the task's numbers.
-        punch: the fist trajectory.
+        punch: the fist trajectory (default :data:`TASK_PUNCH`).
         controller: controller options (its ``punch`` is replaced by ``punch``).
     """
 
@@ -110,7 +116,7 @@ class PunchEnv(gym.Env):
     def __init__(self, model_error="nominal", task: TaskConfig | None = None,
                  punch: PunchParams | None = None, controller: ControllerConfig | None = None):
         self.task = task or TaskConfig()
-        self.punch = punch or PunchParams()
+        self.punch = punch or TASK_PUNCH
         self.model_error = model_error
         resolve(() if model_error == "nominal" else model_error)
         base = controller or ControllerConfig()

@@ -62,12 +62,12 @@ class TrainConfig:
     workers: int = 1
     env: EnvSpec = field(default_factory=EnvSpec)
     com_range: tuple[float, float] = (-0.04, 0.04)
-    t_range: tuple[float, float] = (0.5, 4.0)
+    t_range: tuple[float, float] = (0.5, 1.6)   # the decision window of the task
     sigma: float = 0.02
-    alpha_actor: float = 0.002
+    alpha_actor: float = 0.0005
     alpha_critic: float = 0.2
     beta: float = 0.95
-    cma_step: float = 0.03
+    cma_step: float = 0.05
     cma_popsize: int | None = None
     cma_diagonal: bool = True
     checkpoint_every: int = 50
@@ -100,6 +100,18 @@ class History:
         return len(self.returns)
 
 
+def saved_config(run_dir) -> TrainConfig:
+    """The configuration stored in a run folder's checkpoint."""
+    path = Path(run_dir) / CHECKPOINT
+    if not path.is_file():
+        raise TrainError(f"nothing to resume: no {CHECKPOINT} in {run_dir}")
+    try:
+        with open(path, "rb") as fh:
+            return pickle.load(fh)["config"]
+    except Exception as err:  # a damaged checkpoint: say so instead of a traceback
+        raise TrainError(f"{path}: unreadable checkpoint ({type(err).__name__}: {err})") from err
+
+
 def episode_seed(seed: int, index: int) -> int:
     """A 32-bit seed for episode ``index`` of run ``seed`` (independent streams)."""
     return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
@@ -110,7 +122,9 @@ class Trainer:
 
     Args:
         config: the run's configuration (ignored in favour of the checkpoint's on resume,
-            except ``episodes``, which may extend the run).
+            except ``episodes`` (more extends the run, as many as done just finishes it)
+            and ``workers`` (the actor-critic's result depends on the worker count, which
+            sets how many episodes share one policy snapshot; CMA-ES's does not).
         run_dir: folder for the checkpoint and pictures.
         resume: continue from ``run_dir/checkpoint.pkl``.
     """
@@ -125,8 +139,7 @@ class Trainer:
                 raise TrainError(f"nothing to resume: no {CHECKPOINT} in {self.run_dir}")
             with open(path, "rb") as fh:
                 saved = pickle.load(fh)
-            config = replace(saved["config"], episodes=max(config.episodes,
-                                                           saved["config"].episodes))
+            config = replace(saved["config"], episodes=config.episodes, workers=config.workers)
             self.history, state = saved["history"], saved["learner"]
         self.config = config
         self.policy = GaussianPolicy(config.features(), config.sigma)
