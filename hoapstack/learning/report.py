@@ -25,13 +25,15 @@ STARTS = (-0.02, -0.01, 0.0, 0.01, 0.02)  # initial CoM offsets along psi [m] fo
 
 
 def finish(out, run_dir, policy: GaussianPolicy, spec: EnvSpec, runs_returns: list[list[float]],
-           runs_momentum: list[list[float]], meta: dict, workers: int = 1) -> dict:
+           runs_momentum: list[list[float]], meta: dict, workers: int = 1,
+           starts: tuple[float, ...] = STARTS) -> dict:
     """Record, plot and export; returns a summary of what was written and measured."""
     run_dir = Path(run_dir)
     init = initial_policy(policy.features)
     jobs = [Job(init, False, 0, {"com_offset": 0.0}, record=True),
             Job(policy, False, 0, {"com_offset": 0.0}, record=True)]
-    jobs += [Job(policy, False, 0, {"com_offset": d}, record=True) for d in STARTS if d != 0.0]
+    others_at = [d for d in starts if d != 0.0]
+    jobs += [Job(policy, False, 0, {"com_offset": d}, record=True) for d in others_at]
     with RolloutPool(spec, workers) as pool:
         eps = pool.run(jobs)
     base, nominal, others = eps[0], eps[1], eps[2:]
@@ -48,7 +50,7 @@ def finish(out, run_dir, policy: GaussianPolicy, spec: EnvSpec, runs_returns: li
                          title=f"{meta.get('algo', '')}: ball momentum per episode")
     com, t, _ = feedback_table(policy)
     plots.policy_heat_map(run_dir / "policy.png", policy, com, t)
-    starts = [0.0] + [d for d in STARTS if d != 0.0]
+    starts = [0.0, *others_at]
     lines = [(base.info["trace"]["t"], base.info["trace"]["com_x"], "initial policy")]
     for d, ep in zip(starts, [nominal, *others], strict=True):
         lines.append((ep.info["trace"]["t"], ep.info["trace"]["com_x"],
