@@ -36,7 +36,8 @@ from hoapstack.calibration import Calibration, load_calibration
 from hoapstack.hal import protocol as P
 from hoapstack.hal.backend import Backend
 from hoapstack.hal.exceptions import HalError
-from hoapstack.hal.hoap2_session import DeviceMismatch, VersionMismatch, check_device
+from hoapstack.hal.hoap2_session import DeviceMismatch, check_device, handshake
+from hoapstack.hal.hoap2_state import DeviceState
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.link import Link, LinkCounters, LinkLost, SerialPort
 from hoapstack.hal.rt import LoopStats, RtOptions, RtReport, apply_rt
@@ -106,6 +107,7 @@ class Hoap2Backend(Backend):
         lo = self.calibration.to_counts(model.lower)
         hi = self.calibration.to_counts(model.upper)
         self._count_lo, self._count_hi = np.minimum(lo, hi), np.maximum(lo, hi)
+        self._dev = DeviceState(self.calibration)
         self._forget_state()
 
     # -- lifecycle hooks -----------------------------------------------------------
@@ -115,10 +117,10 @@ class Hoap2Backend(Backend):
         self._forget_state()
         self._link = Link(SerialPort(self.port, self.baud), counters=self.counters)
         self._link.port.flush_input()
-        self.device = self._handshake()
+        self.device = handshake(self._link, self.port, self.retries + 1, self.handshake_timeout)
         check_device(self.device, self.calibration, self.port)
         self._exchange(P.Heartbeat(), slow=True)
-        if self._state is None:
+        if self._dev.report is None:
             raise LinkLost(f"{self.port}: no STATE after the handshake")
         if self._sessions:
             self.counters.reconnects += 1
@@ -128,7 +130,7 @@ class Hoap2Backend(Backend):
     def _on_activate(self) -> None:
         if self.device is None:
             raise DeviceMismatch("activate without a checked device")
-        self._pending = self._state.counts
+        self._pending = self._dev.report.counts
         self._command(P.Servo(True, self.device_deadline_ms, self.on_loss), P.Status.SERVO_ON)
         self._supervise = True  # from now on a report of servos off or holding is a fault
 
@@ -138,11 +140,12 @@ class Hoap2Backend(Backend):
         self._pending = None
 
     def _on_error(self, reason: str) -> None:
-        self._supervise = False
+        controlling, self._supervise = self._supervise, False
+        if not controlling or self._link is None:  # servos were never ours: nothing to make safe
+            log.error("hoap2: %s", reason)
+            return
         log.error("hoap2: %s; servos %s", reason,
                   "held" if self.on_loss is P.OnLoss.HOLD else "powered down")
-        if self._link is None:
-            return
         msg = P.Heartbeat() if self.on_loss is P.OnLoss.HOLD else P.Servo(False, 0, self.on_loss)
         try:  # best effort: the device's own watchdog does the same if this is lost
             self._link.send(msg)
@@ -173,7 +176,7 @@ class Hoap2Backend(Backend):
     @property
     def device_status(self) -> P.Status:
         """Status bits of the latest STATE (servo on, holding, e-stop, ...)."""
-        return P.Status(self._state.status if self._state is not None else 0)
+        return self._dev.status
 
     def estop(self) -> None:
         """Engage the device's emergency stop and enter ERROR."""
@@ -183,24 +186,24 @@ class Hoap2Backend(Backend):
 
     # -- the loop ------------------------------------------------------------------
     def _read(self) -> SensorFrame:
-        s = self._state
+        dev = self._dev
         health = Health.OK
-        if not self._fresh:
+        if not dev.fresh:
             health |= Health.STALE
         if self.counters.seq_gaps != self._seen_gaps:
             health |= Health.DROPPED
         if self.counters.errors != self._seen_errors:
             health |= Health.LINK_ERROR
-        if s.status & P.Status.ESTOP:
+        if self._late:
+            health |= Health.LATE
+        if dev.status & P.Status.ESTOP:
             health |= Health.ESTOP
         if self.state is State.ERROR:
             health |= Health.FAULT
-        self._fresh = False
+        dev.fresh = False
         self._seen_gaps, self._seen_errors = self.counters.seq_gaps, self.counters.errors
-        return SensorFrame(self._t, self._q, self._dq,
-                           np.asarray(s.forces, float) * P.FORCE_LSB,
-                           np.asarray(s.gyro, float) * P.GYRO_LSB,
-                           np.asarray(s.accel, float) * P.ACCEL_LSB, health,
+        forces, gyro, accel = dev.sensors()
+        return SensorFrame(dev.t, dev.q, dev.dq, forces, gyro, accel, health,
                            link=self.counters.as_dict())
 
     def _write(self, command: JointCommand) -> None:
@@ -219,6 +222,7 @@ class Hoap2Backend(Backend):
         self._exchange(P.Target(self._pending) if active else P.Heartbeat())
         done = time.monotonic()
         self.loop.record(self._tick_start, done)
+        self._late = self.pace and done - self._tick_start > self.dt
         if self.loop.ticks % 1000 == 0:
             self._log_link()
         if self.pace:
@@ -283,17 +287,9 @@ class Hoap2Backend(Backend):
                        f"(watchdog deadline {deadline * 1e3:.1f} ms)")
 
     def _take_state(self, s: P.State) -> None:
-        if self._state is not None and s.ack == self._state.ack:
+        if not self._dev.take(s):
             self.counters.duplicates += 1
             return
-        if self._state is not None:
-            self._t_wraps += s.t_us < self._state.t_us
-        t = (self._t_wraps * 2**32 + s.t_us) * 1e-6
-        q = self.calibration.from_counts(np.asarray(s.counts))
-        if self._state is not None and t > self._t:
-            self._dq = (q - self._q) / (t - self._t)
-        self._q, self._t = q, t
-        self._state, self._fresh = s, True
         self._waiting_since = None
         if self._supervise:
             self._check_status(s.status)
@@ -320,26 +316,9 @@ class Hoap2Backend(Backend):
 
     def _command(self, msg: P.Message, expect: P.Status | None) -> None:
         self._exchange(msg, slow=True)
-        if expect is not None and not self._state.status & expect:
+        if expect is not None and not self._dev.status & expect:
             raise DeviceFault(f"device did not confirm {type(msg).__name__} "
-                              f"(status 0x{self._state.status:02x})")
-
-    def _handshake(self) -> P.Version:
-        link = self._link
-        for _ in range(self.retries + 1):
-            link.send(P.Hello())
-            until = time.monotonic() + self.handshake_timeout
-            while (left := until - time.monotonic()) > 0:
-                for _, msg in link.poll(left):
-                    if isinstance(msg, P.Version):
-                        return msg
-                if link.foreign_versions:
-                    break
-            if link.foreign_versions:
-                raise VersionMismatch(self.port, sorted(link.foreign_versions))
-            self.counters.timeouts += 1
-        raise LinkLost(f"{self.port}: no answer to HELLO after {self.retries + 1} tries "
-                       f"of {self.handshake_timeout * 1e3:.0f} ms")
+                              f"(status 0x{int(self._dev.status):02x})")
 
     # -- helpers -------------------------------------------------------------------
     def _log_link(self) -> None:
@@ -361,14 +340,11 @@ class Hoap2Backend(Backend):
         return self.round_trips[:min(self.n_round_trips, len(self.round_trips))].copy()
 
     def _forget_state(self) -> None:
-        self._state: P.State | None = None
+        self._dev.reset()
         self._pending: tuple[int, ...] | None = None
-        self._fresh = False
-        self._t, self._t_wraps = 0.0, 0
-        self._q = np.zeros(len(self.model.joint_names))
-        self._dq = np.zeros(len(self.model.joint_names))
         self._seen_gaps = self._seen_errors = 0
         self._supervise = False
+        self._late = False
         self._waiting_since: float | None = None
         self._deadline_now = self.deadline
         self._tick_start = time.monotonic()

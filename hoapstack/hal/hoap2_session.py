@@ -1,6 +1,7 @@
 """What the HOAP-2 backend checks before it talks to a device: protocol, joints, calibration.
 
-The device answers HELLO with a VERSION message (:class:`~hoapstack.hal.protocol.Version`).
+:func:`handshake` sends HELLO until the device answers with a VERSION message
+(:class:`~hoapstack.hal.protocol.Version`); :func:`check_device` then compares it.
 The host refuses the session, with a message naming both sides, when
 
 - the device speaks another protocol version (:class:`VersionMismatch`),
@@ -12,9 +13,12 @@ The host refuses the session, with a message naming both sides, when
 
 from __future__ import annotations
 
+import time
+
 from hoapstack.calibration import Calibration
 from hoapstack.hal import protocol as P
 from hoapstack.hal.exceptions import HalError
+from hoapstack.hal.link import Link, LinkLost
 
 
 class DeviceMismatch(HalError):
@@ -64,3 +68,23 @@ def check_device(device: P.Version, calibration: Calibration, port: str) -> None
             f"{device.calibration.hex()}, host's ({where}) {host_cal.hex()}; the same "
             "counts would mean other angles: zero the robot with this file or load the "
             "device's calibration")
+
+
+def handshake(link: Link, port: str, tries: int, timeout: float) -> P.Version:
+    """Send HELLO until the device answers with VERSION (``tries`` x ``timeout`` [s]).
+
+    Raises:
+        VersionMismatch: the device answered in another protocol version.
+        LinkLost: no answer at all.
+    """
+    for _ in range(tries):
+        link.send(P.Hello())
+        until = time.monotonic() + timeout
+        while (left := until - time.monotonic()) > 0 and not link.foreign_versions:
+            for _, msg in link.poll(left):
+                if isinstance(msg, P.Version):
+                    return msg
+        if link.foreign_versions:
+            raise VersionMismatch(port, sorted(link.foreign_versions))
+        link.counters.timeouts += 1
+    raise LinkLost(f"{port}: no answer to HELLO after {tries} tries of {timeout * 1e3:.0f} ms")

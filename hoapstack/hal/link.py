@@ -118,7 +118,8 @@ class SerialPort:
             raise LinkLost(f"cannot open {url}: {err}") from err
         try:
             self.fd: int | None = self.ser.fileno()
-        except (AttributeError, NotImplementedError, serial.SerialException):
+        except (AttributeError, NotImplementedError, OSError, ValueError,
+                serial.SerialException):  # io.UnsupportedOperation is OSError + ValueError
             self.fd = None  # a URL handler without a descriptor: use pyserial's timeouts
         self._timeout: float | None = 0.0
 

@@ -125,3 +125,12 @@ def test_registry_builds_the_serial_backend(emulator):
         assert b.read().sole_forces.sum() > 60
     finally:
         b.close()
+
+
+def test_pyserial_url_without_a_device_times_out_clearly(model):
+    """A pyserial URL opens (loop:// echoes our own HELLO back); no VERSION comes: a clear error."""
+    b = Hoap2Backend(model, "loop://", handshake_timeout=0.05)
+    with pytest.raises(Exception, match=r"loop://: no answer to HELLO after 3 tries of 50 ms"):
+        b.configure()
+    assert b.counters.timeouts == 3 and b.state is State.ERROR
+    b.close()
