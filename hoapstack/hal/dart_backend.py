@@ -130,7 +130,7 @@ class DartBackend(Backend):
         config = config if config is not None else DartConfig()
         self.config = dataclasses.replace(config, **fields) if fields else config
         self.world = None
-        self._frame_tick = -1
+        self.servo = None
 
     # -- building the world ------------------------------------------------------
     def _on_configure(self) -> None:
@@ -177,6 +177,7 @@ class DartBackend(Backend):
             fist = frame_offset(model, "r_fist", "r_forearm")[:3, 3]
             self.contact = FistBallContact(cfg.ball, forearm, fist, self.ball)
         self._body_name = self._body_names(world)
+        self._tau_c = np.zeros(robot.getNumDofs())  # constraint forces, mean over a tick [N, N m]
         self.q_start = q0.copy()
         self.q_start.setflags(write=False)
         self._q_cmd = q0.copy()
@@ -250,7 +251,8 @@ class DartBackend(Backend):
     def _on_error(self, reason: str) -> None:
         """Hold: the servos keep the last target (a diverged world stops integrating)."""
         self._dq_ff = None
-        self.servo.set_target(self._q_cmd, None)
+        if getattr(self, "servo", None) is not None:  # a fault while configuring has no servos
+            self.servo.set_target(self._q_cmd, None)
 
     def _step(self) -> None:
         if self._diverged:
@@ -267,6 +269,8 @@ class DartBackend(Backend):
         contact = self.contact
         near = contact is not None and contact.gap() < FIST_NEAR
         touched = False
+        tau_c = self._tau_c
+        tau_c[:] = 0.0
         for _ in range(self.config.substeps):
             robot.setForces(servo.torques(robot.getPositions(), robot.getVelocities()))
             if near:
@@ -274,6 +278,8 @@ class DartBackend(Backend):
             if self._push_ticks > 0:  # world.step() clears external forces: add them each step
                 self._push_body.addExtForce(self._push_force)
             world.step()
+            tau_c += robot.getConstraintForces()
+        tau_c /= self.config.substeps
         self._push_ticks = max(0, self._push_ticks - 1)
         self._ball_touched = touched
 
@@ -297,7 +303,7 @@ class DartBackend(Backend):
         w, v = self.torso.getAngularVelocity(), self.torso.getLinearVelocity()
         self.imu.update(R, w, v)
         self._torso = (R, p, w, v)
-        self._sole = self.soles.update()
+        self._sole = self.soles.update(self._tau_c)
         colliding = self.world.getLastCollisionResult().getCollidingBodyNodes()
         self._colliding = frozenset(self._body_name[id(b)] for b in colliding
                                     if id(b) in self._body_name)

@@ -16,7 +16,8 @@ sum_k f_k r_k / sum_k f_k, equals the contact centre of pressure exactly
 pinocchio model's l_fsr_* / r_fsr_* frames.
 
 F and p come from the ground wrench on each foot. Two ways, which agree to
-1e-9 N (tests/hal/test_dart_sensors.py):
+1 mN (tests/hal/test_dart_sensors.py; DART's contact points sit up to 0.5 mm
+inside the sole, where friction adds a tiny moment):
 
 - :meth:`SoleSensors.from_contacts`: DART fills each contact's ``force`` after
   a step (verified: they sum to m g in quiet stance); F = sum_j f_j . n and
@@ -30,6 +31,12 @@ F and p come from the ground wrench on each foot. Two ways, which agree to
   ~15 us per tick for both feet. It assumes the only constraints on a leg are
   its sole contacts: while a leg joint sits on its position limit the limit's
   torque would be read as sole load (not the case in stance).
+
+The backend feeds :meth:`SoleSensors.update` the mean of tau_c over the
+tick's five physics steps (with the Jacobian at the tick's end): the servo
+targets step once per millisecond, so the contact forces ring within a tick
+(+-2 N at the substeps while swaying) and a single substep is a noisy sample;
+the mean obeys Newton, sum F = m (g + a_CoM,z), tick by tick.
 
 IMU. Gyro: the torso's angular velocity in the IMU frame. Accelerometer: the
 specific force of the IMU point, a - g, in the IMU frame, with a the mean
@@ -94,9 +101,15 @@ class SoleSensors:
         self.forces = np.zeros(8)
         self.in_contact = [False, False]
 
-    def update(self) -> np.ndarray:
-        """Sensor forces [N] (8,) from the legs' constraint forces of the last physics step."""
-        tau_c = self.robot.getConstraintForces()
+    def update(self, tau_c: np.ndarray | None = None) -> np.ndarray:
+        """Sensor forces [N] (8,) from the legs' constraint forces.
+
+        Args:
+            tau_c: joint-space constraint forces (n_dofs,), e.g. the mean over a tick's
+                physics steps; those of the last physics step when None.
+        """
+        if tau_c is None:
+            tau_c = self.robot.getConstraintForces()
         out = self.forces
         JT = np.array([foot.getWorldJacobian(self.centres[k])[:, self.leg_cols[k]].T
                        for k, foot in enumerate(self.feet)])  # (2, 6, 6), rows of [w; v]
