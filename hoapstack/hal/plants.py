@@ -14,7 +14,10 @@ pressure is the CoM's ground projection (the ZMP of a robot at rest),
     \\sum_j w_j p_j = c_{xy}, \\qquad f_j = m g\\, w_j,
 
 clipped to w >= 0 (the CoM outside the soles loads only the nearest edge).
-:class:`DartPlant` runs the DART backend (real physics) in lock-step.
+:class:`DartPlant` runs the DART backend (real physics) in lock-step. The
+DART backend has no servo power switch: with the servos "off" (or powered
+down by the device watchdog) it keeps holding its last target, so a power-down
+is visible in the device's status bits but not in the simulated robot.
 """
 
 from __future__ import annotations
