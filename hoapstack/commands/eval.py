@@ -16,7 +16,7 @@ from pathlib import Path
 
 from hoapstack.commands.common import positive_int, print_json
 from hoapstack.learning.evaluate import evaluate
-from hoapstack.learning.export import load_learned
+from hoapstack.learning.export import MalformedLearnedFile, load_learned
 from hoapstack.learning.rollout import EnvSpec
 
 
@@ -50,7 +50,13 @@ def run(args) -> int:
     from hoapstack.hal.perturb import preset
     preset(args.model_error)
     learned = load_learned(args.policy)
-    options = dict(learned.task.get("env_options", {})) | {"model_error": args.model_error}
+    from hoapstack.learning.task import env_options  # DART and the controller: only when run
+
+    try:
+        options = env_options(learned.task, args.model_error)
+    except (KeyError, TypeError) as err:
+        raise MalformedLearnedFile(args.policy, f"task_json does not describe a punching "
+                                                f"task ({type(err).__name__}: {err})") from err
     spec = EnvSpec("punch", options)
     print(f"evaluating {args.policy} ({args.runs} runs each, model error {args.model_error})",
           file=sys.stderr)

@@ -13,6 +13,7 @@ and the PNGs: learning_curve, momentum_curve, policy, com_trajectories.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import time
@@ -24,6 +25,16 @@ from hoapstack.learning.rollout import EnvSpec
 from hoapstack.learning.train import ALGOS, TrainConfig, Trainer, saved_config
 
 DEFAULT_EPISODES = {"ac": 2000, "cmaes": 500}
+
+
+def _spread(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 <= value <= 0.02:
+        raise argparse.ArgumentTypeError(f"must be within [0, 0.02] m, got {text!r}")
+    return value
 
 
 def register(sub) -> None:
@@ -41,6 +52,10 @@ def register(sub) -> None:
                         "run's)")
     p.add_argument("--model-error", default="nominal",
                    help="simulated model error: nominal, right_hand_mass_x2, body_com_x_plus_1cm")
+    p.add_argument("--init-spread", type=_spread, default=0.01,
+                   help="each training episode starts with the CoM offset along psi by a "
+                        "uniform draw in [-SPREAD, SPREAD] m, so that the policy learns "
+                        "feedback (default 0.01)")
     p.add_argument("--out", type=Path, default=Path("learned.npz"), help="learned policy file")
     p.add_argument("--run-dir", type=Path, help="checkpoints and PNGs (default: <out>_run)")
     p.add_argument("--resume", type=Path, metavar="DIR",
@@ -54,6 +69,9 @@ def run(args) -> int:
     from hoapstack.hal.perturb import preset
     preset(args.model_error)  # unknown names fail here, with the valid ones listed
     run_dir = args.resume or args.run_dir or args.out.with_name(args.out.stem + "_run")
+    from hoapstack.learning.task import TaskConfig  # DART and the controller: only when run
+
+    spread = args.init_spread
     if args.resume:
         saved = saved_config(args.resume)
         config = TrainConfig(**{f: getattr(saved, f) for f in saved.__dataclass_fields__}
@@ -62,7 +80,8 @@ def run(args) -> int:
     else:
         config = TrainConfig(algo=args.algo, episodes=args.episodes or DEFAULT_EPISODES[args.algo],
                              seed=args.seed, workers=args.workers or os.cpu_count() or 1,
-                             env=EnvSpec("punch", {"model_error": args.model_error}))
+                             env=EnvSpec("punch", {"model_error": args.model_error,
+                                                   "task": TaskConfig(init_spread=spread)}))
     trainer = Trainer(config, run_dir, resume=args.resume is not None)
     c = trainer.config
     print(f"training {c.algo} for {c.episodes} episodes (seed {c.seed}, {c.workers} workers, "

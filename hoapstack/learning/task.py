@@ -101,6 +101,15 @@ class TaskConfig:
     ball_radius: float = 0.035
 
 
+def env_options(task_dict: dict, model_error="nominal") -> dict:
+    """PunchEnv keyword arguments that rebuild the task of :meth:`PunchEnv.task_dict`
+    (starts not randomised: evaluation sets them)."""
+    task = TaskConfig(**(task_dict["task"] | {"init_spread": 0.0}))
+    p = dict(task_dict["punch"])
+    p["pre_punch"] = tuple(p["pre_punch"])
+    return {"model_error": model_error, "task": task, "punch": PunchParams(**p)}
+
+
 class PunchEnv(gym.Env):
     """The punching task (see the module docstring).
 
