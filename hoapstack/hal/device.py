@@ -147,10 +147,10 @@ class Device:
         status = self.status | (P.Status.SERVO_ON if self.servo_on else 0)
         self.status &= ~P.Status.LIMIT  # reported once
         t_us = int(round(r.t * 1e6)) & 0xFFFFFFFF
-        return P.State(t_us, int(status), ack, tuple(int(c) for c in counts),
-                       tuple(int(f) for f in P.clip_uint16(r.forces / P.FORCE_LSB)),
-                       tuple(int(g) for g in P.clip_int16(r.gyro / P.GYRO_LSB)),
-                       tuple(int(a) for a in P.clip_int16(r.accel / P.ACCEL_LSB)))
+        return P.State(t_us, int(status), ack, tuple(counts.tolist()),
+                       tuple(P.clip_uint16(r.forces / P.FORCE_LSB).tolist()),
+                       tuple(P.clip_int16(r.gyro / P.GYRO_LSB).tolist()),
+                       tuple(P.clip_int16(r.accel / P.ACCEL_LSB).tolist()))
 
     def _power(self, on: bool) -> None:
         if on and not self.servo_on:

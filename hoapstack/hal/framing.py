@@ -49,19 +49,16 @@ def cobs_encode(data: bytes) -> bytes:
 
 def cobs_decode(data: bytes) -> bytes:
     """Invert :func:`cobs_encode`; raises :class:`FramingError` on a malformed chunk."""
+    if data.find(0) >= 0:
+        raise FramingError("zero byte inside a COBS frame")
     out = bytearray()
     i, n = 0, len(data)
     while i < n:
         code = data[i]
-        if code == 0:
-            raise FramingError("zero byte inside a COBS frame")
         end = i + code
         if end > n:
             raise FramingError(f"COBS code {code} at {i} runs past the end ({n} bytes)")
-        run = data[i + 1:end]
-        if b"\x00" in run:
-            raise FramingError("zero byte inside a COBS frame")
-        out += run
+        out += data[i + 1:end]
         if code != 0xFF and end < n:
             out.append(0)
         i = end

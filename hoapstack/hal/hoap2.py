@@ -213,7 +213,7 @@ class Hoap2Backend(Backend):
         if clipped:  # the base clamp should make this impossible: count it, never send it
             self.count_clips += clipped
             log.warning("hoap2: %d targets outside the limits in counts, clipped", clipped)
-        self._pending = tuple(int(c) for c in safe)
+        self._pending = tuple(safe.tolist())
 
     def _step(self) -> None:
         if self.state is State.ERROR or self._link is None:
