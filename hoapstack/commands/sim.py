@@ -164,6 +164,17 @@ def _torso_height(model, frame: SensorFrame) -> float:
     return float(model.standing_base(frame.q).translation[2])
 
 
+def _sim_extras(backend) -> dict:
+    """Figures only a simulated backend has: servo torque saturations, late real-time ticks."""
+    out = {}
+    servo = getattr(backend, "servo", None)
+    if servo is not None and hasattr(servo, "saturated"):
+        out["torque_saturations"] = int(servo.saturated.sum())
+    if hasattr(backend, "late_ticks"):
+        out["late_ticks"] = int(backend.late_ticks)
+    return out
+
+
 def _load(target: str):
     module, _, name = target.partition(":")
     return getattr(importlib.import_module(module), name)
@@ -222,7 +233,7 @@ def run(args) -> int:
             result = run_loop(backend, controller, args.duration, bar)
     out = {"backend": args.backend, "controller": args.controller,
            "model_error": args.model_error, **asdict(result),
-           "real_time_factor": result.real_time_factor}
+           "real_time_factor": result.real_time_factor, **_sim_extras(backend)}
     if hasattr(controller, "summary"):  # the wholebody run's metrics
         out.update(controller.summary())
     if getattr(args, "log", None):

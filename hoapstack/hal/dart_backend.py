@@ -31,9 +31,12 @@ Divergence: after every tick the state is checked (finite, joint speeds below
 ``max_joint_speed``, torso and ball speeds below ``max_body_speed``); a
 violation raises :class:`~hoapstack.hal.exceptions.SimulationDiverged`
 naming the joint or body, and the backend enters ERROR and stops integrating.
-Non-finite values are caught before DART's collision code sees them; callers
-that must survive a native crash anyway (e.g. a CMA-ES sweep over wild
-parameters) should run each episode in a ``multiprocessing`` worker.
+DART 6.20 itself survives a NaN state (it logs warnings and zeroes the
+non-finite accelerations; checked with a NaN joint velocity, see
+tests/hal/test_dart.py), and after a divergence the backend stops stepping
+DART altogether. A native crash has not been seen; callers that must survive
+one anyway (e.g. a CMA-ES sweep over wild parameters) should run episodes in
+``multiprocessing`` workers, as hoapstack.learning's parallel rollouts do.
 """
 
 from __future__ import annotations
@@ -66,6 +69,7 @@ from hoapstack.model import Hoap2Model
 
 SETTLE_TICKS = 150  # ticks of servo hold inside configure(), before t = 0
 SETTLE_KD = 12.0  # servo damping while settling [N m s/rad] (stable: < 2 I_a / dt = 20)
+REALTIME_SLACK = 0.02  # [s] behind schedule before real-time pacing restarts from now
 FIST_NEAR = 0.02  # [m]: closer than this at a tick's start, the fist-ball force is evaluated
 
 
@@ -284,15 +288,22 @@ class DartBackend(Backend):
         self._ball_touched = touched
 
     def _pace(self) -> None:
+        """Wait for the tick's absolute deadline; a tick that ends after it is LATE.
+
+        Deadlines are absolute, so a sleep that overshoots is absorbed by the next
+        tick; only when the loop falls more than REALTIME_SLACK behind does the
+        schedule restart from now (never run fast to catch up on lost time).
+        """
         now = time.perf_counter()
         if self._wall_start is None:
             self._wall_start = now - DT
         deadline = self._wall_start + (self.ticks + 1) * DT
-        self._late = now > deadline + DT
+        self._late = now > deadline
         if self._late:
             self.late_ticks += 1
-            self._wall_start = now - (self.ticks + 1) * DT  # resync: never run fast to catch up
-        elif deadline > now:
+            if now - deadline > REALTIME_SLACK:
+                self._wall_start = now - (self.ticks + 1) * DT
+        else:
             time.sleep(deadline - now)
 
     def _sense(self) -> None:
