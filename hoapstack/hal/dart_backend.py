@@ -200,6 +200,7 @@ class DartBackend(Backend):
         for _ in range(SETTLE_TICKS):
             self._physics_tick()
         self.servo.set_gains(kd=kd)
+        self.servo.saturated[:] = 0  # count from t = 0
         if self.contact is not None:  # the ball waited on its stand (or in the air) meanwhile
             self.set_ball_state(cfg.ball.position)
         self._sense()
@@ -251,6 +252,11 @@ class DartBackend(Backend):
 
     def _on_activate(self) -> None:
         self._wall_start = None
+
+    def _on_close(self) -> None:
+        """Drop the world (DART frees it with the last reference)."""
+        self.world = self.robot = self.ball_skel = self.contact = None
+        self._bodies = []
 
     def _on_error(self, reason: str) -> None:
         """Hold: the servos keep the last target (a diverged world stops integrating)."""
