@@ -165,14 +165,13 @@ def _torso_height(model, frame: SensorFrame) -> float:
 
 
 def _sim_extras(backend) -> dict:
-    """Figures only a simulated backend has: servo torque saturations, late real-time ticks."""
-    out = {}
+    """Servo torque saturations and late real-time ticks; None where a backend cannot know
+    (the serial robot does not report torques), so every backend prints the same keys."""
     servo = getattr(backend, "servo", None)
-    if servo is not None and hasattr(servo, "saturated"):
-        out["torque_saturations"] = int(servo.saturated.sum())
-    if hasattr(backend, "late_ticks"):
-        out["late_ticks"] = int(backend.late_ticks)
-    return out
+    saturated = getattr(servo, "saturated", None)
+    late = getattr(backend, "late_ticks", None)
+    return {"torque_saturations": int(saturated.sum()) if saturated is not None else None,
+            "late_ticks": int(late) if late is not None else None}
 
 
 def _load(target: str):

@@ -100,6 +100,7 @@ class Hoap2Backend(Backend):
         self.device: P.Version | None = None
         self.watchdog_late: float | None = None  # detection time past the deadline [s]
         self.count_clips = 0
+        self.late_ticks = 0  # paced ticks whose work overran the 1 ms period
         self.round_trips = np.zeros(65536)  # ring of send -> answer times [s]
         self.n_round_trips = 0
         self._link: Link | None = None
@@ -223,6 +224,7 @@ class Hoap2Backend(Backend):
         done = time.monotonic()
         self.loop.record(self._tick_start, done)
         self._late = self.pace and done - self._tick_start > self.dt
+        self.late_ticks += self._late
         if self.loop.ticks % 1000 == 0:
             self._log_link()
         if self.pace:
