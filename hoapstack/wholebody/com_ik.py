@@ -64,6 +64,16 @@ class IkWeights:
     other: float = 1.0
 
 
+try:  # numpy's inverse without its Python wrapper (~5 us instead of ~14 us for 12 x 12)
+    from numpy.linalg import _umath_linalg
+
+    def _inv(A: np.ndarray) -> np.ndarray:
+        with np.errstate(all="ignore"):
+            return _umath_linalg.inv(A, signature="d->d")
+except ImportError:  # pragma: no cover - other numpy layouts
+    _inv = np.linalg.inv
+
+
 def _damped_inverse(A: np.ndarray, eps2: float, lam2_max: float):
     """(A + lambda^2 I)^-1 of a symmetric PSD matrix, lambda^2 = lam2_max (1 - s/eps2) for s < eps2.
 
@@ -72,14 +82,13 @@ def _damped_inverse(A: np.ndarray, eps2: float, lam2_max: float):
 
     Returns the inverse and the estimate s.
     """
-    try:
-        inv = np.linalg.inv(A)
-        s = 1.0 / float(np.sqrt(np.einsum("ij,ij->", inv, inv)))
-    except np.linalg.LinAlgError:
-        s = 0.0
+    inv = _inv(A)
+    flat = inv.ravel()
+    norm2 = float(flat @ flat)
+    s = 1.0 / np.sqrt(norm2) if np.isfinite(norm2) and norm2 > 0 else 0.0
     if s < eps2:
         lam2 = lam2_max * (1.0 - s / eps2)
-        inv = np.linalg.inv(A + lam2 * np.eye(len(A)))
+        inv = _inv(A + lam2 * np.eye(len(A)))
     return inv, s
 
 
@@ -120,6 +129,9 @@ class ComIk:
         self._arm: np.ndarray | None = None  # the null-space (arm) part of the last solution
         self._feet_rel = np.zeros(3)     # held p_l - p_r (torso axes)
         self._feet_rot = np.zeros((2, 3, 3))
+        # positions at the target posture (set by prepare)
+        self.com_t, self.fist_t = np.zeros(3), np.zeros(3)
+        self.sole_pos_t, self._rot_shift = np.zeros((2, 3)), np.zeros((2, 3))
 
     def hold_feet(self, q: np.ndarray) -> None:
         """Take the feet's relative placement at posture q as the one to hold."""
@@ -139,26 +151,65 @@ class ComIk:
         Returns:
             q' (21,) and the number of joints locked at a limit in this tick.
         """
+        self.prepare(q)
+        return self.solve_prepared(q, v_com, v_fist)
+
+    def prepare(self, q: np.ndarray, q_kin: np.ndarray | None = None) -> None:
+        """Task Jacobian and the target posture's positions, from one kinematics pass.
+
+        With ``q_kin`` given, ``self.kin`` already holds the kinematics at q_kin (the
+        measured posture, computed once per tick for the estimator too): the Jacobians
+        are taken there and the positions at q by first order, p(q) = p(q_kin) + J (q - q_kin),
+        and the feet's orientation errors log(R R_held^T) likewise shifted by J_w (q - q_kin);
+        the neglected terms are second order in the servo tracking error (~1e-6 m for
+        mrad errors).
+        """
         k = self.kin
-        k.update(q, fist=v_fist is not None)
+        if q_kin is None:
+            k.update(q)
+            self.com_t[:] = k.com
+            self.fist_t[:] = k.fist
+            self.sole_pos_t[:] = k.sole_pos
+            self._rot_shift[:] = 0.0
+        else:
+            lin = k.J_all @ (q - q_kin)  # (18,): CoM, fist, left [v; w], right [v; w]
+            np.add(k.com, lin[0:3], out=self.com_t)
+            np.add(k.fist, lin[3:6], out=self.fist_t)
+            np.add(k.sole_pos[0], lin[6:9], out=self.sole_pos_t[0])
+            np.add(k.sole_pos[1], lin[12:15], out=self.sole_pos_t[1])
+            self._rot_shift[0] = lin[9:12]   # small rotation of each sole to the target
+            self._rot_shift[1] = lin[15:18]  # posture (torso axes)
+        J = self.J
+        L, R = k.LEFT, k.RIGHT
+        np.subtract(k.J_com, k.J_sole[R, :3], out=J[0:3])
+        np.subtract(k.J_com, k.J_sole[L, :3], out=J[3:6])
+        J[6:9] = k.J_sole[R, 3:]
+        J[9:12] = k.J_sole[L, 3:]
+
+    def solve_prepared(self, q: np.ndarray, v_com: np.ndarray, v_fist: np.ndarray | None):
+        """:meth:`solve` after :meth:`prepare` (same arguments and result)."""
         self._build_task(v_com)
+        qd = self._fit_speed(self._solve_weighted(self.w_com, self.w_arm, v_fist))
+        out = self._outward(q, qd)
+        if not out.any():
+            return qd, 0
         w_com, w_arm = self.w_com.copy(), self.w_arm.copy()
         locked = 0
         for _ in range(3):
-            qd = self._solve_weighted(w_com, w_arm, v_fist)
-            qd = self._fit_speed(qd)
-            nxt = q + qd * self.dt
-            out = ((nxt > self.hi) & (qd > 0)) | ((nxt < self.lo) & (qd < 0))
-            out &= w_com > 0
-            if not out.any():
-                break
             w_com[out] = 0.0
             w_arm[out] = 0.0
             self.limit_counts += out
             locked += int(out.sum())
-        else:  # still moving outwards after locking: stop those joints
             qd = self._fit_speed(self._solve_weighted(w_com, w_arm, v_fist))
+            out = self._outward(q, qd) & (w_com > 0)
+            if not out.any():
+                break
         return qd, locked
+
+    def _outward(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Joints whose next target would enter the limit margin while moving outwards."""
+        nxt = q + qd * self.dt
+        return ((nxt > self.hi) & (qd > 0)) | ((nxt < self.lo) & (qd < 0))
 
     def _fit_speed(self, qd: np.ndarray) -> np.ndarray:
         """Scale the null-space part (``self._arm``) so that |q'_i| <= the velocity limit."""
@@ -178,20 +229,18 @@ class ComIk:
 
     # -- internals -------------------------------------------------------------
     def _build_task(self, v_com: np.ndarray) -> None:
-        k, J, r, K = self.kin, self.J, self.r, self.feedback
-        L, R = k.LEFT, k.RIGHT
-        np.subtract(k.J_com, k.J_sole[R, :3], out=J[0:3])
-        np.subtract(k.J_com, k.J_sole[L, :3], out=J[3:6])
-        J[6:9] = k.J_sole[R, 3:]
-        J[9:12] = k.J_sole[L, 3:]
+        r, K, k = self.r, self.feedback, self.kin
+        pos = self.sole_pos_t
         # drift: d/dt (p_l - p_r) = rows_r - rows_l should be -K e
-        e = (k.sole_pos[L] - k.sole_pos[R]) - self._feet_rel
-        r[0:3] = v_com - 0.5 * K * e
-        r[3:6] = v_com + 0.5 * K * e
-        for row, foot in ((6, R), (9, L)):
-            # orientation error in torso axes: log of R_now R_held^T; w = -K err
-            err = pin.log3(k.sole_rot[foot] @ self._feet_rot[foot].T)
-            r[row:row + 3] = -K * err
+        e = (pos[0] - pos[1]) - self._feet_rel
+        e *= 0.5 * K
+        np.subtract(v_com, e, out=r[0:3])
+        np.add(v_com, e, out=r[3:6])
+        for row, foot in ((6, 1), (9, 0)):
+            # orientation error in torso axes, log(R R_held^T), to first order at the target
+            r[row:row + 3] = pin.log3(k.sole_rot[foot] @ self._feet_rot[foot].T)
+            r[row:row + 3] += self._rot_shift[foot]
+        r[6:12] *= -K
 
     def _solve_weighted(self, w_com, w_arm, v_fist):
         J, r = self.J, self.r
@@ -209,3 +258,4 @@ class ComIk:
         kvec = JhW.T @ (Binv @ (v_fist - Ja @ qd))
         self._arm = kvec - Jp @ (J @ kvec)  # N k
         return qd + self._arm
+

@@ -131,7 +131,8 @@ class Controller:
         s, cfg = self.state, self.config
         t = s.t = frame.t - self._t0
         est = self.estimator
-        est.update(frame.q, frame.dq)
+        self.ik.kin.update(frame.q)  # the one kinematics pass of the tick (measured q)
+        est.update_from(self.ik.kin, frame.dq)
         s.com[:] = est.com
         s.com_velocity[:] = est.com_velocity
         zmp, s.force_total = zmp_from_forces(frame.sole_forces, self._sensors.points)
@@ -145,7 +146,7 @@ class Controller:
         com_error = self._com_error(ref)
         if self.safety.check(t, frame.health, s.force_total, s.zmp_margin, com_error):
             return self._hold()
-        q_dot = self._control(t, ref)
+        q_dot = self._control(t, ref, frame.q)
         self.q_target += q_dot * cfg.dt
         np.copyto(self._dq, q_dot)
         return JointCommand(self.q_target.copy(), q_dot)
@@ -188,8 +189,9 @@ class Controller:
         s.com_ref[:] = s.com[:2] - self.pid.integral
         return float(np.hypot(*self.pid.integral))
 
-    def _control(self, t: float, ref: ComReference) -> np.ndarray:
-        s, cfg, kin = self.state, self.config, self.ik.kin
+    def _control(self, t: float, ref: ComReference, q_measured: np.ndarray) -> np.ndarray:
+        s, cfg, ik = self.state, self.config, self.ik
+        ik.prepare(self.q_target, q_measured)
         x, v = s.com, s.com_velocity
         omega2 = G / max(x[2], 0.05)
         # the PID's x'' is the commanded one: the measured x'' = w^2 (x - p) carries the
@@ -205,8 +207,8 @@ class Controller:
             p_o = np.asarray(cfg.zmp_objective, dtype=float)
         s.zmp_objective[:] = p_o
         delta = self.compensator.step(s.zmp, p_o, omega2, x)
-        # CoM height of the commanded posture over the left sole, world axes (kin: last solve)
-        z_cmd = self._R_wb0[2] @ (kin.com - kin.sole_pos[kin.LEFT])
+        # CoM height of the commanded posture over the left sole, world axes
+        z_cmd = self._R_wb0[2] @ (ik.com_t - ik.sole_pos_t[0])
         v_world = np.array([delta[0] / cfg.dt, delta[1] / cfg.dt,
                             cfg.k_height * (self._height - z_cmd)])
         v_com = self._R_wb0.T @ v_world
@@ -217,9 +219,9 @@ class Controller:
             else:
                 target, vel = self._fist_hold, 0.0
             s.fist_target[:] = target
-            s.fist[:] = kin.fist
-            v_fist = vel + cfg.k_fist * (target - kin.fist)
-        q_dot, _ = self.ik.solve(self.q_target, v_com, v_fist)
+            s.fist[:] = ik.kin.fist  # measured
+            v_fist = vel + cfg.k_fist * (target - ik.fist_t)
+        q_dot, _ = ik.solve_prepared(self.q_target, v_com, v_fist)
         return q_dot
 
     def _hold(self) -> JointCommand:

@@ -59,18 +59,22 @@ class FlatFeetEstimator:
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
         """Estimate torso placement, CoM [m] and CoM velocity [m/s] in the world."""
-        k = self.kin
-        k.update(q, fist=False)
+        self.kin.update(q, fist=False)
+        self.update_from(self.kin, dq)
+
+    def update_from(self, k: Kinematics, dq: np.ndarray) -> None:
+        """As :meth:`update`, from kinematics already computed at the measured q."""
         L = k.LEFT
-        R_bl = k.sole_rot[L]
-        self.R_wb[:] = R_bl.T
-        self.p_wb[:] = self.left_sole_world - self.R_wb @ k.sole_pos[L]
-        rel = k.com - k.sole_pos[L]
-        self.com[:] = self.R_wb @ k.com + self.p_wb
-        JL = k.J_sole[L]
-        w = JL[3:] @ dq
-        v_b = (k.J_com - JL[:3]) @ dq
+        R_wb = self.R_wb
+        R_wb[:] = k.sole_rot[L].T
+        pl = k.sole_pos[L]
+        rel = k.com - pl
+        self.p_wb[:] = self.left_sole_world - R_wb @ pl
+        self.com[:] = R_wb @ rel + self.left_sole_world
+        vel = k.J_all @ dq  # CoM, fist, left sole [v; w], right sole [v; w] (torso axes)
+        w = vel[9:12]
+        v_b = vel[0:3] - vel[6:9]
         v_b[0] += rel[1] * w[2] - rel[2] * w[1]  # + rel x w (np.cross costs ~15 us)
         v_b[1] += rel[2] * w[0] - rel[0] * w[2]
         v_b[2] += rel[0] * w[1] - rel[1] * w[0]
-        self.com_velocity[:] = self.R_wb @ v_b
+        self.com_velocity[:] = R_wb @ v_b

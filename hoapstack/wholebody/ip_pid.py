@@ -66,7 +66,6 @@ class InvertedPendulumPid:
         self.gains, self.dt = gains, dt
         self.zmp_objective = np.zeros(2)
         self.integral = np.zeros(2)  # int (v - v_ref) dt [m]
-        self._e = np.zeros(2)
 
     def reset(self, zmp_objective: np.ndarray) -> None:
         """Start with p_o at a point [m] (the measured ZMP) and no integral."""
@@ -82,13 +81,17 @@ class InvertedPendulumPid:
             v_ref, a_ref: reference CoM velocity and its derivative.
             polygon: a :class:`~hoapstack.wholebody.zmp.SupportPolygon` to keep p_o in.
         """
-        g, dt, e = self.gains, self.dt, self._e
-        np.subtract(v[:2], v_ref[:2], out=e)
-        rate = g.kp * e + g.ki * (self.integral + e * dt) + g.kd * (a[:2] - a_ref[:2])
-        new = self.zmp_objective + rate * dt
-        if polygon is not None and polygon.margin(new) < 0.0:
-            new = polygon.project(new)  # held at the edge: freeze the integral (anti-windup)
+        g, dt = self.gains, self.dt
+        # two axes in plain floats: numpy costs ~1 us per operation on 2-vectors
+        ex, ey = float(v[0] - v_ref[0]), float(v[1] - v_ref[1])
+        ix, iy = float(self.integral[0]), float(self.integral[1])
+        ax, ay = float(a[0] - a_ref[0]), float(a[1] - a_ref[1])
+        po = self.zmp_objective
+        nx = po[0] + dt * (g.kp * ex + g.ki * (ix + ex * dt) + g.kd * ax)
+        ny = po[1] + dt * (g.kp * ey + g.ki * (iy + ey * dt) + g.kd * ay)
+        po[0], po[1] = nx, ny
+        if polygon is not None and polygon.margin(po) < 0.0:
+            po[:] = polygon.project(po)  # held at the edge: freeze the integral (anti-windup)
         else:
-            self.integral += e * dt
-        self.zmp_objective[:] = new
-        return self.zmp_objective
+            self.integral[0], self.integral[1] = ix + ex * dt, iy + ey * dt
+        return po

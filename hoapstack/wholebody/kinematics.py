@@ -31,6 +31,7 @@ class Kinematics:
         sole_rot: their rotations, (2, 3, 3).
         J_sole: their Jacobians [v; w], (2, 6, 21).
         fist: right fist position [m], (3,); J_fist its linear Jacobian (3, 21).
+        J_all: all of the Jacobians stacked (18, 21); the others are views into it.
     """
 
     LEFT, RIGHT = 0, 1
@@ -44,13 +45,16 @@ class Kinematics:
         self._soles = (model.frame_id("l_sole"), model.frame_id("r_sole"))
         self._fist = model.frame_id("r_fist")
         n = self.pm.nv - BASE_NV
+        # one stacked Jacobian, so that a single product gives every velocity:
+        # rows 0:3 CoM, 3:6 fist (linear), 6:12 left sole [v; w], 12:18 right sole [v; w]
+        self.J_all = np.zeros((18, n))
+        self.J_com = self.J_all[0:3]
+        self.J_fist = self.J_all[3:6]
+        self.J_sole = self.J_all[6:18].reshape(2, 6, n)  # a view
         self.com = np.zeros(3)
-        self.J_com = np.zeros((3, n))
         self.sole_pos = np.zeros((2, 3))
         self.sole_rot = np.zeros((2, 3, 3))
-        self.J_sole = np.zeros((2, 6, n))
         self.fist = np.zeros(3)
-        self.J_fist = np.zeros((3, n))
 
     def update(self, q: np.ndarray, fist: bool = True) -> None:
         """Forward kinematics and Jacobians at joint angles q [rad], (21,)."""

@@ -51,6 +51,8 @@ shifts the measured ZMP, not the predicted one) without exciting the mode.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 G = 9.81  # [m/s^2]
@@ -94,18 +96,22 @@ class ZmpCompensator:
             com: measured CoM x_i [m] for the model share; None uses the pure law (beta = 1).
         """
         K = self.gain * omega2 * self.dt * self.dt
-        acc_dt2 = self.delta - self.delta_prev  # a_i dt^2
-        new = self.delta + acc_dt2
-        new += K * (zmp[:2] - zmp_objective[:2]) if com is None else (
-            self.beta * K * (zmp[:2] - zmp_objective[:2])
-            + (1.0 - self.beta) * (K * (com[:2] - zmp_objective[:2]) - self.gain * acc_dt2))
+        b = 1.0 if com is None else self.beta
+        out = [0.0, 0.0]
+        for i in (0, 1):  # plain floats: numpy costs ~1 us per operation on 2-vectors
+            d, p_o = float(self.delta[i]), float(zmp_objective[i])
+            acc_dt2 = d - float(self.delta_prev[i])  # a_i dt^2
+            new = d + acc_dt2 + b * K * (float(zmp[i]) - p_o)
+            if b < 1.0:
+                new += (1.0 - b) * (K * (float(com[i]) - p_o) - self.gain * acc_dt2)
+            out[i] = new
         cap = self.max_speed * self.dt
-        n = float(np.hypot(new[0], new[1]))
+        n = math.hypot(out[0], out[1])
         if n > cap:
-            new *= cap / n
+            out = [out[0] * cap / n, out[1] * cap / n]
             self.saturations += 1
         self.delta_prev[:] = self.delta
-        self.delta[:] = new
+        self.delta[0], self.delta[1] = out
         return self.delta
 
     @property
