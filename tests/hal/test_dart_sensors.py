@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from hoapstack.hal.dart_backend import DartBackend
@@ -19,7 +20,8 @@ def swaying():
     backend.activate()
     q0 = np.array(backend.q_start)
     i, j = model.joint_index("waist"), model.joint_index("r_shoulder_pitch")
-    rec = {"tick": [], "fast": [], "contacts": [], "zmp": [], "cop": [], "accel": [], "com_acc": []}
+    rec = {k: [] for k in ("pose", "q", "gyro", "accel", "tick", "fast", "contacts", "zmp",
+                           "cop", "com_acc")}
     shape_body, alive = {}, []  # id(wrapper) is stable only while the wrapper lives
     for skel, label in ((backend.robot, None), (backend.world.getSkeleton("floor"), "floor")):
         for b in range(skel.getNumBodyNodes()):
@@ -52,6 +54,9 @@ def swaying():
         rec["cop"].append(fz @ pts / fz.sum())
         rec["com_acc"].append(np.asarray(backend.robot.getCOMLinearVelocity()))  # see below
         rec["accel"].append(frame.accel)
+        rec["gyro"].append(frame.gyro)
+        rec["pose"].append(frame.truth.base_pose)
+        rec["q"].append(frame.q)
     out = {k: np.array(v) for k, v in rec.items()}
     v = out["com_acc"]  # CoM velocity at the tick ends -> mean acceleration over each tick
     out["com_acc"] = np.zeros_like(v)
@@ -79,3 +84,43 @@ def test_sole_forces_carry_weight_plus_com_acceleration(swaying):
     total = swaying["tick"].sum(axis=1)[1:]
     expected = m * (9.81 + swaying["com_acc"][1:, 2])
     assert np.abs(total - expected).max() < 0.05
+
+
+def _imu_placements(swaying):
+    model = Hoap2Model()
+    return [model.frame_placement("imu", q, pin.XYZQUATToSE3(pose))
+            for q, pose in zip(swaying["q"], swaying["pose"], strict=True)]
+
+
+def test_gyro_is_the_imu_frame_rotation_rate(swaying):
+    """The gyro equals the rate of the IMU frame's rotation (from the ground-truth pose through
+    the model), in IMU axes: log(R_k^T R_k+1) / dt, to 2 % of the peak rate."""
+    placements = _imu_placements(swaying)
+    rates = np.array([pin.log3(a.rotation.T @ b.rotation) / 1e-3
+                      for a, b in zip(placements[:-1], placements[1:], strict=True)])
+    gyro = 0.5 * (swaying["gyro"][:-1] + swaying["gyro"][1:])  # mid-interval
+    peak = np.abs(rates).max()
+    assert peak > 0.2  # the sway rotates the torso
+    assert np.abs(rates[1:] - gyro[1:]).max() < 0.02 * peak
+
+
+def test_accelerometer_is_specific_force_of_the_imu_point(swaying):
+    """The accelerometer equals R^T (p'' - g) of the IMU point (second differences of its
+    ground-truth position through the model), within 0.05 m/s^2 over 10 ms averages (the
+    servo's 1 kHz ringing makes single ticks differ by a sampling offset)."""
+    placements = _imu_placements(swaying)
+    p = np.array([x.translation for x in placements])
+    acc = (p[2:] - 2 * p[1:-1] + p[:-2]) / 1e-6  # centred at tick k
+    g = np.array([0.0, 0.0, -9.81])
+    # the frame's reading is the mean over the tick ending at k: compare it with the
+    # mean of the centred second differences at k - 1 and k
+    expected = np.array([placements[k].rotation.T @ (0.5 * (acc[k - 2] + acc[k - 1]) - g)
+                         for k in range(2, len(p) - 1)])
+    measured = swaying["accel"][2:-1]
+    kernel = np.ones(10) / 10
+
+    def smooth(x):
+        return np.array([np.convolve(x[:, i], kernel, mode="valid") for i in range(3)]).T
+
+    assert np.abs(acc).max() > 0.3  # the IMU really accelerates
+    assert np.abs(smooth(measured) - smooth(expected)).max() < 0.05
