@@ -66,5 +66,7 @@ def backend_options(args) -> dict:
     rt = None
     if args.rt_priority is not None or args.lock_memory or args.cpus is not None:
         rt = RtOptions(args.rt_priority, args.lock_memory, args.cpus)
+    # the device's watchdog stays looser than the host's, so the host notices first
     return {"port": args.port, "baud": args.baud, "deadline": args.deadline,
-            "on_loss": args.on_loss, "pace": getattr(args, "realtime", False), "rt": rt}
+            "device_deadline": max(0.1, 2 * args.deadline), "on_loss": args.on_loss,
+            "pace": getattr(args, "realtime", False), "rt": rt}

@@ -228,10 +228,12 @@ class Hoap2Backend(Backend):
         if self.loop.ticks % 1000 == 0:
             self._log_link()
         if self.pace:
-            _sleep_until(self._tick_start + self.dt)
-            # an overrun starts the next period now rather than trying to catch up
+            nxt = self._tick_start + self.dt
+            _sleep_until(nxt)
+            # keep the 1 ms grid; an overrun by more than half a period restarts it now
+            # rather than running short ticks to catch up
             now = time.monotonic()
-            self._tick_start = max(self._tick_start + self.dt, now - self.dt * 0.5)
+            self._tick_start = now if now - nxt > 0.5 * self.dt else nxt
         else:
             self._tick_start = done
 
