@@ -18,7 +18,9 @@ each tick) and the sole forces are static: the weight m g is split between the
 feet in proportion to where the CoM projection lies between them, and within
 each foot by bilinear corner weights at the CoM's x, so the ZMP computed from
 the eight forces is the CoM's ground projection (clipped to the support area).
-The IMU reads gravity in the torso frame, no rotation rate.
+The IMU reads gravity in the torso frame, no rotation rate. Ground truth
+carries the base pose and the model CoM; the mock has no ball (its position
+is NaN) and both feet always touch.
 
 Fault injection (:class:`MockFaults`, seeded): dropped reports (the frame
 repeats the previous state, flagged DROPPED), stale reports (same data,
