@@ -227,6 +227,8 @@ def run(args) -> int:
     with backend:
         backend.activate()
         controller = _load(CONTROLLERS[args.controller])(backend, args)
+        if getattr(args, "log", None) and not hasattr(controller, "save"):
+            raise HalError(f"--log needs --controller wholebody, not {args.controller!r}")
         with tqdm(total=round(args.duration / DT), unit="tick", file=sys.stderr,
                   leave=False, mininterval=0.5) as bar:
             result = run_loop(backend, controller, args.duration, bar)
@@ -236,8 +238,6 @@ def run(args) -> int:
     if hasattr(controller, "summary"):  # the wholebody run's metrics
         out.update(controller.summary())
     if getattr(args, "log", None):
-        if not hasattr(controller, "save"):
-            raise HalError(f"--log needs --controller wholebody, not {args.controller!r}")
         controller.save(args.log)
     if args.json:
         print_json(out)
