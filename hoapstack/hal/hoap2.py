@@ -180,10 +180,19 @@ class Hoap2Backend(Backend):
         return self._dev.status
 
     def estop(self) -> None:
-        """Engage the device's emergency stop and enter ERROR."""
+        """Engage the device's emergency stop (servos off) and enter ERROR."""
+        self._supervise = False
         if self._link is not None:
-            self._link.send(P.Estop(True))
+            try:
+                self._exchange(P.Estop(True), slow=True)
+            except LinkLost:  # the device's own watchdog stops it anyway
+                pass
         self.fault("e-stop engaged by the host")
+
+    def release_estop(self) -> None:
+        """Release the device's emergency stop (configured, not active)."""
+        self._require("release the e-stop", (State.INACTIVE,))
+        self._command(P.Estop(False), None)
 
     # -- the loop ------------------------------------------------------------------
     def _read(self) -> SensorFrame:
@@ -321,6 +330,8 @@ class Hoap2Backend(Backend):
     def _command(self, msg: P.Message, expect: P.Status | None) -> None:
         self._exchange(msg, slow=True)
         if expect is not None and not self._dev.status & expect:
+            if self._dev.status & P.Status.ESTOP:
+                raise DeviceFault("device e-stop engaged: release it (release_estop) first")
             raise DeviceFault(f"device did not confirm {type(msg).__name__} "
                               f"(status 0x{int(self._dev.status):02x})")
 

@@ -167,3 +167,23 @@ def test_protocol_version_mismatch_is_refused(tmp_path, model, calibration):
             b.configure()
         assert b.state is State.ERROR
         b.close()
+
+
+def test_estop_powers_down_and_must_be_released(tmp_path, model, calibration):
+    """E-stop: ERROR with the ESTOP health bit and servos off; activation is refused until
+    the stop is released, then control resumes."""
+    with _emulator(tmp_path) as emu:
+        with Hoap2Backend(model, str(emu.link), calibration=calibration, **EASY) as b:
+            b.activate()
+            _run(b, 50)
+            b.estop()
+            assert b.state is State.ERROR and b.read().health & Health.ESTOP
+            assert not b.device_status & Status.SERVO_ON
+            b.reconnect()
+            with pytest.raises(HalError, match="e-stop engaged: release it"):
+                b.activate()
+            b.reconnect()
+            b.release_estop()
+            b.activate()
+            _run(b, 50)
+            assert b.state is State.ACTIVE and not b.read().health & Health.ESTOP
