@@ -16,7 +16,7 @@ from hoapstack.hal.types import SOLE_FORCE_ORDER, SensorFrame
 from hoapstack.wholebody.com_ik import RIGHT_ARM
 from hoapstack.wholebody.controller import Controller, ControllerConfig
 from hoapstack.wholebody.punch import PunchParams
-from hoapstack.wholebody.references import PSI_DIR, Sine, Step
+from hoapstack.wholebody.references import PSI_DIR, ComReference, Sine, Step
 from hoapstack.wholebody.scenario import Push, WholeBodyRun
 
 
@@ -122,6 +122,30 @@ def test_sine_tracking(model):
     assert np.sqrt(np.mean(err ** 2)) < 0.003
     amplitude = np.ptp((trace.log["com_true"][:, :2] - trace.log["com_true"][0, :2]) @ PSI_DIR)
     assert amplitude > 0.015  # it really moved (peak to peak ~2 cm)
+
+
+class PolicyLike:
+    """Velocity mode as the learned policy drives it: a new a [m/s] along psi every 50 ms."""
+
+    def __init__(self, speeds):
+        self.speeds = speeds
+
+    def at(self, t, origin):
+        k = int(t / 0.05)
+        return ComReference.along_psi(self.speeds[k] if k < len(self.speeds) else 0.0)
+
+
+def test_velocity_mode_moves_the_com_along_psi(model):
+    """0.5 s at 0.02 m/s then 0.5 s at 0 (50 ms decisions): the CoM moves ~1 cm along psi, stops."""
+    trace = simulate(model, 1.6, schedule=PolicyLike([0.0] * 4 + [0.02] * 10))
+    L = trace.log
+    origin = L["com_true"][0, :2]
+    along = (L["com_true"][:, :2] - origin) @ PSI_DIR
+    assert along[-1] == pytest.approx(0.010, abs=0.002)
+    late = L["t"] >= 1.3
+    assert np.ptp(along[late]) < 0.001  # it stopped
+    k = int(np.searchsorted(L["t"], 0.45))  # midway: the integrated reference is at 5 mm
+    assert along[k] == pytest.approx(0.005, abs=0.002)
 
 
 @pytest.mark.parametrize("direction", ["x", "y"])
