@@ -74,7 +74,8 @@ def build(args) -> Emulator:
         return Emulator(args.link, Device(plant, model, calibration), fault,
                         args.protocol_version)
     except OSError as err:
-        raise EmulatorError(f"cannot create link {args.link}: {err}") from err
+        reason = err.strerror if err.filename else str(err)
+        raise EmulatorError(f"cannot create link {args.link}: {reason}") from err
 
 
 def make_plant(kind: str, model: Hoap2Model, q0, posture: str = "crouched",

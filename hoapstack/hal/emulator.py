@@ -98,6 +98,8 @@ class Emulator:
         self._start_truth = device.plant.truth()
         if self.link_path.exists() and not self.link_path.is_symlink():
             raise FileExistsError(f"{self.link_path} exists and is not a symlink")
+        if not self.link_path.parent.is_dir():
+            raise FileNotFoundError(f"directory {self.link_path.parent} does not exist")
         self._open_pty()
         self.link = Link(FdPort(self._master), version=version)
 

@@ -128,3 +128,13 @@ def test_link_path_that_is_a_file_is_refused(tmp_path):
     assert proc.returncode == 1
     assert "exists and is not a symlink" in proc.stderr and path.read_text() == "keep me"
     assert "Traceback" not in proc.stderr
+
+
+def test_link_in_a_missing_directory_is_refused(tmp_path, capsys):
+    """A --link whose directory does not exist: one line naming the directory, exit 1."""
+    from hoapstack.commands.emulate import main
+
+    assert main(["--link", str(tmp_path / "no" / "hoap2"), "--max-seconds", "1"]) == 1
+    err = capsys.readouterr().err
+    assert err.strip() == f"error: cannot create link {tmp_path / 'no' / 'hoap2'}: directory " \
+                          f"{tmp_path / 'no'} does not exist"
