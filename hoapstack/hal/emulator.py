@@ -111,10 +111,14 @@ class Emulator:
         self._master, self._slave = master, slave
         self.pty_name = os.ttyname(slave)
         tmp = self.link_path.with_name(f".{self.link_path.name}.{os.getpid()}")
-        if tmp.is_symlink():
-            tmp.unlink()
-        os.symlink(self.pty_name, tmp)
-        os.replace(tmp, self.link_path)  # atomic: a host never sees a missing link
+        try:
+            if tmp.is_symlink():
+                tmp.unlink()
+            os.symlink(self.pty_name, tmp)
+            os.replace(tmp, self.link_path)  # atomic: a host never sees a missing link
+        except OSError:
+            self._close_pty()
+            raise
         log.info("emulator: %s -> %s", self.link_path, self.pty_name)
 
     def _close_pty(self) -> None:
