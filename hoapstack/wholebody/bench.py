@@ -7,7 +7,11 @@ Example::
 Runs the DART robot lock-stepped under the whole-body controller (punch
 scenario by default, so the arm task and the velocity scaling run too) and
 times only ``Controller.tick`` with ``time.perf_counter_ns`` around each
-call. Prints p50, p99, max and mean. The goal on this project's 2-core
+call (``tick_us_*``: live, with DART's step between ticks evicting caches).
+It then replays the recorded frames through a fresh controller, which
+computes the same commands, timing ticks back to back (``replay_us_*``:
+the hot-cache figure, closer to a deployment loop whose other work is a
+serial exchange). Prints p50, p99, max and mean. The goal on this project's 2-core
 machine is p50 <= 50 us and p99 <= 150 us; figures are measured, never
 asserted.
 """
@@ -46,10 +50,12 @@ def measure(ticks: int = 3000, punch: bool = True, progress=None) -> dict:
     backend.activate()
     controller = Controller(backend.model,
                             ControllerConfig(punch=PunchParams() if punch else None))
-    times = np.zeros(ticks)
+    times, replay = np.zeros(ticks), np.zeros(ticks)
     clock = time.perf_counter_ns
+    frames = []
     for k in range(ticks):
         frame = backend.read()
+        frames.append(frame)
         t0 = clock()
         command = controller.tick(frame)
         times[k] = (clock() - t0) * 1e-3
@@ -58,12 +64,19 @@ def measure(ticks: int = 3000, punch: bool = True, progress=None) -> dict:
         if progress is not None and (k + 1) % 100 == 0:
             progress.update(100)
     backend.close()
-    times = times[1:]  # the first tick builds the controller's world frame
+    again = Controller(backend.model, controller.config)
+    for k, frame in enumerate(frames):
+        t0 = clock()
+        again.tick(frame)
+        replay[k] = (clock() - t0) * 1e-3
+    times, replay = times[1:], replay[1:]  # the first tick builds the controller's world frame
     return {
         "tick_us_p50": float(np.percentile(times, 50)),
         "tick_us_p99": float(np.percentile(times, 99)),
         "tick_us_max": float(times.max()),
         "tick_us_mean": float(times.mean()),
+        "replay_us_p50": float(np.percentile(replay, 50)),
+        "replay_us_p99": float(np.percentile(replay, 99)),
         "ticks": int(len(times)),
         "scenario": "punch" if punch else "stance",
         "goal_us": {"p50": GOAL_P50_US, "p99": GOAL_P99_US},
@@ -82,6 +95,7 @@ def run(args) -> int:
     else:
         print(f"controller tick ({out['scenario']}, {out['ticks']} ticks): "
               f"p50 {out['tick_us_p50']:.1f} us, p99 {out['tick_us_p99']:.1f} us, "
-              f"max {out['tick_us_max']:.1f} us (goal p50 <= {GOAL_P50_US:.0f}, "
-              f"p99 <= {GOAL_P99_US:.0f})")
+              f"max {out['tick_us_max']:.1f} us; replayed back to back: p50 "
+              f"{out['replay_us_p50']:.1f} us, p99 {out['replay_us_p99']:.1f} us "
+              f"(goal p50 <= {GOAL_P50_US:.0f}, p99 <= {GOAL_P99_US:.0f})")
     return 0

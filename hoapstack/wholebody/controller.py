@@ -25,6 +25,7 @@ whose stamp step is off by more than half a period are counted in
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -101,7 +102,6 @@ class Controller:
         self._punch: PunchTrajectory | None = None
         self._fist_hold = np.zeros(3)
         self._R_wb0 = np.eye(3)
-        self._dq = np.zeros(len(model.joint_names))
 
     # -- public ------------------------------------------------------------------
     @property
@@ -136,19 +136,18 @@ class Controller:
         s.com[:] = est.com
         s.com_velocity[:] = est.com_velocity
         zmp, s.force_total = zmp_from_forces(frame.sole_forces, self._sensors.points)
-        if not (np.isfinite(s.com).all() and np.isfinite(frame.sole_forces).all()):
+        if not math.isfinite(float(s.com.sum()) + float(frame.sole_forces.sum())):
             self.safety.trip(t, "non-finite sensor data")
             return self._hold()
         if zmp is not None:  # without contact keep the last ZMP; the monitor counts the ticks
             s.zmp[:] = zmp
         s.zmp_margin = self._polygon.margin(s.zmp)
-        ref = reference if reference is not None else ComReference.hold(self.com_origin)
+        ref = reference if reference is not None else self._hold_ref
         com_error = self._com_error(ref)
         if self.safety.check(t, frame.health, s.force_total, s.zmp_margin, com_error):
             return self._hold()
         q_dot = self._control(t, ref, frame.q)
         self.q_target += q_dot * cfg.dt
-        np.copyto(self._dq, q_dot)
         return JointCommand(self.q_target.copy(), q_dot)
 
     # -- internals -----------------------------------------------------------------
@@ -166,6 +165,7 @@ class Controller:
         self._polygon = self._sensors.polygon()
         self._inner = self._polygon.shrunk(cfg.zmp_inset)
         self.com_origin = est.com.copy()
+        self._hold_ref = ComReference.hold(self.com_origin)
         self._height = float(est.com[2])
         self.ik.hold_feet(q)
         self.ik.kin.update(q)
@@ -184,10 +184,10 @@ class Controller:
         s = self.state
         if ref.mode == "position":
             s.com_ref[:] = ref.position
-            return float(np.hypot(*(ref.position - s.com[:2])))
+            return math.hypot(ref.position[0] - s.com[0], ref.position[1] - s.com[1])
         # velocity mode: the PID's integral is the deviation from the integrated reference
         s.com_ref[:] = s.com[:2] - self.pid.integral
-        return float(np.hypot(*self.pid.integral))
+        return math.hypot(self.pid.integral[0], self.pid.integral[1])
 
     def _control(self, t: float, ref: ComReference, q_measured: np.ndarray) -> np.ndarray:
         s, cfg, ik = self.state, self.config, self.ik
