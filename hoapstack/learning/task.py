@@ -70,7 +70,8 @@ class TaskConfig:
 
     Attributes:
         t_start: first decision (the RBF grid starts at 0.5 s too).
-        t_end: episode end (truncation).
+        t_end: episode end (truncation), 0.5 s after the planned impact: the robot must
+            also stop its CoM and stay up after the punch.
         decision_dt: time between decisions (50 ms in the paper).
         v_max: bound of the action |a|.
         window: half-width w of the positive-reward window around t_b.
@@ -88,7 +89,7 @@ class TaskConfig:
     """
 
     t_start: float = 0.5
-    t_end: float = 1.6
+    t_end: float = 1.9
     decision_dt: float = 0.05
     v_max: float = 0.2
     window: float = 0.2

@@ -62,7 +62,7 @@ class TrainConfig:
     workers: int = 1
     env: EnvSpec = field(default_factory=EnvSpec)
     com_range: tuple[float, float] = (-0.04, 0.04)
-    t_range: tuple[float, float] = (0.5, 1.6)   # the decision window of the task
+    t_range: tuple[float, float] = (0.5, 1.9)   # the decision window of the task
     sigma: float = 0.02
     alpha_actor: float = 0.0005
     alpha_critic: float = 0.2
