@@ -66,3 +66,42 @@ def test_wholebody_stands_for_5_s_through_the_emulator(tmp_path, model, calibrat
     assert abs(end[2] - start[2]) < 0.005  # [m] torso height
     assert np.linalg.norm(np.array(truth["truth"]["com"]) - truth["start_truth"]["com"]) < 0.01
     assert {"l_foot", "r_foot"} <= set(truth["truth"]["contacts"])
+
+
+def test_link_loss_holds_the_simulated_robot_standing(tmp_path, model, calibration):
+    """Cable pulled for 0.5 s under a joint hold: the backend faults, the device holds on its own
+    clock (the DART plant keeps running), the robot is still standing when control resumes."""
+    from hoapstack.hal.exceptions import HalError
+    from hoapstack.hal.protocol import Status
+
+    extra = ["--fault-after", "300", "--fault-duration", "0.5"]
+    with EmulatorProcess(tmp_path / "hoap2", plant="dart", fault="disconnect",
+                         extra=extra) as emu:
+        backend = Hoap2Backend(model, str(emu.link), calibration=calibration, deadline=0.1,
+                               device_deadline=0.15, timeout=0.02)
+        with backend:
+            backend.activate()
+            hold = backend.hold_command()
+            with pytest.raises(HalError, match="watchdog deadline"):
+                for _ in range(2000):
+                    backend.write(hold)
+                    backend.step()
+            backend.reconnect(attempts=60, wait=0.05)
+            assert backend.device_status & Status.HOLDING
+            backend.activate()
+            hold = backend.hold_command()
+            for _ in range(300):
+                backend.write(hold)
+                backend.step()
+            assert backend.state is State.ACTIVE
+            f = backend.read().sole_forces
+        emu.stop()
+    truth = json.loads(emu.stdout)
+    assert truth["disconnects"] == 1
+    assert truth["ticks"] - truth["commands"] > 100  # the plant ran on during the loss
+    start = np.array(truth["start_truth"]["torso_pose"])
+    end = np.array(truth["truth"]["torso_pose"])
+    assert abs(end[2] - start[2]) < 0.005  # [m]: held, not collapsed
+    assert {"l_foot", "r_foot"} <= set(truth["truth"]["contacts"])
+    weight = model.total_mass * 9.81
+    assert f[:4].sum() > 0.2 * weight and f[4:].sum() > 0.2 * weight
