@@ -35,7 +35,7 @@ def learning_curve(path, runs: list[list[float]], *, ylabel: str = "reward per e
         ax.fill_between(ep, curves.min(axis=0), curves.max(axis=0), alpha=0.25, lw=0)
     if baseline is not None:
         ax.axhline(baseline, color="k", ls="--", lw=1, label="initial policy")
-    ax.set(xlabel="episode", ylabel=f"{ylabel} ({window}-episode moving average)", title=title)
+    ax.set(xlabel="episode", ylabel=f"{ylabel}\n({window}-episode moving average)", title=title)
     ax.legend(loc="lower right", fontsize=8)
     ax.grid(alpha=0.3)
     return _save(fig, path)

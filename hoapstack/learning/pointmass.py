@@ -8,7 +8,8 @@ exp(-((p - target) / 0.01)^2).
 
 ``crash_marker``: path of a file; the first process to reset the environment
 while the file does not exist creates it and dies (``os._exit``), to test that
-a crashed rollout worker is restarted and its episode re-run.
+a crashed rollout worker is restarted and its episode re-run. ``crash_at``: the
+process dies on every reset whose position option ``com_offset`` equals it.
 """
 
 from __future__ import annotations
@@ -26,9 +27,10 @@ class PointMassEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, target: float = 0.03, t_end: float = 1.0, dt: float = 0.05,
-                 v_max: float = 0.1, crash_marker: str | None = None):
+                 v_max: float = 0.1, crash_marker: str | None = None,
+                 crash_at: float | None = None):
         self.target, self.t_end, self.dt, self.v_max = target, t_end, dt, v_max
-        self.crash_marker = crash_marker
+        self.crash_marker, self.crash_at = crash_marker, crash_at
         self.observation_space = gym.spaces.Box(np.array([-1.0, 0.0]),
                                                 np.array([1.0, t_end + dt]), dtype=np.float64)
         self.action_space = gym.spaces.Box(-v_max, v_max, shape=(1,), dtype=np.float64)
@@ -43,6 +45,8 @@ class PointMassEnv(gym.Env):
             open(self.crash_marker, "w").close()
             os._exit(3)
         self._p = float((options or {}).get("com_offset", 0.0))
+        if self.crash_at is not None and self._p == self.crash_at:
+            os._exit(4)
         self._k = 0
         return self._obs(), {}
 

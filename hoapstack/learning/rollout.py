@@ -3,7 +3,9 @@
 A :class:`RolloutPool` runs jobs in worker processes (``spawn``: each builds its
 own environment, no simulator state is shared). A worker that dies (segfault,
 out of memory, killed) breaks the pool; the pool is rebuilt and the jobs that
-had no result yet are run again, up to ``max_restarts`` times each. Results come
+had no result yet are run again, up to ``max_restarts`` times each; a job that
+still crashes its worker counts as a failed episode (no transitions, the return
+``crash_return``, ``fell``), so training goes on. Results come
 back in job order whatever the finishing order, and every episode's randomness
 comes from its own seed, so a run does not depend on scheduling.
 """
@@ -24,7 +26,7 @@ from hoapstack.learning.policy import GaussianPolicy
 
 
 class RolloutError(HoapError):
-    """Rollouts that could not be completed (a job kept crashing its worker)."""
+    """Rollouts that cannot be set up (an unknown environment)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,12 +130,29 @@ def _run_job(job: Job) -> Episode:
     return run_episode(_ENV, job)
 
 
-class RolloutPool:
-    """Runs jobs in ``workers`` processes (or in this process when workers == 1)."""
+def crashed_episode(ret: float) -> Episode:
+    """The stand-in for an episode that kept killing its worker."""
+    empty2 = np.zeros((0, 2))
+    return Episode(empty2, np.zeros(0), np.zeros(0), empty2, np.zeros(0, dtype=bool), ret, 0.0,
+                   True, {"crashed": True, "end_reason": "worker crashed"})
 
-    def __init__(self, spec: EnvSpec, workers: int = 1, max_restarts: int = 3):
+
+class RolloutPool:
+    """Runs jobs in ``workers`` processes (or in this process when workers == 1).
+
+    Args:
+        spec: the environment each worker builds.
+        workers: processes.
+        max_restarts: re-runs of a job whose worker died, before it counts as failed.
+        crash_return: the return of a failed episode (the task's fall penalty).
+    """
+
+    def __init__(self, spec: EnvSpec, workers: int = 1, max_restarts: int = 3,
+                 crash_return: float = -5.0):
         self.spec, self.workers, self.max_restarts = spec, max(1, int(workers)), max_restarts
+        self.crash_return = crash_return
         self.restarts = 0
+        self.failed = 0
         self._env = spec.make() if self.workers == 1 else None
         self._pool: ProcessPoolExecutor | None = None
 
@@ -160,8 +179,10 @@ class RolloutPool:
                     broken = True
                     tries[i] += 1
                     if tries[i] > self.max_restarts:
-                        raise RolloutError(f"episode with seed {jobs[i].seed} crashed its "
-                                           f"worker {tries[i]} times; giving up") from None
+                        print(f"episode with seed {jobs[i].seed} crashed its worker "
+                              f"{tries[i]} times; counted as a failed episode", file=sys.stderr)
+                        results[i] = crashed_episode(self.crash_return)
+                        self.failed += 1
             if broken:
                 print(f"rollout worker crashed; restarting the pool and re-running "
                       f"{sum(r is None for r in results)} episode(s)", file=sys.stderr)

@@ -62,3 +62,17 @@ def test_a_crashed_worker_is_restarted_and_its_episode_rerun(tmp_path):
     with RolloutPool(EnvSpec("pointmass")) as ref:
         want = ref.run(jobs)
     assert [e.ret for e in got] == [e.ret for e in want]
+
+
+def test_an_episode_that_always_crashes_counts_as_failed_not_fatal():
+    """A job that kills every worker it runs on becomes a failed episode; the others finish."""
+    from hoapstack.learning.features import RbfFeatures
+    from hoapstack.learning.policy import GaussianPolicy
+    pol = GaussianPolicy(RbfFeatures(t_range=(0.0, 1.0)), 0.02)
+    spec = EnvSpec("pointmass", {"crash_at": 0.5})
+    jobs = [Job(pol, False, 0, {"com_offset": 0.0}), Job(pol, False, 1, {"com_offset": 0.5})]
+    with RolloutPool(spec, workers=2, max_restarts=1) as pool:
+        got = pool.run(jobs)
+        assert pool.failed == 1
+    assert got[0].momentum > 0 and not got[0].fell
+    assert got[1].fell and got[1].ret == -5.0 and len(got[1].a) == 0
