@@ -113,7 +113,9 @@ class SerialPort:
 
         self._serial_error = serial.SerialException
         try:
-            self.ser = serial.serial_for_url(url, baudrate=baud, timeout=0, write_timeout=0.1)
+            # exclusive: a second host on the same robot is refused, not interleaved
+            self.ser = serial.serial_for_url(url, baudrate=baud, timeout=0, write_timeout=0.1,
+                                             exclusive=True)
         except (serial.SerialException, OSError, ValueError) as err:
             raise LinkLost(f"cannot open {url}: {err}") from err
         try:

@@ -134,3 +134,14 @@ def test_pyserial_url_without_a_device_times_out_clearly(model):
         b.configure()
     assert b.counters.timeouts == 3 and b.state is State.ERROR
     b.close()
+
+
+def test_second_host_on_the_same_port_is_refused(backend, emulator, model):
+    """While one backend holds the port, a second one cannot open it (exclusive lock)."""
+    backend.configure()
+    other = Hoap2Backend(model, str(emulator.link), **EASY)
+    with pytest.raises(Exception, match="cannot open .*lock"):
+        other.configure()
+    other.close()
+    backend.step()
+    assert backend.state is State.INACTIVE and not backend.read().health & Health.STALE
