@@ -214,8 +214,11 @@ class Emulator:
         self._counts["corrupted"] += 1
         rng = self._rng
         if rng.random() < 0.5:
-            noise = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 40)))
-            return noise + data  # garbage on the line before a good frame
+            # garbage on the line before a good frame; its first byte is not an (idle) zero,
+            # so every corruption damages at least one chunk the host must reject
+            noise = bytes([rng.randrange(1, 256)] + [rng.randrange(256)
+                                                      for _ in range(rng.randrange(40))])
+            return noise + data
         buf = bytearray(data)
         i = rng.randrange(len(buf) - 1)  # keep the delimiter: the next frame stays in step
         buf[i] ^= 1 << rng.randrange(8)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import tomllib
 
 import numpy as np
@@ -48,7 +49,12 @@ def test_corrupted_answers_are_counted_and_survived(tmp_path, model, calibration
             link = b.read().link
             applied = b.clamp.previous
             measured = b.read().q
-    assert link["crc_errors"] + link["framing_errors"] > 20
+        emu.stop()
+    damaged = json.loads(emu.stdout)["corrupted"]
+    # every damaged answer is rejected (a flip into a zero, or garbage with zeros, makes more
+    # than one bad chunk of it, so at least as many rejections as damaged answers)
+    assert damaged > 50
+    assert link["crc_errors"] + link["framing_errors"] + link["overflows"] >= damaged
     assert link["resyncs"] == link["crc_errors"] + link["framing_errors"] + link["overflows"]
     assert link["timeouts"] > 20 and link["retries"] > 20
     assert sum(bool(f.health & Health.LINK_ERROR) for f in frames) > 20
