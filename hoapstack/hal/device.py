@@ -165,10 +165,3 @@ class Device:
         self.last_seq = None
         self.last_reply = []
         self.last_command_t = None
-
-    def reset(self) -> None:
-        """A device reset (power cycle of the controller): the session ends, servos off."""
-        self._power(False)
-        self.session = False
-        self.status &= P.Status.ESTOP
-        self.last_seq = None
