@@ -7,8 +7,9 @@ Example::
 The robot holds the crouched stance (the ball on its stand) and is timed in
 three ways, each over ``--seconds`` of simulated time:
 
-1. physics alone: the servo law and DART's ``world.step()`` at 0.2 ms, five
-   per tick (the loop of ``DartBackend._physics_tick``, timed per part);
+1. physics alone: ``DartBackend._physics_tick`` (five 0.2 ms steps of the servo
+   law and DART's ``world.step()``, plus the constraint-force and fist-contact
+   bookkeeping), and a copy of its loop that times servo and DART apart;
 2. the sensors: the per-tick divergence check and sensor sampling;
 3. the HAL in the loop: ``read() -> write(hold) -> step()`` through the
    public contract, timed per call.
@@ -55,6 +56,16 @@ def _physics(backend, ticks: int) -> dict[str, float]:
     steps = ticks * backend.config.substeps
     return {"wall": wall, "dart_step_us": t_dart / steps * 1e6,
             "servo_law_us": t_servo / steps * 1e6}
+
+
+def _physics_tick(backend, ticks: int) -> dict[str, float]:
+    """The backend's own physics tick (servo, DART, constraint-force and fist bookkeeping)."""
+    pc = CLOCK
+    start = pc()
+    for _ in range(ticks):
+        backend._physics_tick()
+    wall = pc() - start
+    return {"wall": wall, "tick_us": wall / ticks * 1e6}
 
 
 def _sensors(backend, ticks: int) -> dict[str, float]:
@@ -112,6 +123,7 @@ def measure(seconds: float = 2.0, progress=None, chunks: int = 10) -> dict:
     backend.activate()
     _hal_loop(backend, min(200, ticks))  # warm up caches and the allocator
     phys = _best(_physics, backend, ticks, chunks)
+    physics_tick_us = _best(_physics_tick, backend, ticks, chunks)["tick_us"]
     if progress:
         progress.update(1)
     sensors_us = _best(_sensors, backend, ticks, chunks)["sensors_us"]
@@ -129,6 +141,7 @@ def measure(seconds: float = 2.0, progress=None, chunks: int = 10) -> dict:
     breakdown = {
         "dart_step": dart_tick,
         "servo_law": servo_tick,
+        "physics_bookkeeping": physics_tick_us - dart_tick - servo_tick,
         "sensors_and_checks": sensors_us,
         "read_frame": hal["read_us"],
         "write_clamps": hal["write_us"],
@@ -139,7 +152,7 @@ def measure(seconds: float = 2.0, progress=None, chunks: int = 10) -> dict:
         "physics_dt_s": backend.config.physics_dt,
         "dart_step_us": phys["dart_step_us"],
         "dart_only_real_time_factor": 1e6 * DT / dart_tick,
-        "physics_real_time_factor": sim / phys["wall"],
+        "physics_real_time_factor": 1e6 * DT / physics_tick_us,
         "real_time_factor": sim / hal["wall"],
         "wall_real_time_factor": sim / (hal["clock_wall"] * ticks / max(1, ticks // chunks)),
         "tick_us": tick_us,
@@ -175,7 +188,8 @@ def run(args) -> int:
     print(f"  physics + servo:    real-time factor {out['physics_real_time_factor']:.2f}")
     print(f"  HAL in the loop:    real-time factor {out['real_time_factor']:.2f} "
           f"({out['tick_us']:.0f} us/tick; wall clock {out['wall_real_time_factor']:.2f})")
-    print("  where a tick goes [us of CPU]:")
+    print("  where a tick goes [us of CPU] (other: call overhead and cache misses of the")
+    print("  interleaved loop):")
     for name, us in out["breakdown_us_per_tick"].items():
         print(f"    {name:20s} {us:7.1f}")
     return 0
