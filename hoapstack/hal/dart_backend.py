@@ -335,7 +335,13 @@ class DartBackend(Backend):
                            self.imu.gyro, self.imu.accel, health, self.truth())
 
     def truth(self) -> GroundTruth:
-        """Simulator ground truth (base pose and twist, CoM, ball, contacts)."""
+        """Simulator ground truth (base pose and twist, CoM, ball, contacts).
+
+        ``contacts`` names: "l_foot" / "r_foot" (the sole touches the floor),
+        "ball" (the fist touched the ball during the last tick), "ball_stand" /
+        "ball_floor" (the ball rests on its stand / the floor). Without a ball
+        its position and velocity are NaN.
+        """
         R, p, w, v = self._torso
         pose = np.concatenate([p, pin.Quaternion(R).coeffs()])  # xyz, quaternion x, y, z, w
         twist = np.concatenate([v, w])
