@@ -100,13 +100,14 @@ class ComIk:
         dt: tick [s] (for the joint-limit look-ahead).
         weights: joint costs.
         feedback: gain [1/s] of the feet drift correction.
-        eps: singular-value threshold below which damping starts [m/rad].
+        eps: damping starts when the smallest eigenvalue of J W^-1 J^T is below eps^2
+            (crouched: 6e-4; 1e-4 is reached at knees ~0.25 rad, 0 with straight legs).
         lam_max: maximum damping.
         limit_margin: distance to a joint limit [rad] at which an outward-moving joint locks.
     """
 
     def __init__(self, model: Hoap2Model, dt: float = 0.001, weights: IkWeights = IkWeights(),
-                 feedback: float = 20.0, eps: float = 0.02, lam_max: float = 0.01,
+                 feedback: float = 20.0, eps: float = 0.01, lam_max: float = 0.01,
                  limit_margin: float = 0.005):
         self.model, self.dt, self.weights, self.feedback = model, dt, weights, feedback
         self.eps2, self.lam2_max = eps * eps, lam_max * lam_max

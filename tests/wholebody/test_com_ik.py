@@ -108,13 +108,22 @@ def test_weights_intent(model, crouched):
     assert waist < waist_flat
 
 
-def test_damping_keeps_straight_legs_finite(model):
-    """At the straight-leg singularity (q = 0) the solution stays finite and bounded."""
+def test_damping_keeps_straight_legs_finite(model, crouched):
+    """At the straight-leg singularity (q = 0) damping engages and keeps q' finite and bounded;
+    undamped it is not; in the crouched stance no damping acts."""
     q = np.zeros(len(model.joint_names))
-    ik = ComIk(model)
-    ik.hold_feet(q)
-    qd, _ = ik.solve(q, np.array([0.0, 0.0, 0.05]), np.array([0.1, 0.0, 0.0]))  # up: unreachable
-    assert np.all(np.isfinite(qd)) and np.abs(qd).max() < 50.0
+    v, v_fist = np.array([0.0, 0.0, 0.05]), np.array([0.1, 0.0, 0.0])  # up: unreachable
+    ik, bare = ComIk(model), ComIk(model, lam_max=0.0)
+    for s in (ik, bare):
+        s.hold_feet(q)
+    qd, _ = ik.solve(q, v, v_fist)
+    assert ik.min_eig < ik.eps2
+    assert np.all(np.isfinite(qd)) and np.abs(qd).max() < 10.0
+    qd_bare, _ = bare.solve(q, v, v_fist)
+    assert not (np.all(np.isfinite(qd_bare)) and np.abs(qd_bare).max() < 10.0)
+    ik.hold_feet(crouched)
+    ik.solve(crouched, v, v_fist)
+    assert ik.min_eig > ik.eps2
 
 
 def test_joint_limits_lock_and_count(model, crouched):
