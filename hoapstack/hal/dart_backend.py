@@ -10,8 +10,9 @@ Example::
             robot.write(robot.hold_command())
             robot.step()
 
-The world: the URDF (:func:`~hoapstack.hal.dart_loader.load_skeleton`) on a
-rigid floor (a box whose top is z = 0; only the soles collide), the ball on
+The world (:mod:`.dart_world`): the URDF
+(:func:`~hoapstack.hal.dart_loader.load_skeleton`) on a rigid floor (a box
+whose top is z = 0; only the soles collide), the ball on
 its stand (:mod:`.dart_ball`), gravity -9.81 m/s^2 along z. One command tick
 (1 ms) is five physics steps of 0.2 ms, each with the servo PD law of
 :mod:`.dart_servo`. The robot starts in a calibration posture ("crouched")
@@ -44,7 +45,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import time
-from dataclasses import dataclass, field
 
 import dartpy as dart
 import numpy as np
@@ -52,18 +52,11 @@ import pinocchio as pin
 
 from hoapstack.calibration import load_calibration
 from hoapstack.hal.backend import DT, Backend
-from hoapstack.hal.dart_ball import (
-    BallConfig,
-    FistBallContact,
-    ball_state,
-    make_ball,
-    make_stand,
-)
-from hoapstack.hal.dart_loader import load_skeleton
+from hoapstack.hal.dart_ball import FistBallContact, ball_state, make_ball, make_stand
 from hoapstack.hal.dart_sensors import GRAVITY, Imu, SoleSensors, frame_offset
-from hoapstack.hal.dart_servo import ServoLaw, ServoModel, add_armature
+from hoapstack.hal.dart_servo import ServoLaw
+from hoapstack.hal.dart_world import DartConfig, body_names, build_robot, make_floor
 from hoapstack.hal.exceptions import HalError, SimulationDiverged
-from hoapstack.hal.perturb import LinkPerturbation, apply_to_skeleton, resolve
 from hoapstack.hal.types import GroundTruth, Health, JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
 
@@ -72,47 +65,7 @@ SETTLE_KD = 12.0  # servo damping while settling [N m s/rad] (stable: < 2 I_a / 
 REALTIME_SLACK = 0.02  # [s] behind schedule before real-time pacing restarts from now
 FIST_NEAR = 0.02  # [m]: closer than this at a tick's start, the fist-ball force is evaluated
 
-
-@dataclass(frozen=True, slots=True)
-class DartConfig:
-    """Everything that defines a simulated run (same config + commands = same trajectory).
-
-    Attributes:
-        physics_dt: physics step [s]; ``substeps * physics_dt`` must be the 1 ms tick.
-        substeps: physics steps per command tick.
-        posture: calibration posture to start in.
-        initial_q: start angles [rad] (21,) overriding ``posture``.
-        servo: servo gains, torque limit and armature.
-        ball: the ball and its contact.
-        model_error: perturbations of the simulated robot (a preset name or LinkPerturbations).
-        floor_friction: Coulomb friction coefficient of floor and soles.
-        realtime: pace ``step()`` to the wall clock.
-        max_joint_speed: above this a joint is declared exploded [rad/s].
-        max_body_speed: above this the torso or ball is declared exploded [m/s].
-        calibration: calibration file (postures), the robot's default when None.
-    """
-
-    physics_dt: float = 0.0002
-    substeps: int = 5
-    posture: str = "crouched"
-    initial_q: tuple[float, ...] | None = None
-    servo: ServoModel = field(default_factory=ServoModel)
-    ball: BallConfig = field(default_factory=BallConfig)
-    model_error: str | tuple[LinkPerturbation, ...] = ()
-    floor_friction: float = 1.0
-    realtime: bool = False
-    max_joint_speed: float = 100.0
-    max_body_speed: float = 20.0
-    calibration: str | None = None
-
-    def __post_init__(self):
-        if self.substeps < 1 or not self.physics_dt > 0:
-            raise HalError(f"physics_dt and substeps must be positive, got {self.physics_dt}, "
-                           f"{self.substeps}")
-        if abs(self.physics_dt * self.substeps - DT) > 1e-12:
-            raise HalError(f"substeps * physics_dt must equal the {DT} s tick, got "
-                           f"{self.substeps} x {self.physics_dt}")
-        resolve(self.model_error)  # fail early on an unknown preset
+__all__ = ["DartBackend", "DartConfig"]
 
 
 class DartBackend(Backend):
@@ -140,31 +93,12 @@ class DartBackend(Backend):
     def _on_configure(self) -> None:
         cfg, model = self.config, self.model
         q0 = self._start_posture()
-        robot = load_skeleton(model.urdf_path)
-        apply_to_skeleton(robot, cfg.model_error)
-        add_armature(robot, model.joint_names, cfg.servo.armature)
-        self.dof_index = np.array([robot.getDof(n).getIndexInSkeleton() for n in model.joint_names])
-        for name in model.joint_names:
-            robot.getJoint(name).setLimitEnforcement(True)
-        for i in range(robot.getNumBodyNodes()):
-            for node in robot.getBodyNode(i).getShapeNodes():
-                if node.hasDynamicsAspect():
-                    node.getDynamicsAspect().setFrictionCoeff(cfg.floor_friction)
-        base = model.standing_base(q0)
-        T = dart.math.Isometry3.Identity()
-        T.set_rotation(base.rotation)
-        T.set_translation(base.translation)
-        positions = np.zeros(robot.getNumDofs())
-        positions[:6] = dart.dynamics.FreeJoint.convertToPositions(T)
-        positions[self.dof_index] = q0
-        robot.setPositions(positions)
-        robot.setVelocities(np.zeros(robot.getNumDofs()))
-
+        robot, self.dof_index = build_robot(model, cfg, q0)
         world = dart.simulation.World()
         world.setTimeStep(cfg.physics_dt)
         world.setGravity(GRAVITY)
         world.addSkeleton(robot)
-        world.addSkeleton(self._make_floor(cfg.floor_friction))
+        world.addSkeleton(make_floor(cfg.floor_friction))
         self.world, self.robot = world, robot
         self.torso = robot.getBodyNode("torso")
         self.servo = ServoLaw(cfg.servo, self.dof_index, robot.getNumDofs())
@@ -180,7 +114,7 @@ class DartBackend(Backend):
             forearm = robot.getBodyNode("r_forearm")
             fist = frame_offset(model, "r_fist", "r_forearm")[:3, 3]
             self.contact = FistBallContact(cfg.ball, forearm, fist, self.ball)
-        self._body_name = self._body_names(world)
+        self._body_name, self._bodies = body_names(world)
         self._tau_c = np.zeros(robot.getNumDofs())  # constraint forces, mean over a tick [N, N m]
         self.q_start = q0.copy()
         self.q_start.setflags(write=False)
@@ -214,35 +148,6 @@ class DartBackend(Backend):
             return q
         calibration = load_calibration(self.model.joint_names, self.config.calibration)
         return calibration.posture(self.config.posture)
-
-    @staticmethod
-    def _make_floor(friction: float):
-        floor = dart.dynamics.Skeleton("floor")
-        joint, body = floor.createWeldJointAndBodyNodePair()
-        body.setName("floor")
-        node = body.createShapeNode(dart.dynamics.BoxShape([4.0, 4.0, 0.1]))
-        node.createCollisionAspect()
-        node.createDynamicsAspect().setFrictionCoeff(friction)
-        T = dart.math.Isometry3.Identity()
-        T.set_translation([0.0, 0.0, -0.05])  # top face at z = 0
-        joint.setTransformFromParentBodyNode(T)
-        return floor
-
-    def _body_names(self, world) -> dict[int, str]:
-        """id(body node) -> name, to classify colliding bodies without DART name calls.
-
-        pybind11 hands back the same Python wrapper for a C++ object while one is
-        alive, so the wrappers are kept in ``self._bodies``; a dict lookup by id
-        costs ~0.1 us where ``getName()`` costs ~3 us.
-        """
-        out, self._bodies = {}, []
-        for k in range(world.getNumSkeletons()):
-            skel = world.getSkeleton(k)
-            for i in range(skel.getNumBodyNodes()):
-                body = skel.getBodyNode(i)
-                self._bodies.append(body)
-                out[id(body)] = body.getName()
-        return out
 
     # -- the contract ------------------------------------------------------------
     def _write(self, command: JointCommand) -> None:
