@@ -134,7 +134,8 @@ class SoleSensors:
 
         Args:
             contacts: DART contacts of the last step.
-            shape_body: id(shape node) -> body name (see ``DartBackend._shape_names``).
+            shape_body: id(shape node) -> body name (keep the wrappers alive, see
+                ``dart_world.body_names``).
         """
         out = np.zeros(8)
         for k, foot in enumerate(self.feet):
