@@ -13,6 +13,7 @@ waits, and kills the child if it does not stop: it never leaves one behind.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal as _signal
 import subprocess
@@ -22,6 +23,15 @@ import time
 from pathlib import Path
 
 from hoapstack.exceptions import HoapError
+
+
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when the parent dies (Linux), so no emulator is orphaned
+    by a test run that was killed before its teardown."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, _signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 class EmulatorStartError(HoapError):
@@ -62,7 +72,8 @@ class EmulatorProcess:
     def start(self) -> None:
         self._err = tempfile.TemporaryFile(mode="w+")
         self.proc = subprocess.Popen(self.args, stdout=subprocess.PIPE, stderr=self._err,
-                                     text=True, start_new_session=True)
+                                     text=True, start_new_session=True,
+                                     preexec_fn=_die_with_parent)
         end = time.monotonic() + self.start_timeout
         while not self.link.exists():
             if self.proc.poll() is not None:
