@@ -42,6 +42,7 @@ class SerialBench:
     budget_share_p99: float
     loop: dict
     link: dict
+    samples_us: np.ndarray | None = None
 
 
 def bench_serial(ticks: int = 5000, plant: str = "kinematic", progress=None) -> SerialBench:
@@ -66,7 +67,31 @@ def bench_serial(ticks: int = 5000, plant: str = "kinematic", progress=None) -> 
     p50, p99 = float(np.percentile(rtt, 50)), float(np.percentile(rtt, 99))
     budget = DT * 1e6
     return SerialBench(plant, ticks, p50, p99, float(rtt.max()), p50 / budget, p99 / budget,
-                       loop, link)
+                       loop, link, rtt)
+
+
+def plot_round_trips(result: SerialBench, path: str | Path) -> None:
+    """Histogram of the round trips [us] with p50, p99 and the 1 ms budget, as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    rtt = result.samples_us
+    ax.hist(rtt, bins=np.linspace(0, max(1200.0, float(np.percentile(rtt, 99.9))), 120),
+            color="0.4")
+    for x, label, style in ((result.rtt_p50_us, "p50", "-"), (result.rtt_p99_us, "p99", "--"),
+                            (DT * 1e6, "1 ms budget", ":")):
+        ax.axvline(x, color="C3", linestyle=style, label=f"{label} {x:.0f} us")
+    ax.set_xlabel("TARGET -> STATE round trip [us]")
+    ax.set_ylabel("ticks")
+    ax.set_yscale("log")
+    ax.set_title(f"serial round trip over a pty, {result.plant} plant, {result.ticks} ticks")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def register(sub) -> None:
@@ -83,6 +108,7 @@ def add_arguments(p) -> None:
                    help="active ticks to time (default 5000)")
     p.add_argument("--plant", choices=("kinematic", "dart"), default="kinematic",
                    help="the emulator's plant (default kinematic: the link's own cost)")
+    p.add_argument("--plot", metavar="PNG", help="write a histogram of the round trips")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -93,8 +119,12 @@ def run(args) -> int:
 
     with tqdm(total=args.ticks, unit="tick", file=sys.stderr, leave=False) as bar:
         result = bench_serial(args.ticks, args.plant, bar)
+    if args.plot:
+        plot_round_trips(result, args.plot)
     if args.json:
-        print_json(asdict(result))
+        out = asdict(result)
+        del out["samples_us"]
+        print_json(out)
     else:
         print(f"serial round trip over a pty ({result.plant} plant, {result.ticks} ticks): "
               f"p50 {result.rtt_p50_us:.0f} us, p99 {result.rtt_p99_us:.0f} us, "
