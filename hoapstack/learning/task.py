@@ -20,13 +20,20 @@ running maximum, a decision interval pays
 .. math::
 
     c = k \\sum_{ticks} g(t)\\,(S(t) - S(t - 1\\,\\mathrm{ms})), \\qquad
-    g(t) = +1 \\text{ if } |t - t_b| \\le w, \\; -1 \\text{ otherwise}
+    g(t) = +1 \\text{ if } t_a - m \\le t \\le t_a + 1/(4f) + m, \\; -1 \\text{ otherwise}
 
-so an episode's return is k S(T) when the ball is struck near the planned impact
-t_b and -k S(T) when it is struck at another time (a fall or a lunge onto the ball,
-which ignores the punch's timing). The ball's momentum m_b sqrt(S(T)) is what
-learning is judged by. Speed only counts horizontally: a ball falling off its
-stand gains vertical speed that no punch gave it.
+i.e. speed given to the ball while the fist's stroke goes out (from the punch
+start t_a to the stroke's peak a quarter period later, margin m) pays, speed given
+at any other time costs: a lunge or fall onto the ball after the stroke, which
+ignores the punch's timing, is punished, and the sign splits the rewards as the
+paper's bias t_b does. An episode struck in time returns k S(T). (t_b, the
+impact of the CoM-still punch, lies inside the window; a CoM further forward
+meets the ball earlier in the stroke, one further back later.)
+
+The ball's momentum m_b sqrt(S(T)) is what learning is judged by. Only the speed
+the fist gives counts: S is updated on ticks with fist-ball contact and the tick
+after, and only horizontally (a ball rolling off its stand's edge gains speed,
+vertical and horizontal, that no punch gave it).
 
 Termination (reward ``fall_penalty`` = -5, ``fell`` in the info): both feet off the
 ground (every sole sensor below 0.5 N for 5 ticks), the torso lower than
@@ -74,7 +81,7 @@ class TaskConfig:
             also stop its CoM and stay up after the punch.
         decision_dt: time between decisions (50 ms in the paper).
         v_max: bound of the action |a|.
-        window: half-width w of the positive-reward window around t_b.
+        window_margin: m, the positive-reward window's margin on each side [s].
         reward_scale: k [s^2/m^2].
         fall_penalty: reward on termination.
         min_torso_height, max_tilt: fall thresholds [m], [rad].
@@ -92,7 +99,7 @@ class TaskConfig:
     t_end: float = 1.9
     decision_dt: float = 0.05
     v_max: float = 0.2
-    window: float = 0.2
+    window_margin: float = 0.02
     reward_scale: float = 10.0
     fall_penalty: float = -5.0
     min_torso_height: float = 0.2
@@ -136,6 +143,8 @@ class PunchEnv(gym.Env):
         self.ball = self._place_ball()
         T = self.task
         self.t_b = self._impact_time()
+        P, m = self.punch, self.task.window_margin
+        self._window = (P.t_a - m, P.t_a + 0.25 / P.frequency + m)
         self.observation_space = gym.spaces.Box(np.array([-0.2, 0.0]),
                                                 np.array([0.2, T.t_end + 1.0]), dtype=np.float64)
         self.action_space = gym.spaces.Box(-T.v_max, T.v_max, shape=(1,), dtype=np.float64)
@@ -164,6 +173,7 @@ class PunchEnv(gym.Env):
         """The task's parameters (JSON-able), for learned.npz."""
         me = self.model_error if isinstance(self.model_error, str) else repr(self.model_error)
         return {"task": asdict(self.task), "punch": asdict(self.punch), "t_b": self.t_b,
+                "reward_window": list(self._window),
                 "ball_position": list(self.ball.position), "psi_dir": PSI_DIR.tolist(),
                 "model_error": me, "tick": TICK, "physics_dt": 0.0002}
 
@@ -184,6 +194,7 @@ class PunchEnv(gym.Env):
         self._record = bool(options.get("record", False))
         self._trace = {"t": [], "com": [], "q": [], "com_x": []}
         self._s_max, self._airborne, self._k = 0.0, 0, 0
+        self._touching = False
         self._ended: str | None = None
         self._offset = float(offset)
         self._tick(None)  # the first tick fixes the controller's origin
@@ -242,11 +253,16 @@ class PunchEnv(gym.Env):
             self._trace["q"].append(frame.q)
             self._trace["com_x"].append(self.controller.state.com[0])
         self._check_fall(frame)
+        touching = "ball" in truth.contacts
+        counts = touching or self._touching
+        self._touching = touching
+        if not counts:  # only speed the fist gives: rolling off the stand's edge adds some too
+            return 0.0
         s = float(truth.ball_velocity[0] ** 2 + truth.ball_velocity[1] ** 2)
         if s <= self._s_max:
             return 0.0
         gain, self._s_max = s - self._s_max, s
-        weight = 1.0 if abs(t - self.t_b) <= T.window else -1.0
+        weight = 1.0 if self._window[0] <= t <= self._window[1] else -1.0
         return T.reward_scale * weight * gain
 
     def _check_fall(self, frame) -> None:
