@@ -87,3 +87,17 @@ def test_urdf_is_generated_from_its_table():
     tool = Path(__file__).resolve().parents[1] / "tools" / "make_urdf.py"
     out = subprocess.run([sys.executable, str(tool), "--check"], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout
+
+
+def test_json_output_is_strict():
+    """Figures that could not be measured (NaN, inf) print as null, never as bare NaN."""
+    import io
+    from contextlib import redirect_stdout
+
+    from hoapstack.commands.common import print_json
+
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        print_json({"a": float("nan"), "b": np.array([1.0, np.inf]), "c": np.float32(2.5)})
+    assert json.loads(buf.getvalue(), parse_constant=lambda c: pytest.fail(c)) == {
+        "a": None, "b": [1.0, None], "c": 2.5}

@@ -45,19 +45,22 @@ def positive_int(text: str) -> int:
 
 
 def to_jsonable(value: Any) -> Any:
-    """numpy arrays and scalars -> lists and floats, recursively."""
+    """numpy arrays and scalars -> lists and numbers, recursively; NaN and inf -> None.
+
+    Strict JSON has no NaN: a figure that could not be measured prints as null.
+    """
     if isinstance(value, dict):
         return {k: to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
+    if isinstance(value, (list, tuple, np.ndarray)):
         return [to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
     if isinstance(value, np.generic):
-        return value.item()
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
     return value
 
 
 def print_json(obj: dict[str, Any]) -> None:
-    """One JSON object on stdout."""
-    json.dump(to_jsonable(obj), sys.stdout)
+    """One strict JSON object on stdout."""
+    json.dump(to_jsonable(obj), sys.stdout, allow_nan=False)
     sys.stdout.write("\n")
