@@ -120,6 +120,7 @@ class ComIk:
         self.w_arm[waist] = 1.0 / weights.arm_waist
         self.lo = model.lower + limit_margin
         self.hi = model.upper - limit_margin
+        self._mid, self._half = 0.5 * (self.lo + self.hi), 0.5 * (self.hi - self.lo)
         self.kin = Kinematics(model)
         self.J = np.zeros((12, n))
         self.r = np.zeros(12)
@@ -140,6 +141,7 @@ class ComIk:
         k.update(q)
         self._feet_rel[:] = k.sole_pos[k.LEFT] - k.sole_pos[k.RIGHT]
         self._feet_rot[:] = k.sole_rot
+        self._feet_rot_T = np.ascontiguousarray(np.transpose(self._feet_rot, (0, 2, 1)))
 
     def solve(self, q: np.ndarray, v_com: np.ndarray, v_fist: np.ndarray | None = None):
         """Joint velocities q' [rad/s], (21,) for CoM velocity v_com [m/s] (torso axes).
@@ -210,7 +212,11 @@ class ComIk:
     def _outward(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Joints whose next target would enter the limit margin while moving outwards."""
         nxt = q + qd * self.dt
-        return ((nxt > self.hi) & (qd > 0)) | ((nxt < self.lo) & (qd < 0))
+        off = nxt - self._mid
+        out = np.abs(off) > self._half  # in a margin band at all (rare): which way is it going?
+        if out.any():
+            out &= off * qd > 0
+        return out
 
     def _fit_speed(self, qd: np.ndarray) -> np.ndarray:
         """Scale the null-space part (``self._arm``) so that |q'_i| <= the velocity limit."""
@@ -237,10 +243,12 @@ class ComIk:
         e *= 0.5 * K
         np.subtract(v_com, e, out=r[0:3])
         np.add(v_com, e, out=r[3:6])
-        for row, foot in ((6, 1), (9, 0)):
-            # orientation error in torso axes, log(R R_held^T), to first order at the target
-            r[row:row + 3] = pin.log3(k.sole_rot[foot] @ self._feet_rot[foot].T)
-            r[row:row + 3] += self._rot_shift[foot]
+        # orientation error in torso axes, log(R R_held^T), to first order at the target
+        M = np.matmul(k.sole_rot, self._feet_rot_T)  # both feet at once, (2, 3, 3)
+        r[6:9] = pin.log3(M[1])
+        r[9:12] = pin.log3(M[0])
+        r[6:9] += self._rot_shift[1]
+        r[9:12] += self._rot_shift[0]
         r[6:12] *= -K
 
     def _solve_weighted(self, w_com, w_arm, v_fist):

@@ -65,11 +65,12 @@ class Kinematics:
         Jc = pin.jacobianCenterOfMass(pm, d, False)
         self.J_com[:] = Jc[:, BASE_NV:]
         self.com[:] = d.com[0]
+        oMf = d.oMf
         for k, fid in enumerate(self._soles):
-            M = d.oMf[fid]
-            self.sole_pos[k] = M.translation
-            self.sole_rot[k] = M.rotation
+            H = oMf[fid].homogeneous  # one Eigen -> numpy conversion per frame
+            self.sole_pos[k] = H[:3, 3]
+            self.sole_rot[k] = H[:3, :3]
             self.J_sole[k] = pin.getFrameJacobian(pm, d, fid, _LWA)[:, BASE_NV:]
         if fist:
-            self.fist[:] = d.oMf[self._fist].translation
+            self.fist[:] = oMf[self._fist].translation
             self.J_fist[:] = pin.getFrameJacobian(pm, d, self._fist, _LWA)[:3, BASE_NV:]

@@ -40,10 +40,13 @@ class SupportPolygon:
         d = np.roll(v, -1, axis=0) - v
         self.normals = np.stack([d[:, 1], -d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
         self.offsets = np.einsum("ij,ij->i", self.normals, v)  # n_k . a_k = b_k
+        self._edges = [((float(n[0]), float(n[1])), float(b))
+                       for n, b in zip(self.normals, self.offsets, strict=True)]
 
     def margin(self, p: np.ndarray) -> float:
         """Signed distance [m] from p to the nearest edge line; positive inside."""
-        return float((self.offsets - self.normals @ p[:2]).min())
+        x, y = float(p[0]), float(p[1])  # plain floats: a handful of edges
+        return min(b - nx * x - ny * y for (nx, ny), b in self._edges)
 
     def shrunk(self, by: float) -> SupportPolygon:
         """The polygon with every edge moved inwards by ``by`` [m] (stays convex)."""

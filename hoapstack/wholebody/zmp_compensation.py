@@ -77,6 +77,7 @@ class ZmpCompensator:
         self.dt, self.gain, self.beta, self.max_speed = dt, gain, beta, max_speed
         self.delta = np.zeros(2)        # Delta r_i [m]
         self.delta_prev = np.zeros(2)   # Delta r_{i-1} [m]
+        self._acc = np.zeros(2)
         self.saturations = 0
 
     def reset(self, velocity: np.ndarray | None = None) -> None:
@@ -116,8 +117,11 @@ class ZmpCompensator:
 
     @property
     def acceleration(self) -> np.ndarray:
-        """Commanded CoM acceleration (Delta r_{i+1} - Delta r_i) / dt^2 [m/s^2], (2,)."""
-        return (self.delta - self.delta_prev) / (self.dt * self.dt)
+        """Commanded CoM acceleration (Delta r_{i+1} - Delta r_i) / dt^2 [m/s^2], (2,) (a view)."""
+        k = 1.0 / (self.dt * self.dt)
+        d, p = self.delta, self.delta_prev
+        self._acc[0], self._acc[1] = (d[0] - p[0]) * k, (d[1] - p[1]) * k
+        return self._acc
 
     @property
     def velocity(self) -> np.ndarray:
