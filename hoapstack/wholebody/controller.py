@@ -4,12 +4,13 @@ One tick (1 ms), all from the sensor frame (no wall clock, no backend, no
 ground truth):
 
 1. CoM position and velocity in the world from q, q' with the feet flat
-   (:mod:`.estimator`); ZMP from the eight sole forces (:mod:`.zmp`); the CoM
-   acceleration from the ZMP, x'' = w^2 (x - p), w^2 = g / z.
+   (:mod:`.estimator`, one kinematics pass shared with the IK); ZMP from the
+   eight sole forces (:mod:`.zmp`); w^2 = g / z.
 2. CoM velocity reference: the external one (velocity mode) or
    v_ref = x_r' + K_C (x_r - x) (position mode).
-3. Objective ZMP from the inverted-pendulum PID (:mod:`.ip_pid`), kept inside
-   the support polygon shrunk by ``zmp_inset``.
+3. Objective ZMP from the inverted-pendulum PID (:mod:`.ip_pid`; its D term
+   takes the commanded CoM acceleration), kept inside the support polygon
+   shrunk by ``zmp_inset``.
 4. CoM displacement from ZMP compensation (:mod:`.zmp_compensation`); the CoM
    height is held, v_z = K_z (z_0 - z).
 5. Joint velocities from the CoM-Jacobian redundancy resolution with the feet
@@ -29,6 +30,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
@@ -110,6 +112,11 @@ class Controller:
         return self.ik.limit_counts
 
     @property
+    def polygon(self):
+        """The support polygon (world, fixed at the first frame), or None before it."""
+        return getattr(self, "_polygon", None)
+
+    @property
     def tripped(self) -> str | None:
         """Why the safety monitor switched to the safe hold, or None."""
         return self.safety.reason
@@ -143,7 +150,7 @@ class Controller:
             s.zmp[:] = zmp
         s.zmp_margin = self._polygon.margin(s.zmp)
         ref = reference if reference is not None else self._hold_ref
-        com_error = self._com_error(ref)
+        com_error = s.com_error = self._com_error(ref)
         if self.safety.check(t, frame.health, s.force_total, s.zmp_margin, com_error):
             return self._hold()
         q_dot = self._control(t, ref, frame.q)
@@ -229,7 +236,5 @@ class Controller:
         return JointCommand(self.q_target.copy(), np.zeros_like(self.q_target))
 
 
-def _se3(R: np.ndarray, p: np.ndarray):
-    import pinocchio as pin
-
+def _se3(R: np.ndarray, p: np.ndarray) -> pin.SE3:
     return pin.SE3(np.array(R), np.array(p))

@@ -132,7 +132,7 @@ class WholeBodyRun:
         """Write the log as one .npz (format in the module docstring)."""
         n = self.n
         arrays = {k: self.log[k][:n] for k in LOG_KEYS if k != "polygon"}
-        arrays["polygon"] = self.controller._polygon.vertices
+        arrays["polygon"] = self.controller.polygon.vertices
         meta = {"version": LOG_VERSION, "config": _jsonable(asdict(self.controller.config)),
                 "summary": self.summary()}
         np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
