@@ -64,12 +64,12 @@ class IkWeights:
     other: float = 1.0
 
 
-try:  # numpy's inverse without its Python wrapper (~5 us instead of ~14 us for 12 x 12)
+try:  # numpy's inverse without its Python wrapper (~4 us instead of ~14 us for 12 x 12)
     from numpy.linalg import _umath_linalg
 
     def _inv(A: np.ndarray) -> np.ndarray:
-        with np.errstate(all="ignore"):
-            return _umath_linalg.inv(A, signature="d->d")
+        A.flat[:: len(A) + 1] += 1e-12  # never exactly singular (no LAPACK warning)
+        return _umath_linalg.inv(A, signature="d->d")
 except ImportError:  # pragma: no cover - other numpy layouts
     _inv = np.linalg.inv
 

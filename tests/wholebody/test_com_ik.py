@@ -108,21 +108,28 @@ def test_weights_intent(model, crouched):
     assert waist < waist_flat
 
 
-def test_damping_keeps_straight_legs_finite(model, crouched):
-    """At the straight-leg singularity (q = 0) damping engages and keeps q' finite and bounded;
-    undamped it is not; in the crouched stance no damping acts."""
-    q = np.zeros(len(model.joint_names))
-    v, v_fist = np.array([0.0, 0.0, 0.05]), np.array([0.1, 0.0, 0.0])  # up: unreachable
-    ik, bare = ComIk(model), ComIk(model, lam_max=0.0)
-    for s in (ik, bare):
-        s.hold_feet(q)
-    qd, _ = ik.solve(q, v, v_fist)
-    assert ik.min_eig < ik.eps2
-    assert np.all(np.isfinite(qd)) and np.abs(qd).max() < 10.0
-    qd_bare, _ = bare.solve(q, v, v_fist)
-    assert not (np.all(np.isfinite(qd_bare)) and np.abs(qd_bare).max() < 10.0)
+def test_damping_near_the_straight_leg_singularity(model, crouched):
+    """Knees nearly straight, a task along the singular direction: damping keeps q' bounded
+    where the undamped pseudo-inverse explodes; in the crouched stance no damping acts."""
+    q = crouched.copy()
+    for leg in "lr":
+        for j in ("hip_pitch", "knee", "ankle_pitch"):
+            q[model.joint_index(f"{leg}_{j}")] *= 0.01  # knees at 0.007 rad
+    speeds = {}
+    for lam in (0.01, 0.0):
+        ik = ComIk(model, lam_max=lam)
+        ik.hold_feet(q)
+        ik.prepare(q)
+        JW = ik.J * ik.w_com
+        _, V = np.linalg.eigh(JW @ ik.J.T)
+        ik.r[:] = 0.05 * V[:, 0]  # 5 cm/s along the least reachable task direction
+        qd = ik._solve_weighted(ik.w_com, ik.w_arm, None)
+        assert ik.min_eig < ik.eps2
+        speeds[lam] = np.abs(qd).max()
+    assert speeds[0.01] < 5.0 and speeds[0.0] > 50.0
+    ik = ComIk(model)
     ik.hold_feet(crouched)
-    ik.solve(crouched, v, v_fist)
+    ik.solve(crouched, np.zeros(3), np.zeros(3))
     assert ik.min_eig > ik.eps2
 
 
