@@ -15,6 +15,17 @@ Actor, with an eligibility trace of the score function:
     D_t = \\beta D_{t-1} + \\nabla_\\theta \\log\\pi(a_t \\mid x_t), \\qquad
     \\theta \\leftarrow \\theta + \\alpha_\\theta D_t \\delta_t, \\qquad 0 \\le \\beta < 1
 
+Action bound (not in the paper, needed because the environment clips the action
+to |a| <= a_max): where the mean leaves the bound, every sample is clipped to the
+same action, the outcome no longer depends on the sample and the score-function
+gradient carries no information, so the mean would drift off unchecked (it did:
+after the punch it ran to 0.8 m/s and the robot fell every episode). A penalty
+pulls it back, on each step with |mu(x_t)| > a_max:
+
+.. math::
+
+    \theta \leftarrow \theta - \alpha_b\,(\mu(x_t) - \mathrm{clip}(\mu(x_t)))\,\phi(x_t)
+
 The trace restarts at zero each episode. The last transition of an episode has
 V(x_T) = 0: time is part of the state and the episode ends at a fixed time (or
 on a fall), so the episode end is a true terminal state of this finite task.
@@ -78,13 +89,17 @@ class ActorCritic:
         alpha_actor: actor step alpha_theta.
         alpha_critic: critic step alpha_w.
         beta: discount and trace decay, 0 <= beta < 1.
+        action_bound: a_max [m/s] of the bound penalty (None: no penalty).
+        alpha_bound: its step alpha_b.
     """
 
     def __init__(self, policy: GaussianPolicy, alpha_actor: float = 0.5,
-                 alpha_critic: float = 0.2, beta: float = 0.95):
+                 alpha_critic: float = 0.2, beta: float = 0.95,
+                 action_bound: float | None = None, alpha_bound: float = 1.0):
         if not alpha_actor > 0:
             raise LearnerError(f"alpha_actor must be > 0, got {alpha_actor}")
         self.policy, self.alpha_actor = policy, alpha_actor
+        self.action_bound, self.alpha_bound = action_bound, alpha_bound
         self.critic = TdCritic(policy.features, policy.features.size, alpha_critic, beta)
         self.trace = np.zeros(policy.n_params)
 
@@ -105,7 +120,14 @@ class ActorCritic:
         delta = self.critic.update(t.x, t.c, t.x_next, t.terminal)
         self.trace *= self.beta
         self.trace += self.policy.grad_log_prob(t.x, t.a)
-        self.policy.params = self.policy.params + self.alpha_actor * delta * self.trace
+        step = self.alpha_actor * delta * self.trace
+        if self.action_bound is not None:
+            phi = self.policy.features(t.x)
+            mu = float(phi @ self.policy.theta)
+            excess = mu - min(max(mu, -self.action_bound), self.action_bound)
+            if excess:
+                step[: phi.size] -= self.alpha_bound * excess * phi
+        self.policy.params = self.policy.params + step
         return delta
 
     def learn_episode(self, transitions: Iterable[Transition]) -> float:

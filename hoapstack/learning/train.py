@@ -52,6 +52,8 @@ class TrainConfig:
         com_range, t_range: the RBF grid box [m], [s].
         sigma: exploration noise of the actor-critic [m/s].
         alpha_actor, alpha_critic, beta: actor-critic steps and discount.
+        action_bound, alpha_bound: the actor-critic's penalty on a mean beyond the
+            task's action bound (see :mod:`.actor_critic`).
         cma_step, cma_popsize, cma_diagonal: CMA-ES initial step [m/s], population, sep-CMA.
         checkpoint_every: episodes between checkpoints.
     """
@@ -63,10 +65,12 @@ class TrainConfig:
     env: EnvSpec = field(default_factory=EnvSpec)
     com_range: tuple[float, float] = (-0.04, 0.04)
     t_range: tuple[float, float] = (0.5, 1.9)   # the decision window of the task
-    sigma: float = 0.02
+    sigma: float = 0.03
     alpha_actor: float = 0.0005
     alpha_critic: float = 0.2
     beta: float = 0.95
+    action_bound: float | None = 0.2   # the task's v_max
+    alpha_bound: float = 1.0
     cma_step: float = 0.05
     cma_popsize: int | None = None
     cma_diagonal: bool = True
@@ -145,7 +149,7 @@ class Trainer:
         self.policy = GaussianPolicy(config.features(), config.sigma)
         if config.algo == "ac":
             self.learner = ActorCritic(self.policy, config.alpha_actor, config.alpha_critic,
-                                       config.beta)
+                                       config.beta, config.action_bound, config.alpha_bound)
         else:
             self.learner = Cmaes(self.policy, config.cma_step, config.seed, config.cma_popsize,
                                  config.cma_diagonal)

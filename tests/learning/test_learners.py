@@ -124,3 +124,17 @@ def test_cmaes_improves_and_resumes_identically():
     for _ in range(5):
         generation(es2, pol2)
     np.testing.assert_array_equal(es2.mean, es.mean)
+
+
+def test_bound_penalty_pulls_a_runaway_mean_back_inside_the_action_range():
+    """With zero TD error, a mean beyond the action bound is pulled back to within it."""
+    pol = GaussianPolicy(TOY, sigma=0.02, theta=np.full(100, 0.8))
+    agent = ActorCritic(pol, alpha_actor=1e-9, alpha_critic=1e-9, action_bound=0.2,
+                        alpha_bound=1.0)
+    x = np.array([0.0, 0.5])
+    for _ in range(300):
+        agent.update(Transition(x, 0.8, 0.0, x, True))
+    assert 0.19 < pol.mean(x) < 0.21
+    free = ActorCritic(GaussianPolicy(TOY, theta=np.full(100, 0.8)), alpha_actor=1e-9)
+    free.update(Transition(x, 0.8, 0.0, x, True))
+    assert free.policy.mean(x) > 0.79
