@@ -24,7 +24,7 @@ pulls it back, on each step with |mu(x_t)| > a_max:
 
 .. math::
 
-    \theta \leftarrow \theta - \alpha_b\,(\mu(x_t) - \mathrm{clip}(\mu(x_t)))\,\phi(x_t)
+    \\theta \\leftarrow \\theta - \\alpha_b\\,(\\mu(x_t) - \\mathrm{clip}(\\mu(x_t)))\\,\\phi(x_t)
 
 The trace restarts at zero each episode. The last transition of an episode has
 V(x_T) = 0: time is part of the state and the episode ends at a fixed time (or
