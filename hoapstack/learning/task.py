@@ -36,10 +36,16 @@ after, and only horizontally (a ball rolling off its stand's edge gains speed,
 vertical and horizontal, that no punch gave it).
 
 Termination (reward ``fall_penalty`` = -5, ``fell`` in the info): both feet off the
-ground (every sole sensor below 0.5 N for 5 ticks), the torso lower than
+ground (every sole sensor below 0.5 N for 5 ticks), the true CoM outside the
+support polygon (tipping over an edge), the torso lower than
 ``min_torso_height`` or tilted more than ``max_tilt``, the controller's safety
 monitor tripping (ZMP at the polygon edge, feet unloading, CoM run away), or the
-simulation diverging. Truncation at ``t_end``.
+simulation diverging. Truncation at ``t_end``, unless the robot cannot stop there:
+if the capture point xi = c + c'/omega (omega = sqrt(g / c_z), the linear inverted
+pendulum's; c' from the true CoM over the last 10 ms) lies outside the support
+polygon, a robot that cannot step will fall, and the episode ends terminated with
+the penalty (a policy that punches by throwing itself forward just before the end
+must not look like one that stays up).
 
 Model errors (``model_error``): the simulated robot is perturbed
 (:mod:`hoapstack.hal.perturb`); the controller keeps the nominal model.
@@ -53,6 +59,7 @@ from dataclasses import asdict, dataclass
 import gymnasium as gym
 import numpy as np
 
+from hoapstack.geometry import polygon_margin
 from hoapstack.hal.dart_backend import DartBackend
 from hoapstack.hal.dart_ball import BallConfig
 from hoapstack.hal.exceptions import HalError
@@ -157,6 +164,7 @@ class PunchEnv(gym.Env):
         from hoapstack.calibration import load_calibration
         q0 = load_calibration(self.model.joint_names).posture("crouched")
         base = self.model.standing_base(q0)
+        self.polygon = self.model.support_polygon(q0, base)[:, :2]  # world, fixed feet
         r = self.task.ball_radius
         y, z = self.punch.pre_punch[1], self.punch.pre_punch[2]
         contact = np.array([self.punch.contact_x(self.task.contact_fraction) + r, y, z])
@@ -195,6 +203,7 @@ class PunchEnv(gym.Env):
         self._trace = {"t": [], "com": [], "q": [], "com_x": []}
         self._s_max, self._airborne, self._k = 0.0, 0, 0
         self._touching = False
+        self._coms: list[np.ndarray] = []
         self._ended: str | None = None
         self._offset = float(offset)
         self._tick(None)  # the first tick fixes the controller's origin
@@ -214,6 +223,8 @@ class PunchEnv(gym.Env):
             if self._ended is not None or self._k * TICK >= T.t_end - 1e-9:
                 break
             reward += self._tick(ref)
+        if self._ended is None and self._k * TICK >= T.t_end - 1e-9:
+            self._check_capture_point()
         terminated = self._ended is not None
         truncated = not terminated and self._k * TICK >= T.t_end - 1e-9
         if terminated:
@@ -271,15 +282,31 @@ class PunchEnv(gym.Env):
             return
         feet_off = frame.sole_forces.max() < 0.5
         self._airborne = self._airborne + 1 if feet_off else 0
+        com = frame.truth.com
+        self._coms.append(com)
+        if len(self._coms) > 11:
+            del self._coms[0]
         pose = frame.truth.base_pose
         qx, qy = pose[3], pose[4]
         tilt = 2.0 * math.asin(min(1.0, math.hypot(qx, qy)))
         if self._airborne >= 5:
             self._ended = "both feet off the ground"
+        elif polygon_margin(com[:2], self.polygon) < 0.0:
+            self._ended = "fell (CoM outside the support polygon)"
         elif pose[2] < T.min_torso_height or tilt > T.max_tilt:
             self._ended = f"fell (torso at {pose[2]:.3f} m, tilt {tilt:.2f} rad)"
         elif self.controller.tripped:
             self._ended = f"controller safety: {self.controller.tripped}"
+
+    def capture_point(self) -> np.ndarray:
+        """xi = c + c' / omega [m] (x, y) of the true CoM, c' over the last 10 ms."""
+        c = self._coms[-1]
+        v = (c - self._coms[0]) / (TICK * (len(self._coms) - 1))
+        return c[:2] + v[:2] / math.sqrt(9.81 / c[2])
+
+    def _check_capture_point(self) -> None:
+        if len(self._coms) > 1 and polygon_margin(self.capture_point(), self.polygon) < 0.0:
+            self._ended = "cannot stop (capture point outside the support polygon)"
 
     def _final_info(self) -> dict:
         info = {"momentum": self.ball.mass * math.sqrt(self._s_max),
