@@ -40,6 +40,14 @@ weight set to 0 in both tasks and the solution recomputed), and counted in
 its velocity limit, the null-space (arm) part is scaled down, q' = q'_1 + s N k
 with the largest s <= 1 that fits, counted in ``speed_scalings``; the
 balance (primary) part is never scaled. Nothing is clipped afterwards.
+
+Evaluation (one tick, few numpy calls). J is one product of a constant 0/+-1
+selection matrix with the kinematics' stacked Jacobian, written next to r' in
+one buffer [J | r'], so that a single product gives J^# [J | r'] = [J^# J | q'_1]
+(q'_1 = J^# r'), and a second J_a [J^# J | q'_1] gives J_a J^# J (hence
+J_a N = J_a - J_a J^# J) and J_a q'_1 together; N k = k - (J^# J) k reuses
+the first product. The 3 x 3 inverse of the fist task is the closed form
+(:mod:`.damped`).
 """
 
 from __future__ import annotations
@@ -50,6 +58,7 @@ import numpy as np
 import pinocchio as pin
 
 from hoapstack.model import Hoap2Model
+from hoapstack.wholebody.damped import damped_inverse, damped_inverse3
 from hoapstack.wholebody.kinematics import Kinematics
 
 RIGHT_ARM = ("r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow")
@@ -64,32 +73,16 @@ class IkWeights:
     other: float = 1.0
 
 
-try:  # numpy's inverse without its Python wrapper (~4 us instead of ~14 us for 12 x 12)
-    from numpy.linalg import _umath_linalg
-
-    def _inv(A: np.ndarray) -> np.ndarray:
-        A.flat[:: len(A) + 1] += 1e-12  # never exactly singular (no LAPACK warning)
-        return _umath_linalg.inv(A, signature="d->d")
-except ImportError:  # pragma: no cover - other numpy layouts
-    _inv = np.linalg.inv
-
-
-def _damped_inverse(A: np.ndarray, eps2: float, lam2_max: float):
-    """(A + lambda^2 I)^-1 of a symmetric PSD matrix, lambda^2 = lam2_max (1 - s/eps2) for s < eps2.
-
-    s is estimated cheaply as 1 / ||A^-1||_F, a lower bound on the smallest
-    eigenvalue within a factor sqrt(n) (no eigen-decomposition in the 1 kHz path).
-
-    Returns the inverse and the estimate s.
-    """
-    inv = _inv(A)
-    flat = inv.ravel()
-    norm2 = float(flat @ flat)
-    s = 1.0 / np.sqrt(norm2) if np.isfinite(norm2) and norm2 > 0 else 0.0
-    if s < eps2:
-        lam2 = lam2_max * (1.0 - s / eps2)
-        inv = _inv(A + lam2 * np.eye(len(A)))
-    return inv, s
+def _selection(n_all: int = 18) -> np.ndarray:
+    """T with J = T J_all: rows [J_C - J_rv; J_C - J_lv; J_rw; J_lw] from the stacked
+    kinematics Jacobian (rows 0:3 CoM, 3:6 fist, 6:12 left [v; w], 12:18 right [v; w])."""
+    T = np.zeros((12, n_all))
+    eye = np.eye(3)
+    T[0:3, 0:3], T[0:3, 12:15] = eye, -eye
+    T[3:6, 0:3], T[3:6, 6:9] = eye, -eye
+    T[6:9, 15:18] = eye
+    T[9:12, 9:12] = eye
+    return T
 
 
 class ComIk:
@@ -111,7 +104,7 @@ class ComIk:
                  limit_margin: float = 0.005):
         self.model, self.dt, self.weights, self.feedback = model, dt, weights, feedback
         self.eps2, self.lam2_max = eps * eps, lam_max * lam_max
-        n = len(model.joint_names)
+        n = self._n = len(model.joint_names)
         arm = [model.joint_index(j) for j in RIGHT_ARM]
         waist = model.joint_index("waist")
         self.w_com = np.full(n, 1.0 / weights.other)
@@ -122,8 +115,11 @@ class ComIk:
         self.hi = model.upper - limit_margin
         self._mid, self._half = 0.5 * (self.lo + self.hi), 0.5 * (self.hi - self.lo)
         self.kin = Kinematics(model)
-        self.J = np.zeros((12, n))
-        self.r = np.zeros(12)
+        self._T = _selection(len(self.kin.J_all))
+        # [J | r'] in one buffer (see the module docstring); J and r are views into it
+        self._Jr = np.zeros((12, n + 1))
+        self.J = self._Jr[:, :n]
+        self.r = self._Jr[:, n]
         self.limit_counts = np.zeros(n, dtype=int)
         self.speed_scalings = 0
         self.vmax = np.asarray(model.velocity_limit, dtype=float) * 0.98
@@ -131,9 +127,20 @@ class ComIk:
         self._arm: np.ndarray | None = None  # the null-space (arm) part of the last solution
         self._feet_rel = np.zeros(3)     # held p_l - p_r (torso axes)
         self._feet_rot = np.zeros((2, 3, 3))
+        self._feet_rot_T = np.zeros((2, 3, 3))
         # positions at the target posture (set by prepare)
         self.com_t, self.fist_t = np.zeros(3), np.zeros(3)
         self.sole_pos_t, self._rot_shift = np.zeros((2, 3)), np.zeros((2, 3))
+        # work buffers of the solve
+        self._dq = np.zeros(n)
+        self._lin = np.zeros(len(self.kin.J_all))
+        self._JW = np.zeros((12, n))
+        self._A = np.zeros((12, 12))
+        self._Jp = np.zeros((n, 12))
+        self._Z = np.zeros((n, n + 1))
+        self._Y = np.zeros((3, n + 1))
+        self._Jhat = np.zeros((3, n))
+        self._JhW = np.zeros((3, n))
 
     def hold_feet(self, q: np.ndarray) -> None:
         """Take the feet's relative placement at posture q as the one to hold."""
@@ -141,7 +148,7 @@ class ComIk:
         k.update(q)
         self._feet_rel[:] = k.sole_pos[k.LEFT] - k.sole_pos[k.RIGHT]
         self._feet_rot[:] = k.sole_rot
-        self._feet_rot_T = np.ascontiguousarray(np.transpose(self._feet_rot, (0, 2, 1)))
+        self._feet_rot_T[:] = np.transpose(self._feet_rot, (0, 2, 1))
 
     def solve(self, q: np.ndarray, v_com: np.ndarray, v_fist: np.ndarray | None = None):
         """Joint velocities q' [rad/s], (21,) for CoM velocity v_com [m/s] (torso axes).
@@ -175,26 +182,20 @@ class ComIk:
             self.sole_pos_t[:] = k.sole_pos
             self._rot_shift[:] = 0.0
         else:
-            lin = k.J_all @ (q - q_kin)  # (18,): CoM, fist, left [v; w], right [v; w]
+            np.subtract(q, q_kin, out=self._dq)
+            lin = np.matmul(k.J_all, self._dq, out=self._lin)  # CoM, fist, left, right
             np.add(k.com, lin[0:3], out=self.com_t)
             np.add(k.fist, lin[3:6], out=self.fist_t)
-            np.add(k.sole_pos[0], lin[6:9], out=self.sole_pos_t[0])
-            np.add(k.sole_pos[1], lin[12:15], out=self.sole_pos_t[1])
-            self._rot_shift[0] = lin[9:12]   # small rotation of each sole to the target
-            self._rot_shift[1] = lin[15:18]  # posture (torso axes)
-        J = self.J
-        L, R = k.LEFT, k.RIGHT
-        np.subtract(k.J_com, k.J_sole[R, :3], out=J[0:3])
-        np.subtract(k.J_com, k.J_sole[L, :3], out=J[3:6])
-        J[6:9] = k.J_sole[R, 3:]
-        J[9:12] = k.J_sole[L, 3:]
+            np.add(k.sole_pos, lin[6:18].reshape(2, 6)[:, 0:3], out=self.sole_pos_t)
+            self._rot_shift[:] = lin[6:18].reshape(2, 6)[:, 3:6]  # small rotation of each sole
+        np.matmul(self._T, k.J_all, out=self.J)                   # to the target posture
 
     def solve_prepared(self, q: np.ndarray, v_com: np.ndarray, v_fist: np.ndarray | None):
         """:meth:`solve` after :meth:`prepare` (same arguments and result)."""
         self._build_task(v_com)
         qd = self._fit_speed(self._solve_weighted(self.w_com, self.w_arm, v_fist))
         out = self._outward(q, qd)
-        if not out.any():
+        if out is None:
             return qd, 0
         w_com, w_arm = self.w_com.copy(), self.w_arm.copy()
         locked = 0
@@ -204,24 +205,32 @@ class ComIk:
             self.limit_counts += out
             locked += int(out.sum())
             qd = self._fit_speed(self._solve_weighted(w_com, w_arm, v_fist))
-            out = self._outward(q, qd) & (w_com > 0)
-            if not out.any():
+            out = self._outward(q, qd)
+            if out is not None:
+                out &= w_com > 0
+                if not out.any():
+                    out = None
+            if out is None:
                 break
         return qd, locked
 
-    def _outward(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Joints whose next target would enter the limit margin while moving outwards."""
-        nxt = q + qd * self.dt
-        off = nxt - self._mid
-        out = np.abs(off) > self._half  # in a margin band at all (rare): which way is it going?
-        if out.any():
-            out &= off * qd > 0
-        return out
+    def _outward(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
+        """Joints whose next target would enter the limit margin while moving outwards.
+
+        In the band iff |q + q' dt - mid| > half; None when no joint is (the usual case).
+        """
+        off = qd * self.dt
+        off += q
+        off -= self._mid
+        if np.count_nonzero(np.abs(off) > self._half) == 0:
+            return None
+        out = (np.abs(off) > self._half) & (off * qd > 0)  # in the band: which way is it going?
+        return out if out.any() else None
 
     def _fit_speed(self, qd: np.ndarray) -> np.ndarray:
         """Scale the null-space part (``self._arm``) so that |q'_i| <= the velocity limit."""
         over = np.abs(qd) > self.vmax
-        if not over.any() or self._arm is None:
+        if self._arm is None or np.count_nonzero(over) == 0:
             return qd
         base, arm = qd - self._arm, self._arm
         # largest s in [0, 1] with |base + s arm| <= vmax for every joint
@@ -237,34 +246,43 @@ class ComIk:
     # -- internals -------------------------------------------------------------
     def _build_task(self, v_com: np.ndarray) -> None:
         r, K, k = self.r, self.feedback, self.kin
-        pos = self.sole_pos_t
-        # drift: d/dt (p_l - p_r) = rows_r - rows_l should be -K e
-        e = (pos[0] - pos[1]) - self._feet_rel
-        e *= 0.5 * K
-        np.subtract(v_com, e, out=r[0:3])
-        np.add(v_com, e, out=r[3:6])
+        # drift: d/dt (p_l - p_r) = rows_r - rows_l should be -K e (3-vectors in floats)
+        (lx, ly, lz), (rx, ry, rz) = self.sole_pos_t.tolist()
+        hx, hy, hz = self._feet_rel.tolist()
+        c = 0.5 * K
+        ex, ey, ez = c * ((lx - rx) - hx), c * ((ly - ry) - hy), c * ((lz - rz) - hz)
+        vx, vy, vz = np.asarray(v_com, dtype=float).tolist()
         # orientation error in torso axes, log(R R_held^T), to first order at the target
         M = np.matmul(k.sole_rot, self._feet_rot_T)  # both feet at once, (2, 3, 3)
-        r[6:9] = pin.log3(M[1])
-        r[9:12] = pin.log3(M[0])
-        r[6:9] += self._rot_shift[1]
-        r[9:12] += self._rot_shift[0]
-        r[6:12] *= -K
+        (sl0, sl1, sl2), (sr0, sr1, sr2) = self._rot_shift.tolist()
+        wr0, wr1, wr2 = pin.log3(M[1]).tolist()
+        wl0, wl1, wl2 = pin.log3(M[0]).tolist()
+        r[:] = (vx - ex, vy - ey, vz - ez, vx + ex, vy + ey, vz + ez,
+                -K * (wr0 + sr0), -K * (wr1 + sr1), -K * (wr2 + sr2),
+                -K * (wl0 + sl0), -K * (wl1 + sl1), -K * (wl2 + sl2))
 
     def _solve_weighted(self, w_com, w_arm, v_fist):
-        J, r = self.J, self.r
-        JW = J * w_com                     # J W^-1, (12, 21)
-        Ainv, self.min_eig = _damped_inverse(JW @ J.T, self.eps2, self.lam2_max)
-        Jp = JW.T @ Ainv                   # J#, (21, 12)
-        qd = Jp @ r
+        n = self._n
+        J = self.J
+        JW = np.multiply(J, w_com, out=self._JW)          # J W^-1, (12, 21)
+        Ainv, self.min_eig = damped_inverse(np.matmul(JW, J.T, out=self._A),
+                                            self.eps2, self.lam2_max)
+        Jp = np.matmul(JW.T, Ainv, out=self._Jp)          # J#, (21, 12)
+        Z = np.matmul(Jp, self._Jr, out=self._Z)           # [J# J | q'_1], (21, 22)
         self._arm = None
         if v_fist is None:
-            return qd
+            return Z[:, n].copy()
         Ja = self.kin.J_fist
-        Jhat = Ja - (Ja @ Jp) @ J          # J_a N, (3, 21)
-        JhW = Jhat * w_arm
-        Binv, _ = _damped_inverse(JhW @ Jhat.T, self.eps2, self.lam2_max)
-        kvec = JhW.T @ (Binv @ (v_fist - Ja @ qd))
-        self._arm = kvec - Jp @ (J @ kvec)  # N k
-        return qd + self._arm
-
+        Y = np.matmul(Ja, Z, out=self._Y)                  # [J_a J# J | J_a q'_1], (3, 22)
+        Jhat = np.subtract(Ja, Y[:, :n], out=self._Jhat)   # J_a N, (3, 21)
+        JhW = np.multiply(Jhat, w_arm, out=self._JhW)
+        Binv, _ = damped_inverse3((JhW @ Jhat.T).tolist(), self.eps2, self.lam2_max)
+        fx, fy, fz = np.asarray(v_fist, dtype=float).tolist()
+        y0, y1, y2 = Y[:, n].tolist()
+        e0, e1, e2 = fx - y0, fy - y1, fz - y2             # r_a' - J_a q'_1
+        b = Binv
+        u = (b[0] * e0 + b[1] * e1 + b[2] * e2, b[3] * e0 + b[4] * e1 + b[5] * e2,
+             b[6] * e0 + b[7] * e1 + b[8] * e2)            # B^-1 e
+        kvec = np.dot(u, JhW)                              # k = W_a^-1 Jhat^T B^-1 e, (21,)
+        self._arm = kvec - Z[:, :n] @ kvec                 # N k = k - (J# J) k
+        return Z[:, n] + self._arm

@@ -52,25 +52,35 @@ class Kinematics:
         self.J_fist = self.J_all[3:6]
         self.J_sole = self.J_all[6:18].reshape(2, 6, n)  # a view
         self.com = np.zeros(3)
-        self.sole_pos = np.zeros((2, 3))
-        self.sole_rot = np.zeros((2, 3, 3))
+        # the soles' homogeneous placements, written in one assignment per sole; position
+        # and rotation are views into them
+        self._H = np.zeros((2, 4, 4))
+        self.sole_pos = self._H[:, :3, 3]
+        self.sole_rot = self._H[:, :3, :3]
         self.fist = np.zeros(3)
 
     def update(self, q: np.ndarray, fist: bool = True) -> None:
-        """Forward kinematics and Jacobians at joint angles q [rad], (21,)."""
+        """Forward kinematics and Jacobians at joint angles q [rad], (21,).
+
+        One pinocchio pass: ``computeJointJacobians`` (forward kinematics and every
+        joint's Jacobian in the world frame), then per frame only that frame's
+        placement (``updateFramePlacement``; the model has 71 frames, three are
+        used) and ``getFrameJacobian``, which reads the joint Jacobians without
+        recomputing them; ``jacobianCenterOfMass(..., False)`` likewise reuses them
+        and leaves the CoM in ``data.com[0]``.
+        """
         pm, d = self.pm, self.data
         self._q[BASE_NQ:] = q
         pin.computeJointJacobians(pm, d, self._q)
-        pin.updateFramePlacements(pm, d)
-        Jc = pin.jacobianCenterOfMass(pm, d, False)
-        self.J_com[:] = Jc[:, BASE_NV:]
+        self.J_com[:] = pin.jacobianCenterOfMass(pm, d, False)[:, BASE_NV:]
         self.com[:] = d.com[0]
-        oMf = d.oMf
-        for k, fid in enumerate(self._soles):
-            H = oMf[fid].homogeneous  # one Eigen -> numpy conversion per frame
-            self.sole_pos[k] = H[:3, 3]
-            self.sole_rot[k] = H[:3, :3]
-            self.J_sole[k] = pin.getFrameJacobian(pm, d, fid, _LWA)[:, BASE_NV:]
+        lf, rf = self._soles
+        H, J_sole = self._H, self.J_sole
+        H[0] = pin.updateFramePlacement(pm, d, lf).homogeneous
+        H[1] = pin.updateFramePlacement(pm, d, rf).homogeneous
+        J_sole[0] = pin.getFrameJacobian(pm, d, lf, _LWA)[:, BASE_NV:]
+        J_sole[1] = pin.getFrameJacobian(pm, d, rf, _LWA)[:, BASE_NV:]
         if fist:
-            self.fist[:] = oMf[self._fist].translation
-            self.J_fist[:] = pin.getFrameJacobian(pm, d, self._fist, _LWA)[:3, BASE_NV:]
+            fid = self._fist
+            self.fist[:] = pin.updateFramePlacement(pm, d, fid).translation
+            self.J_fist[:] = pin.getFrameJacobian(pm, d, fid, _LWA)[:3, BASE_NV:]
