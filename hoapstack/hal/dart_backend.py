@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import time
 
 import dartpy as dart
@@ -52,8 +53,8 @@ import pinocchio as pin
 
 from hoapstack.calibration import load_calibration
 from hoapstack.hal.backend import DT, Backend
-from hoapstack.hal.dart_ball import FistBallContact, ball_state, make_ball, make_stand
-from hoapstack.hal.dart_sensors import GRAVITY, Imu, SoleSensors, frame_offset
+from hoapstack.hal.dart_ball import FistBallContact, ball_state_from, make_ball, make_stand
+from hoapstack.hal.dart_sensors import GRAVITY, WORLD, Imu, SoleSensors, frame_offset
 from hoapstack.hal.dart_servo import ServoLaw
 from hoapstack.hal.dart_world import DartConfig, body_names, build_robot, make_floor
 from hoapstack.hal.exceptions import HalError, SimulationDiverged
@@ -64,6 +65,10 @@ SETTLE_TICKS = 150  # ticks of servo hold inside configure(), before t = 0
 SETTLE_KD = 12.0  # servo damping while settling [N m s/rad] (stable: < 2 I_a / dt = 20)
 REALTIME_SLACK = 0.02  # [s] behind schedule before real-time pacing restarts from now
 FIST_NEAR = 0.02  # [m]: closer than this at a tick's start, the fist-ball force is evaluated
+
+_FEET = frozenset({"l_foot", "r_foot"})
+_NO_BALL = np.full(3, np.nan)
+_NO_BALL.setflags(write=False)
 
 __all__ = ["DartBackend", "DartConfig"]
 
@@ -88,6 +93,7 @@ class DartBackend(Backend):
         self.config = dataclasses.replace(config, **fields) if fields else config
         self.world = None
         self.servo = None
+        self._p = None  # DART positions at the end of the last tick (see _fetch)
 
     # -- building the world ------------------------------------------------------
     def _on_configure(self) -> None:
@@ -137,6 +143,7 @@ class DartBackend(Backend):
         self.servo.saturated[:] = 0  # count from t = 0
         if self.contact is not None:  # the ball waited on its stand (or in the air) meanwhile
             self.set_ball_state(cfg.ball.position)
+        self._fetch()
         self._sense()
 
     def _start_posture(self) -> np.ndarray:
@@ -173,6 +180,7 @@ class DartBackend(Backend):
         if self._diverged:
             return
         self._physics_tick()
+        self._fetch()
         self._check(self.ticks + 1)
         self._sense()
         if self.config.realtime:
@@ -186,14 +194,17 @@ class DartBackend(Backend):
         touched = False
         tau_c = self._tau_c
         tau_c[:] = 0.0
+        push = self._push_body if self._push_ticks > 0 else None
+        get_q, get_dq, set_tau = robot.getPositions, robot.getVelocities, robot.setForces
+        get_tau_c, torques, step = robot.getConstraintForces, servo.torques, world.step
         for _ in range(self.config.substeps):
-            robot.setForces(servo.torques(robot.getPositions(), robot.getVelocities()))
+            set_tau(torques(get_q(), get_dq()))
             if near:
                 touched |= contact.apply()
-            if self._push_ticks > 0:  # world.step() clears external forces: add them each step
-                self._push_body.addExtForce(self._push_force)
-            world.step()
-            tau_c += robot.getConstraintForces()
+            if push is not None:  # world.step() clears external forces: add them each step
+                push.addExtForce(self._push_force)
+            step()
+            tau_c += get_tau_c()
         tau_c /= self.config.substeps
         self._push_ticks = max(0, self._push_ticks - 1)
         self._ball_touched = touched
@@ -217,12 +228,30 @@ class DartBackend(Backend):
         else:
             time.sleep(deadline - now)
 
+    def _fetch(self) -> None:
+        """Fetch the state vectors once per tick, for the checks and the frame.
+
+        The frame describes the end of the last tick: ``read()`` takes q and dq from
+        here, not from DART (state changed through the backend, e.g.
+        :meth:`set_ball_state`, fetches again).
+        """
+        robot = self.robot
+        self._p, self._v = robot.getPositions(), robot.getVelocities()
+        q, dq = self._p[self.dof_index], self._v[self.dof_index]  # new arrays: own their data
+        q.setflags(write=False)
+        dq.setflags(write=False)
+        self._q, self._dq = q, dq
+        if self.contact is not None:
+            self._ball_q, self._ball_dq = self.ball_skel.getPositions(), \
+                self.ball_skel.getVelocities()
+
     def _sense(self) -> None:
         """Sample every sensor and the ground truth once per tick (DART getters cost ~1-5 us
         each from Python, so each is called once and shared)."""
-        T = self.torso.getWorldTransform()
-        R, p = np.asarray(T.rotation()), np.asarray(T.translation())
-        w, v = self.torso.getAngularVelocity(), self.torso.getLinearVelocity()
+        T = self.torso.getTransform(WORLD)  # = getWorldTransform(), half the binding cost
+        R, p = T.rotation(), T.translation()
+        twist = self.torso.getSpatialVelocity(WORLD, WORLD)  # (w, v) of the origin, world
+        w, v = twist[:3], twist[3:]
         self.imu.update(R, w, v)
         self._torso = (R, p, w, v)
         self._sole = self.soles.update(self._tau_c)
@@ -231,12 +260,10 @@ class DartBackend(Backend):
                                     if id(b) in self._body_name)
 
     def _read(self) -> SensorFrame:
-        robot = self.robot
-        p, v = robot.getPositions(), robot.getVelocities()
         health = Health.FAULT if self._diverged or self.error_reason else Health.OK
         if self._late:
             health |= Health.LATE
-        return SensorFrame(self.ticks * DT, p[self.dof_index], v[self.dof_index], self._sole,
+        return SensorFrame(self.ticks * DT, self._q, self._dq, self._sole,
                            self.imu.gyro, self.imu.accel, health, self.truth())
 
     def truth(self) -> GroundTruth:
@@ -251,15 +278,19 @@ class DartBackend(Backend):
         pose = np.concatenate([p, pin.Quaternion(R).coeffs()])  # xyz, quaternion x, y, z, w
         twist = np.concatenate([v, w])
         if self.contact is not None:
-            ball_p, ball_v = ball_state(self.ball_skel)
+            ball_p, ball_v = ball_state_from(self._ball_q, self._ball_dq)
         else:
-            ball_p = ball_v = np.full(3, np.nan)
-        names = set(self._colliding & {"l_foot", "r_foot"})
-        if "ball" in self._colliding:  # the stand touches only the ball; else it is the floor
-            names.add("ball_stand" if "ball_stand" in self._colliding else "ball_floor")
+            ball_p = ball_v = _NO_BALL
+        colliding = self._colliding
+        names = set(colliding & _FEET)
+        if "ball" in colliding:  # the stand touches only the ball; else it is the floor
+            names.add("ball_stand" if "ball_stand" in colliding else "ball_floor")
         if self._ball_touched:
             names.add("ball")
-        return GroundTruth(pose, twist, self.robot.getCOM(), ball_p, ball_v, frozenset(names))
+        com = self.robot.getCOM()
+        for a in (pose, twist, com, ball_p, ball_v):  # new arrays: GroundTruth takes them as-is
+            a.setflags(write=False)
+        return GroundTruth(pose, twist, com, ball_p, ball_v, frozenset(names))
 
     # -- simulation extras ---------------------------------------------------------
     @property
@@ -275,6 +306,8 @@ class DartBackend(Backend):
         T.set_translation(np.asarray(position, dtype=float))
         self.ball_skel.setPositions(dart.dynamics.FreeJoint.convertToPositions(T))
         self.ball_skel.setVelocities(np.concatenate([np.zeros(3), np.asarray(velocity, float)]))
+        if getattr(self, "_p", None) is not None:  # the next frame shows the ball's new state
+            self._fetch()
 
     def push(self, force, duration: float, body: str = "torso") -> None:
         """Apply a constant world-frame force [N] at a body's origin for ``duration`` [s]
@@ -305,25 +338,26 @@ class DartBackend(Backend):
         return digest.hexdigest()
 
     def _check(self, tick: int) -> None:
-        """Raise SimulationDiverged naming the first non-finite or exploding joint or body."""
+        """Raise SimulationDiverged naming the first non-finite or exploding joint or body
+        (on the state :meth:`_fetch` took at the end of the tick)."""
         t = tick * DT
-        p, v = self.robot.getPositions(), self.robot.getVelocities()
+        p, v = self._p, self._v
         if not (np.isfinite(p.sum()) and np.isfinite(v.sum())):
             bad = np.flatnonzero(~(np.isfinite(p) & np.isfinite(v)))[0]
             self._diverge(self._dof_owner(bad), "state", float(p[bad] if not np.isfinite(p[bad])
                                                             else v[bad]), t)
-        joint_v = np.abs(v[self.dof_index])
-        worst = int(np.argmax(joint_v))
-        if joint_v[worst] > self.config.max_joint_speed:
-            value = float(v[self.dof_index[worst]])
-            self._diverge(self.model.joint_names[worst], "velocity", value, t)
-        speed = float(np.linalg.norm(v[3:6]))
+        dq, limit = self._dq, self.config.max_joint_speed
+        if dq.max() > limit or dq.min() < -limit:  # the rare case: find the worst joint
+            worst = int(np.argmax(np.abs(dq)))
+            self._diverge(self.model.joint_names[worst], "velocity", float(dq[worst]), t)
+        linear = v[3:6]
+        speed = math.sqrt(linear.dot(linear))  # = np.linalg.norm, without its dispatch
         if speed > self.config.max_body_speed:
             self._diverge("torso", "speed", speed, t)
         if self.contact is not None:
-            bv = self.ball_skel.getVelocities()
-            bp = self.ball_skel.getPositions()
-            ball_speed = float(np.linalg.norm(bv[3:]))
+            bp, bv = self._ball_q, self._ball_dq
+            linear = bv[3:]
+            ball_speed = math.sqrt(linear.dot(linear))
             if not (np.isfinite(ball_speed) and np.isfinite(bp.sum())):
                 self._diverge("ball", "state", float("nan"), t)
             if ball_speed > self.config.max_body_speed:

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import dartpy as dart
 import numpy as np
+import pinocchio as pin
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,12 +100,15 @@ def ball_state(skeleton) -> tuple[np.ndarray, np.ndarray]:
     never spins: every force on it, frictionless contacts and the fist's, acts
     through its centre.) Two cheap getters instead of the ~5 us frame getters.
     """
-    q, dq = skeleton.getPositions(), skeleton.getVelocities()
+    return ball_state_from(skeleton.getPositions(), skeleton.getVelocities())
+
+
+def ball_state_from(q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`ball_state` from already fetched FreeJoint positions q (6,) and velocities dq
+    (6,); returns new arrays."""
     rotvec = q[:3]
     if not rotvec.any():
         return q[3:].copy(), dq[3:].copy()
-    import pinocchio as pin
-
     return q[3:].copy(), pin.exp3(rotvec) @ dq[3:]
 
 
@@ -138,13 +142,16 @@ class FistBallContact:
         self.k, self.c, self.r = config.stiffness, config.damping, config.radius
         self.forearm, self.ball = forearm, ball
         self._ball_skel = ball.getSkeleton()
+        self._world = dart.dynamics.Frame.World()
         self.offset = np.asarray(fist_offset, dtype=float)
         self.force = np.zeros(3)  # last force on the ball [N]
         self.touching = False
 
     def fist_position(self) -> np.ndarray:
-        T = self.forearm.getWorldTransform()
-        return np.asarray(T.rotation()) @ self.offset + np.asarray(T.translation())
+        """World position of the fist tip [m] (getTransform(World) = getWorldTransform(),
+        at half the binding cost)."""
+        T = self.forearm.getTransform(self._world)
+        return T.rotation() @ self.offset + T.translation()
 
     def gap(self) -> float:
         """Distance from the fist tip to the ball's surface [m] (negative: penetrating)."""
@@ -154,7 +161,7 @@ class FistBallContact:
     def apply(self) -> bool:
         """Compute the force for this physics step and add it to both bodies; True if touching."""
         p_f = self.fist_position()
-        d = np.asarray(self.ball.getWorldTransform().translation()) - p_f
+        d = self.ball.getTransform(self._world).translation() - p_f
         dist = float(np.linalg.norm(d))
         delta = self.r - dist
         if delta <= 0.0 or dist == 0.0:

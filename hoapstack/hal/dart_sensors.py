@@ -47,19 +47,25 @@ reads +9.81 m/s^2 along the IMU's z.
 
 from __future__ import annotations
 
+import dartpy as dart
 import numpy as np
 
 from hoapstack.hal.types import SOLE_FORCE_ORDER
 from hoapstack.model import FEET, Hoap2Model
 
 GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2]
+# Frame.getTransform(WORLD) returns the same matrix as getWorldTransform() at less than
+# half the binding cost (~1.5 us against ~4 us: the no-argument call converts defaults)
+WORLD = dart.dynamics.Frame.World()
 LEG_JOINTS = ("hip_yaw", "hip_pitch", "hip_roll", "knee", "ankle_pitch", "ankle_roll")
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for 3-vectors (np.cross costs ~20 us of argument handling)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+    """a x b for 3-vectors (np.cross costs ~20 us of argument handling; Python floats
+    compute the same IEEE products as numpy scalars, at a third of the cost)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def frame_offset(model: Hoap2Model, frame: str, parent: str) -> np.ndarray:
@@ -95,14 +101,17 @@ class SoleSensors:
         self.corners = np.array(corners)  # (2, 4, 3) in each foot frame: fl, fr, rl, rr
         self.centres = np.array(centres)  # (2, 3) sole centres in the foot frames
         self.leg_dofs, self.leg_cols = dofs, cols
-        c = self.corners[0]
-        self.x_rear, self.x_front = c[2, 0], c[0, 0]
-        self.y_right, self.y_left = c[1, 1], c[0, 1]
+        self._leg_dofs = np.concatenate(dofs)  # both legs' DOFs, left then right (12,)
+        self._JT = np.zeros((2, 6, 6))
+        self.centres_list = self.centres.tolist()
+        c = self.corners[0].tolist()
+        self.x_rear, self.x_front = c[2][0], c[0][0]
+        self.y_right, self.y_left = c[1][1], c[0][1]
         self.forces = np.zeros(8)
         self.in_contact = [False, False]
 
     def update(self, tau_c: np.ndarray | None = None) -> np.ndarray:
-        """Sensor forces [N] (8,) from the legs' constraint forces.
+        """Sensor forces [N] (8,) from the legs' constraint forces (a new read-only array).
 
         Args:
             tau_c: joint-space constraint forces (n_dofs,), e.g. the mean over a tick's
@@ -110,24 +119,26 @@ class SoleSensors:
         """
         if tau_c is None:
             tau_c = self.robot.getConstraintForces()
-        out = self.forces
-        JT = np.array([foot.getWorldJacobian(self.centres[k])[:, self.leg_cols[k]].T
-                       for k, foot in enumerate(self.feet)])  # (2, 6, 6), rows of [w; v]
-        tau = np.array([tau_c[d] for d in self.leg_dofs])[:, :, None]
+        JT = self._JT  # (2, 6, 6), rows of [w; v]; filled in place, solve copies it
+        for k, foot in enumerate(self.feet):
+            JT[k] = foot.getWorldJacobian(self.centres[k])[:, self.leg_cols[k]].T
+        tau = tau_c[self._leg_dofs].reshape(2, 6, 1)
         wrenches = np.linalg.solve(JT, tau)[:, :, 0]  # (n_o, f) per foot, world, at o
+        out = np.zeros(8)
         for k, foot in enumerate(self.feet):
             wrench = wrenches[k]
-            R = np.asarray(foot.getWorldTransform().rotation())
+            R = foot.getTransform(WORLD).rotation()
             n, f = R.T @ wrench[:3], R.T @ wrench[3:]
-            F = f[2]
+            F = float(f[2])
             if F <= 1e-9:
                 self.in_contact[k] = False
-                out[4 * k:4 * k + 4] = 0.0
                 continue
             self.in_contact[k] = True
-            p = self.centres[k] + np.array([-n[1] / F, n[0] / F, 0.0])
-            out[4 * k:4 * k + 4] = self._split(F, p)
-        return out.copy()
+            x, y, _ = self.centres_list[k]
+            out[4 * k:4 * k + 4] = self._split_xy(F, x + -float(n[1]) / F, y + float(n[0]) / F)
+        out.setflags(write=False)
+        self.forces = out
+        return out
 
     def from_contacts(self, contacts, shape_body: dict[int, str]) -> np.ndarray:
         """Sensor forces [N] (8,) from the contact list of the last physics step (reference).
@@ -139,7 +150,7 @@ class SoleSensors:
         """
         out = np.zeros(8)
         for k, foot in enumerate(self.feet):
-            T = foot.getWorldTransform()
+            T = foot.getTransform(WORLD)
             R = np.asarray(T.rotation())
             F, moment = 0.0, np.zeros(3)
             for c in contacts:
@@ -159,15 +170,19 @@ class SoleSensors:
 
     def _split(self, F: float, p: np.ndarray) -> np.ndarray:
         """Bilinear corner weights of the CoP p (foot frame), clipped to the sole."""
-        u = min(max((p[0] - self.x_rear) / (self.x_front - self.x_rear), 0.0), 1.0)
-        v = min(max((p[1] - self.y_right) / (self.y_left - self.y_right), 0.0), 1.0)
-        return F * np.array([u * v, u * (1 - v), (1 - u) * v, (1 - u) * (1 - v)])
+        return np.array(self._split_xy(F, p[0], p[1]))
+
+    def _split_xy(self, F: float, px: float, py: float) -> tuple[float, float, float, float]:
+        """:meth:`_split` on the CoP's two sole-plane coordinates (floats: no array calls)."""
+        u = min(max((px - self.x_rear) / (self.x_front - self.x_rear), 0.0), 1.0)
+        v = min(max((py - self.y_right) / (self.y_left - self.y_right), 0.0), 1.0)
+        return F * (u * v), F * (u * (1 - v)), F * ((1 - u) * v), F * ((1 - u) * (1 - v))
 
     def corner_positions(self) -> np.ndarray:
         """World positions (8, 3) of the sensor corners, :data:`SOLE_FORCE_ORDER`."""
         out = []
         for foot, corners in zip(self.feet, self.corners, strict=True):
-            T = foot.getWorldTransform()
+            T = foot.getTransform(WORLD)
             out.append(corners @ np.asarray(T.rotation()).T + np.asarray(T.translation()))
         return np.concatenate(out)
 
@@ -190,6 +205,8 @@ class Imu:
         self.v_prev: np.ndarray | None = None
         self.accel = -GRAVITY.copy()
         self.gyro = np.zeros(3)
+        self.accel.setflags(write=False)
+        self.gyro.setflags(write=False)
 
     def update(self, R_torso: np.ndarray, w: np.ndarray, v_torso: np.ndarray) -> None:
         """Sample at the end of a tick from the torso's rotation, angular velocity and origin
@@ -201,3 +218,6 @@ class Imu:
         self.v_prev = v
         self.gyro = R.T @ w
         self.accel = R.T @ (a - GRAVITY)
+        # new arrays every tick, read-only: a SensorFrame takes them without a copy
+        self.gyro.setflags(write=False)
+        self.accel.setflags(write=False)

@@ -102,8 +102,8 @@ class ServoLaw:
     """The PD law in DART's DOF layout, allocation-light for the 5 kHz inner loop.
 
     Gains and targets are kept as full-length DOF vectors (zero on the six root
-    DOFs), so each physics step is four vector operations on DART's own arrays
-    with no fancy indexing.
+    DOFs), so each physics step is a few vector operations on DART's own arrays
+    with no fancy indexing and no allocation.
 
     Args:
         servo: gains and limits.
@@ -117,6 +117,7 @@ class ServoLaw:
         self.limit = float(servo.torque_limit)
         self._kp, self._kd = np.zeros(n_dofs), np.zeros(n_dofs)
         self._q, self._dq = np.zeros(n_dofs), np.zeros(n_dofs)
+        self._tau, self._damp, self._mag = np.zeros(n_dofs), np.zeros(n_dofs), np.zeros(n_dofs)
         self.set_gains(np.broadcast_to(np.asarray(servo.kp, dtype=float), (n,)),
                        np.broadcast_to(np.asarray(servo.kd, dtype=float), (n,)))
         self.saturated = np.zeros(n, dtype=np.int64)  # physics steps at the torque limit, per joint
@@ -144,10 +145,22 @@ class ServoLaw:
         self._dq[self.index] = 0.0 if dq_ff is None else dq_ff
 
     def torques(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """Generalised forces (n_dofs,) for DART's full q, dq; root DOFs get zero."""
-        tau = self._kp * (self._q - q) + self._kd * (self._dq - dq)
-        over = np.abs(tau) > self.limit
-        if over.any():  # rare: skip the clip's cost on the common path
-            self.saturated += over[self.index]
+        """Generalised forces (n_dofs,) for DART's full q, dq; root DOFs get zero.
+
+        The result is a buffer owned by the law, valid until the next call (DART's
+        ``setForces`` copies it). Each operation writes into preallocated arrays, in
+        the order of the formula, so the torques are bit-identical to the plain
+        expression ``kp (q_cmd - q) + kd (dq_ff - dq)``.
+        """
+        tau, damp, mag = self._tau, self._damp, self._mag
+        np.subtract(self._q, q, out=tau)
+        np.multiply(self._kp, tau, out=tau)
+        np.subtract(self._dq, dq, out=damp)
+        np.multiply(self._kd, damp, out=damp)
+        np.add(tau, damp, out=tau)
+        np.abs(tau, out=mag)
+        # fmax ignores NaN, as the element-wise test |tau| > limit does
+        if np.fmax.reduce(mag) > self.limit:  # rare: skip the clip's cost on the common path
+            self.saturated += mag[self.index] > self.limit
             np.clip(tau, -self.limit, self.limit, out=tau)
         return tau

@@ -29,6 +29,17 @@ class Health(IntFlag):
 
 
 def _ro(a, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """A read-only float array of ``shape``: a copy, or ``a`` itself when it already is one.
+
+    No copy for a float64 array that owns its data and is already read-only (what the
+    backends build for each frame): nobody holds a writable view of it, so sharing it
+    is as safe as a copy, and each copy costs ~0.5 us at 1 kHz.
+    """
+    if (type(a) is np.ndarray and a.dtype == np.float64 and a.flags.owndata
+            and not a.flags.writeable):
+        if a.shape != shape:
+            raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+        return a
     out = np.array(a, dtype=float)
     if out.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {out.shape}")
