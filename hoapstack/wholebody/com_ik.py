@@ -85,6 +85,14 @@ def _selection(n_all: int = 18) -> np.ndarray:
     return T
 
 
+def _floats3(v) -> tuple[float, float, float]:
+    """A 3-vector (array or sequence) as three floats."""
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    x, y, z = v
+    return float(x), float(y), float(z)
+
+
 class ComIk:
     """One tick of the whole-body redundancy resolution.
 
@@ -126,11 +134,12 @@ class ComIk:
         self.min_eig = np.inf  # smallest eigenvalue estimate of J W^-1 J^T in the last solve
         self._arm: np.ndarray | None = None  # the null-space (arm) part of the last solution
         self._feet_rel = np.zeros(3)     # held p_l - p_r (torso axes)
+        self._feet_rel_xyz = (0.0, 0.0, 0.0)
         self._feet_rot = np.zeros((2, 3, 3))
         self._feet_rot_T = np.zeros((2, 3, 3))
-        # positions at the target posture (set by prepare)
-        self.com_t, self.fist_t = np.zeros(3), np.zeros(3)
-        self.sole_pos_t, self._rot_shift = np.zeros((2, 3)), np.zeros((2, 3))
+        # positions at the target posture (set by prepare): CoM, fist, left and right sole
+        self.pos_t = (0.0,) * 12
+        self._rot_shift = (0.0,) * 6  # small rotations of the left and right sole
         # work buffers of the solve
         self._dq = np.zeros(n)
         self._lin = np.zeros(len(self.kin.J_all))
@@ -147,6 +156,7 @@ class ComIk:
         k = self.kin
         k.update(q)
         self._feet_rel[:] = k.sole_pos[k.LEFT] - k.sole_pos[k.RIGHT]
+        self._feet_rel_xyz = tuple(self._feet_rel.tolist())
         self._feet_rot[:] = k.sole_rot
         self._feet_rot_T[:] = np.transpose(self._feet_rot, (0, 2, 1))
 
@@ -172,23 +182,40 @@ class ComIk:
         are taken there and the positions at q by first order, p(q) = p(q_kin) + J (q - q_kin),
         and the feet's orientation errors log(R R_held^T) likewise shifted by J_w (q - q_kin);
         the neglected terms are second order in the servo tracking error (~1e-6 m for
-        mrad errors).
+        mrad errors). The positions are kept as floats (``pos_t``: CoM, fist, left
+        sole, right sole, 12 floats); :attr:`com_t` etc. give them as arrays.
         """
         k = self.kin
         if q_kin is None:
             k.update(q)
-            self.com_t[:] = k.com
-            self.fist_t[:] = k.fist
-            self.sole_pos_t[:] = k.sole_pos
-            self._rot_shift[:] = 0.0
+        (lx, ly, lz), (rx, ry, rz) = k.sole_pos.tolist()
+        cx, cy, cz = k.com.tolist()
+        fx, fy, fz = k.fist.tolist()
+        if q_kin is None:
+            self.pos_t = (cx, cy, cz, fx, fy, fz, lx, ly, lz, rx, ry, rz)
+            self._rot_shift = (0.0,) * 6
         else:
             np.subtract(q, q_kin, out=self._dq)
-            lin = np.matmul(k.J_all, self._dq, out=self._lin)  # CoM, fist, left, right
-            np.add(k.com, lin[0:3], out=self.com_t)
-            np.add(k.fist, lin[3:6], out=self.fist_t)
-            np.add(k.sole_pos, lin[6:18].reshape(2, 6)[:, 0:3], out=self.sole_pos_t)
-            self._rot_shift[:] = lin[6:18].reshape(2, 6)[:, 3:6]  # small rotation of each sole
-        np.matmul(self._T, k.J_all, out=self.J)                   # to the target posture
+            d = np.matmul(k.J_all, self._dq, out=self._lin).tolist()  # CoM, fist, left, right
+            self.pos_t = (cx + d[0], cy + d[1], cz + d[2], fx + d[3], fy + d[4], fz + d[5],
+                          lx + d[6], ly + d[7], lz + d[8], rx + d[12], ry + d[13], rz + d[14])
+            self._rot_shift = (d[9], d[10], d[11], d[15], d[16], d[17])  # left w, right w
+        np.matmul(self._T, k.J_all, out=self.J)
+
+    @property
+    def com_t(self) -> np.ndarray:
+        """CoM [m] at the target posture of the last :meth:`prepare`, (3,), torso frame."""
+        return np.array(self.pos_t[0:3])
+
+    @property
+    def fist_t(self) -> np.ndarray:
+        """Right fist [m] at the target posture, (3,)."""
+        return np.array(self.pos_t[3:6])
+
+    @property
+    def sole_pos_t(self) -> np.ndarray:
+        """Left and right sole positions [m] at the target posture, (2, 3)."""
+        return np.array(self.pos_t[6:12]).reshape(2, 3)
 
     def solve_prepared(self, q: np.ndarray, v_com: np.ndarray, v_fist: np.ndarray | None):
         """:meth:`solve` after :meth:`prepare` (same arguments and result)."""
@@ -247,14 +274,14 @@ class ComIk:
     def _build_task(self, v_com: np.ndarray) -> None:
         r, K, k = self.r, self.feedback, self.kin
         # drift: d/dt (p_l - p_r) = rows_r - rows_l should be -K e (3-vectors in floats)
-        (lx, ly, lz), (rx, ry, rz) = self.sole_pos_t.tolist()
-        hx, hy, hz = self._feet_rel.tolist()
+        lx, ly, lz, rx, ry, rz = self.pos_t[6:12]
+        hx, hy, hz = self._feet_rel_xyz
         c = 0.5 * K
         ex, ey, ez = c * ((lx - rx) - hx), c * ((ly - ry) - hy), c * ((lz - rz) - hz)
-        vx, vy, vz = np.asarray(v_com, dtype=float).tolist()
+        vx, vy, vz = _floats3(v_com)
         # orientation error in torso axes, log(R R_held^T), to first order at the target
         M = np.matmul(k.sole_rot, self._feet_rot_T)  # both feet at once, (2, 3, 3)
-        (sl0, sl1, sl2), (sr0, sr1, sr2) = self._rot_shift.tolist()
+        sl0, sl1, sl2, sr0, sr1, sr2 = self._rot_shift
         wr0, wr1, wr2 = pin.log3(M[1]).tolist()
         wl0, wl1, wl2 = pin.log3(M[0]).tolist()
         r[:] = (vx - ex, vy - ey, vz - ez, vx + ex, vy + ey, vz + ez,
@@ -277,7 +304,7 @@ class ComIk:
         Jhat = np.subtract(Ja, Y[:, :n], out=self._Jhat)   # J_a N, (3, 21)
         JhW = np.multiply(Jhat, w_arm, out=self._JhW)
         Binv, _ = damped_inverse3((JhW @ Jhat.T).tolist(), self.eps2, self.lam2_max)
-        fx, fy, fz = np.asarray(v_fist, dtype=float).tolist()
+        fx, fy, fz = _floats3(v_fist)
         y0, y1, y2 = Y[:, n].tolist()
         e0, e1, e2 = fx - y0, fy - y1, fz - y2             # r_a' - J_a q'_1
         b = Binv

@@ -43,6 +43,8 @@ from hoapstack.wholebody.safety import SafetyLimits, SafetyMonitor
 from hoapstack.wholebody.zmp import SoleSensors, zmp_from_forces
 from hoapstack.wholebody.zmp_compensation import G, ZmpCompensator
 
+_MIN_FORCE = 1e-6  # [N] total sole force below which there is no contact (zmp_from_forces)
+
 
 @dataclass(frozen=True, slots=True)
 class ControllerConfig:
@@ -142,18 +144,25 @@ class Controller:
         est.update_from(self.ik.kin, frame.dq)
         s.com[:] = est.com
         s.com_velocity[:] = est.com_velocity
-        zmp, s.force_total = zmp_from_forces(frame.sole_forces, self._sensors.points)
-        if not math.isfinite(float(s.com.sum()) + float(frame.sole_forces.sum())):
+        cx, cy, cz = est.com_xyz
+        # ZMP p = sum f_i s_i / sum f_i, both sums from one product with [s_i, 1]
+        forces = frame.sole_forces
+        sx, sy, total = (np.maximum(forces, 0.0) @ self._zmp_points).tolist()
+        s.force_total = total
+        if not math.isfinite(cx + cy + cz + float(forces.sum())):
             self.safety.trip(t, "non-finite sensor data")
             return self._hold()
-        if zmp is not None:  # without contact keep the last ZMP; the monitor counts the ticks
-            s.zmp[:] = zmp
-        s.zmp_margin = self._polygon.margin(s.zmp)
+        if total >= _MIN_FORCE:  # without contact keep the last ZMP; the monitor counts the ticks
+            zx, zy = sx / total, sy / total
+            s.zmp[0], s.zmp[1] = zx, zy
+        else:
+            zx, zy = s.zmp.tolist()
+        s.zmp_margin = self._polygon.margin((zx, zy))
         ref = reference if reference is not None else self._hold_ref
-        com_error = s.com_error = self._com_error(ref)
-        if self.safety.check(t, frame.health, s.force_total, s.zmp_margin, com_error):
+        com_error = s.com_error = self._com_error(ref, cx, cy)
+        if self.safety.check(t, frame.health, total, s.zmp_margin, com_error):
             return self._hold()
-        q_dot = self._control(t, ref, frame.q)
+        q_dot = self._control(t, ref, frame.q, (cx, cy, cz), est.com_velocity_xyz, (zx, zy))
         self.q_target += q_dot * cfg.dt
         return JointCommand(self.q_target.copy(), q_dot)
 
@@ -167,9 +176,12 @@ class Controller:
         est.start(q)
         est.update(q, np.zeros_like(q))
         self._R_wb0 = est.R_wb.copy()
+        self._R_rows = tuple(tuple(row) for row in self._R_wb0.tolist())
         base = _se3(est.R_wb, est.p_wb)
         self._sensors = SoleSensors.from_model(model, q, base)
         self._polygon = self._sensors.polygon()
+        pts = self._sensors.points
+        self._zmp_points = np.column_stack([pts, np.ones(len(pts))])  # [s_i, 1], (8, 3)
         self._inner = self._polygon.shrunk(cfg.zmp_inset)
         self.com_origin = est.com.copy()
         self._hold_ref = ComReference.hold(self.com_origin)
@@ -177,6 +189,7 @@ class Controller:
         self.ik.hold_feet(q)
         self.ik.kin.update(q)
         self._fist_hold = self.ik.kin.fist.copy()
+        self._fist_hold_xyz = tuple(self._fist_hold.tolist())
         if cfg.punch is not None:
             self._punch = PunchTrajectory(self._fist_hold, cfg.punch)
         omega2 = G / self._height
@@ -187,47 +200,57 @@ class Controller:
         self.pid.reset(zmp)
         self.compensator.reset()
 
-    def _com_error(self, ref: ComReference) -> float:
+    def _com_error(self, ref: ComReference, cx: float, cy: float) -> float:
         s = self.state
         if ref.mode == "position":
             s.com_ref[:] = ref.position
-            return math.hypot(ref.position[0] - s.com[0], ref.position[1] - s.com[1])
+            rx, ry = ref.position.tolist()
+            return math.hypot(rx - cx, ry - cy)
         # velocity mode: the PID's integral is the deviation from the integrated reference
         s.com_ref[:] = s.com[:2] - self.pid.integral
         return math.hypot(self.pid.integral[0], self.pid.integral[1])
 
-    def _control(self, t: float, ref: ComReference, q_measured: np.ndarray) -> np.ndarray:
+    def _control(self, t: float, ref: ComReference, q_measured: np.ndarray, com, com_velocity,
+                 zmp) -> np.ndarray:
+        """Steps 2-5 of the module docstring; 2- and 3-vectors in plain floats."""
         s, cfg, ik = self.state, self.config, self.ik
         ik.prepare(self.q_target, q_measured)
-        x, v = s.com, s.com_velocity
-        omega2 = G / max(x[2], 0.05)
+        cx, cy, cz = com
+        vx, vy, _ = com_velocity
+        omega2 = G / max(cz, 0.05)
         # the PID's x'' is the commanded one: the measured x'' = w^2 (x - p) carries the
         # servo-compliance rocking mode (see zmp_compensation) and destabilises the loop
-        a = self.compensator.acceleration
+        ax, ay = self.compensator.acceleration_xy()
+        vrx, vry = ref.velocity.tolist()
         if ref.mode == "position":
-            v_ref = ref.velocity + cfg.k_com * (ref.position - x[:2])
-        else:
-            v_ref = ref.velocity
+            rx, ry = ref.position.tolist()
+            vrx, vry = vrx + cfg.k_com * (rx - cx), vry + cfg.k_com * (ry - cy)
         if cfg.zmp_objective is None:
-            p_o = self.pid.step(v, a, v_ref, ref.acceleration, self._inner)
+            arx, ary = ref.acceleration.tolist()
+            pox, poy = self.pid.step_xy(vx, vy, ax, ay, vrx, vry, arx, ary, self._inner)
         else:
-            p_o = np.asarray(cfg.zmp_objective, dtype=float)
-        s.zmp_objective[:] = p_o
-        delta = self.compensator.step(s.zmp, p_o, omega2, x)
+            pox, poy = (float(v) for v in cfg.zmp_objective)
+        s.zmp_objective[0], s.zmp_objective[1] = pox, poy
+        dx, dy = self.compensator.step_xy(zmp[0], zmp[1], pox, poy, omega2, cx, cy)
         # CoM height of the commanded posture over the left sole, world axes
-        z_cmd = self._R_wb0[2] @ (ik.com_t - ik.sole_pos_t[0])
-        v_world = np.array([delta[0] / cfg.dt, delta[1] / cfg.dt,
-                            cfg.k_height * (self._height - z_cmd)])
-        v_com = self._R_wb0.T @ v_world
+        p = ik.pos_t  # CoM, fist, left sole, right sole at the target posture (torso frame)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._R_rows
+        z_cmd = r20 * (p[0] - p[6]) + r21 * (p[1] - p[7]) + r22 * (p[2] - p[8])
+        wx, wy, wz = dx / cfg.dt, dy / cfg.dt, cfg.k_height * (self._height - z_cmd)
+        v_com = (r00 * wx + r10 * wy + r20 * wz,  # R_wb0^T v_world
+                 r01 * wx + r11 * wy + r21 * wz,
+                 r02 * wx + r12 * wy + r22 * wz)
         v_fist = None
         if self._punch is not None or cfg.fist_hold:
             if self._punch is not None:
-                target, vel = self._punch.at(t)
+                target, vel = self._punch.at_xyz(t)
             else:
-                target, vel = self._fist_hold, 0.0
+                target, vel = self._fist_hold_xyz, (0.0, 0.0, 0.0)
             s.fist_target[:] = target
             s.fist[:] = ik.kin.fist  # measured
-            v_fist = vel + cfg.k_fist * (target - ik.fist_t)
+            k = cfg.k_fist
+            v_fist = (vel[0] + k * (target[0] - p[3]), vel[1] + k * (target[1] - p[4]),
+                      vel[2] + k * (target[2] - p[5]))
         q_dot, _ = ik.solve_prepared(self.q_target, v_com, v_fist)
         return q_dot
 

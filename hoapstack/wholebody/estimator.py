@@ -50,12 +50,16 @@ class FlatFeetEstimator:
         self.p_wb = np.zeros(3)
         self.com = np.zeros(3)
         self.com_velocity = np.zeros(3)
+        # the same as float tuples, for the controller's 1 kHz arithmetic
+        self.com_xyz = self.com_velocity_xyz = (0.0, 0.0, 0.0)
+        self._left_sole_world = (0.0, 0.0, 0.0)
 
     def start(self, q: np.ndarray) -> None:
         """Fix the world frame from the first posture (feet flat, soles' midpoint at x = y = 0)."""
         self.kin.update(q, fist=False)
         R_wb, p_wb = flat_feet_base(self.kin)
         self.left_sole_world[:] = R_wb @ self.kin.sole_pos[self.kin.LEFT] + p_wb
+        self._left_sole_world = tuple(self.left_sole_world.tolist())
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
         """Estimate torso placement, CoM [m] and CoM velocity [m/s] in the world."""
@@ -63,18 +67,34 @@ class FlatFeetEstimator:
         self.update_from(self.kin, dq)
 
     def update_from(self, k: Kinematics, dq: np.ndarray) -> None:
-        """As :meth:`update`, from kinematics already computed at the measured q."""
-        L = k.LEFT
-        R_wb = self.R_wb
-        R_wb[:] = k.sole_rot[L].T
-        pl = k.sole_pos[L]
-        rel = k.com - pl
-        self.p_wb[:] = self.left_sole_world - R_wb @ pl
-        self.com[:] = R_wb @ rel + self.left_sole_world
-        vel = k.J_all @ dq  # CoM, fist, left sole [v; w], right sole [v; w] (torso axes)
-        w = vel[9:12]
-        v_b = vel[0:3] - vel[6:9]
-        v_b[0] += rel[1] * w[2] - rel[2] * w[1]  # + rel x w (np.cross costs ~15 us)
-        v_b[1] += rel[2] * w[0] - rel[0] * w[2]
-        v_b[2] += rel[0] * w[1] - rel[1] * w[0]
-        self.com_velocity[:] = R_wb @ v_b
+        """As :meth:`update`, from kinematics already computed at the measured q.
+
+        With R = R_bl (left sole in torso axes, so R_wb = R^T), p_l the sole and c_b
+        the CoM in torso coordinates, and v = [J_C; J_l] q' from one product:
+        p_wb = p_wl - R^T p_l, c = R^T (c_b - p_l) + p_wl,
+        c' = R^T [(v_C - v_l) + (c_b - p_l) x w_l]. The 3-vector algebra runs in
+        Python floats (cheaper than one numpy call per 3-vector operation).
+        """
+        self.R_wb[:] = k.sole_rot[k.LEFT].T
+        (r00, r01, r02, plx), (r10, r11, r12, ply), (r20, r21, r22, plz), _ = \
+            k.H_sole[k.LEFT].tolist()
+        cx, cy, cz = k.com.tolist()
+        wx, wy, wz = self._left_sole_world
+        vel = (k.J_all @ dq).tolist()  # CoM, fist, left sole [v; w], right sole (torso axes)
+        ox, oy, oz = vel[9:12]
+        ax, ay, az = cx - plx, cy - ply, cz - plz  # c_b - p_l
+        # R^T x = (sum_j R[j][i] x_j)_i
+        self.p_wb[:] = (wx - (r00 * plx + r10 * ply + r20 * plz),
+                        wy - (r01 * plx + r11 * ply + r21 * plz),
+                        wz - (r02 * plx + r12 * ply + r22 * plz))
+        com = self.com_xyz = (r00 * ax + r10 * ay + r20 * az + wx,
+                              r01 * ax + r11 * ay + r21 * az + wy,
+                              r02 * ax + r12 * ay + r22 * az + wz)
+        bx = vel[0] - vel[6] + (ay * oz - az * oy)
+        by = vel[1] - vel[7] + (az * ox - ax * oz)
+        bz = vel[2] - vel[8] + (ax * oy - ay * ox)
+        vc = self.com_velocity_xyz = (r00 * bx + r10 * by + r20 * bz,
+                                      r01 * bx + r11 * by + r21 * bz,
+                                      r02 * bx + r12 * by + r22 * bz)
+        self.com[:] = com
+        self.com_velocity[:] = vc

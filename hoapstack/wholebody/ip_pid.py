@@ -81,17 +81,26 @@ class InvertedPendulumPid:
             v_ref, a_ref: reference CoM velocity and its derivative.
             polygon: a :class:`~hoapstack.wholebody.zmp.SupportPolygon` to keep p_o in.
         """
+        self.step_xy(float(v[0]), float(v[1]), float(a[0]), float(a[1]), float(v_ref[0]),
+                     float(v_ref[1]), float(a_ref[0]), float(a_ref[1]), polygon)
+        return self.zmp_objective
+
+    def step_xy(self, vx: float, vy: float, ax: float, ay: float, vrx: float, vry: float,
+                arx: float, ary: float, polygon=None) -> tuple[float, float]:
+        """:meth:`step` on plain floats (the controller's path); returns p_o as floats."""
         g, dt = self.gains, self.dt
         # two axes in plain floats: numpy costs ~1 us per operation on 2-vectors
-        ex, ey = float(v[0] - v_ref[0]), float(v[1] - v_ref[1])
-        ix, iy = float(self.integral[0]), float(self.integral[1])
-        ax, ay = float(a[0] - a_ref[0]), float(a[1] - a_ref[1])
+        ex, ey = vx - vrx, vy - vry
+        ix, iy = self.integral.tolist()
+        dax, day = ax - arx, ay - ary
         po = self.zmp_objective
-        nx = po[0] + dt * (g.kp * ex + g.ki * (ix + ex * dt) + g.kd * ax)
-        ny = po[1] + dt * (g.kp * ey + g.ki * (iy + ey * dt) + g.kd * ay)
+        px, py = po.tolist()
+        nx = px + dt * (g.kp * ex + g.ki * (ix + ex * dt) + g.kd * dax)
+        ny = py + dt * (g.kp * ey + g.ki * (iy + ey * dt) + g.kd * day)
         po[0], po[1] = nx, ny
-        if polygon is not None and polygon.margin(po) < 0.0:
+        if polygon is not None and polygon.margin((nx, ny)) < 0.0:
             po[:] = polygon.project(po)  # held at the edge: freeze the integral (anti-windup)
+            nx, ny = po.tolist()
         else:
             self.integral[0], self.integral[1] = ix + ex * dt, iy + ey * dt
-        return po
+        return nx, ny

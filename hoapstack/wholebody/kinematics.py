@@ -29,6 +29,7 @@ class Kinematics:
         J_com: CoM Jacobian, (3, 21).
         sole_pos: positions of the left and right sole frames [m], (2, 3).
         sole_rot: their rotations, (2, 3, 3).
+        H_sole: their homogeneous placements (2, 4, 4); sole_pos and sole_rot are views.
         J_sole: their Jacobians [v; w], (2, 6, 21).
         fist: right fist position [m], (3,); J_fist its linear Jacobian (3, 21).
         J_all: all of the Jacobians stacked (18, 21); the others are views into it.
@@ -54,9 +55,9 @@ class Kinematics:
         self.com = np.zeros(3)
         # the soles' homogeneous placements, written in one assignment per sole; position
         # and rotation are views into them
-        self._H = np.zeros((2, 4, 4))
-        self.sole_pos = self._H[:, :3, 3]
-        self.sole_rot = self._H[:, :3, :3]
+        self.H_sole = np.zeros((2, 4, 4))
+        self.sole_pos = self.H_sole[:, :3, 3]
+        self.sole_rot = self.H_sole[:, :3, :3]
         self.fist = np.zeros(3)
 
     def update(self, q: np.ndarray, fist: bool = True) -> None:
@@ -75,7 +76,7 @@ class Kinematics:
         self.J_com[:] = pin.jacobianCenterOfMass(pm, d, False)[:, BASE_NV:]
         self.com[:] = d.com[0]
         lf, rf = self._soles
-        H, J_sole = self._H, self.J_sole
+        H, J_sole = self.H_sole, self.J_sole
         H[0] = pin.updateFramePlacement(pm, d, lf).homogeneous
         H[1] = pin.updateFramePlacement(pm, d, rf).homogeneous
         J_sole[0] = pin.getFrameJacobian(pm, d, lf, _LWA)[:, BASE_NV:]

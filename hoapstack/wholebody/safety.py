@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 from hoapstack.hal.types import Health
 
+_STOP = int(Health.ESTOP | Health.FAULT)
+
 
 @dataclass(frozen=True, slots=True)
 class SafetyLimits:
@@ -64,9 +66,9 @@ class SafetyMonitor:
         if self.reason is not None:
             return True
         L = self.limits
-        bad = health & (Health.ESTOP | Health.FAULT)
+        bad = int(health) & _STOP  # int arithmetic: IntFlag's operators cost ~1 us each
         if bad:
-            self.trip(t, f"backend health {bad!r}")
+            self.trip(t, f"backend health {Health(bad)!r}")
             return True
         low = force_total < L.min_force_fraction * self.weight
         self._force_ticks = self._force_ticks + 1 if low else 0

@@ -42,11 +42,18 @@ class SupportPolygon:
         self.offsets = np.einsum("ij,ij->i", self.normals, v)  # n_k . a_k = b_k
         self._edges = [((float(n[0]), float(n[1])), float(b))
                        for n, b in zip(self.normals, self.offsets, strict=True)]
+        self._edges_rest = self._edges[1:]
 
     def margin(self, p: np.ndarray) -> float:
         """Signed distance [m] from p to the nearest edge line; positive inside."""
         x, y = float(p[0]), float(p[1])  # plain floats: a handful of edges
-        return min(b - nx * x - ny * y for (nx, ny), b in self._edges)
+        (nx, ny), b = self._edges[0]
+        m = b - nx * x - ny * y
+        for (nx, ny), b in self._edges_rest:  # as min(): the first value unless one is smaller
+            d = b - nx * x - ny * y
+            if d < m:
+                m = d
+        return m
 
     def shrunk(self, by: float) -> SupportPolygon:
         """The polygon with every edge moved inwards by ``by`` [m] (stays convex)."""

@@ -96,32 +96,49 @@ class ZmpCompensator:
             omega2: w^2 = (g + z'') / (z - z_p) [1/s^2].
             com: measured CoM x_i [m] for the model share; None uses the pure law (beta = 1).
         """
-        K = self.gain * omega2 * self.dt * self.dt
-        b = 1.0 if com is None else self.beta
-        out = [0.0, 0.0]
-        for i in (0, 1):  # plain floats: numpy costs ~1 us per operation on 2-vectors
-            d, p_o = float(self.delta[i]), float(zmp_objective[i])
-            acc_dt2 = d - float(self.delta_prev[i])  # a_i dt^2
-            new = d + acc_dt2 + b * K * (float(zmp[i]) - p_o)
-            if b < 1.0:
-                new += (1.0 - b) * (K * (float(com[i]) - p_o) - self.gain * acc_dt2)
-            out[i] = new
-        cap = self.max_speed * self.dt
-        n = math.hypot(out[0], out[1])
-        if n > cap:
-            out = [out[0] * cap / n, out[1] * cap / n]
-            self.saturations += 1
-        self.delta_prev[:] = self.delta
-        self.delta[0], self.delta[1] = out
+        cx, cy = (0.0, 0.0) if com is None else (float(com[0]), float(com[1]))
+        self.step_xy(float(zmp[0]), float(zmp[1]), float(zmp_objective[0]),
+                     float(zmp_objective[1]), omega2, cx, cy, com is not None)
         return self.delta
+
+    def step_xy(self, px: float, py: float, pox: float, poy: float, omega2: float,
+                cx: float = 0.0, cy: float = 0.0, model: bool = True) -> tuple[float, float]:
+        """:meth:`step` on plain floats (the controller's path); returns Delta r_{i+1} [m].
+
+        ``model`` False is ``com=None`` (the pure law, beta = 1).
+        """
+        K = self.gain * omega2 * self.dt * self.dt
+        b = self.beta if model else 1.0
+        dx, dy = self.delta.tolist()
+        qx, qy = self.delta_prev.tolist()
+        # plain floats: numpy costs ~1 us per operation on 2-vectors
+        ax, ay = dx - qx, dy - qy  # a_i dt^2
+        nx = dx + ax + b * K * (px - pox)
+        ny = dy + ay + b * K * (py - poy)
+        if b < 1.0:
+            nx += (1.0 - b) * (K * (cx - pox) - self.gain * ax)
+            ny += (1.0 - b) * (K * (cy - poy) - self.gain * ay)
+        cap = self.max_speed * self.dt
+        n = math.hypot(nx, ny)
+        if n > cap:
+            nx, ny = nx * cap / n, ny * cap / n
+            self.saturations += 1
+        self.delta_prev[0], self.delta_prev[1] = dx, dy
+        self.delta[0], self.delta[1] = nx, ny
+        return nx, ny
 
     @property
     def acceleration(self) -> np.ndarray:
         """Commanded CoM acceleration (Delta r_{i+1} - Delta r_i) / dt^2 [m/s^2], (2,) (a view)."""
-        k = 1.0 / (self.dt * self.dt)
-        d, p = self.delta, self.delta_prev
-        self._acc[0], self._acc[1] = (d[0] - p[0]) * k, (d[1] - p[1]) * k
+        self._acc[0], self._acc[1] = self.acceleration_xy()
         return self._acc
+
+    def acceleration_xy(self) -> tuple[float, float]:
+        """:attr:`acceleration` as two floats."""
+        k = 1.0 / (self.dt * self.dt)
+        dx, dy = self.delta.tolist()
+        px, py = self.delta_prev.tolist()
+        return (dx - px) * k, (dy - py) * k
 
     @property
     def velocity(self) -> np.ndarray:
