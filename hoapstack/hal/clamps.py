@@ -14,6 +14,7 @@ and the feed-forward velocity is clipped to [-qdot_max, qdot_max].
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,6 +69,7 @@ class SafetyClamp:
         n = len(self.names)
         self.counts = ClampCounts(np.zeros(n, int), np.zeros(n, int), np.zeros(n, int))
         self._delta = np.minimum(self.max_step, self.velocity_limit * self.dt)
+        self._shape = (n,)
 
     def reset(self, q_measured: np.ndarray) -> None:
         """Start from the measured posture (on activate): the first step is measured from it."""
@@ -80,35 +82,52 @@ class SafetyClamp:
 
     def validate(self, command: JointCommand) -> None:
         """Raise :class:`CommandError` for a wrong shape or a non-finite value."""
-        n = len(self.names)
         for name, value in (("q_target", command.q_target), ("dq_ff", command.dq_ff)):
-            if value is None:
-                continue
-            arr = np.asarray(value)
-            if arr.shape != (n,):
-                raise CommandError(f"{name} must have {n} values, got shape {arr.shape}", name)
-            bad = np.flatnonzero(~np.isfinite(arr))
-            if bad.size:
-                joint = self.names[bad[0]]
-                raise CommandError(f"{name} is not finite at joint {joint!r}", name, joint)
+            if value is not None:
+                self._validate_field(name, value)
+
+    def _validate_field(self, name: str, value) -> None:
+        n = len(self.names)
+        arr = np.asarray(value)
+        if arr.shape != (n,):
+            raise CommandError(f"{name} must have {n} values, got shape {arr.shape}", name)
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            joint = self.names[bad[0]]
+            raise CommandError(f"{name} is not finite at joint {joint!r}", name, joint)
 
     def apply(self, command: JointCommand) -> JointCommand:
-        """Validate, clamp and count; returns the command actually sent."""
-        self.validate(command)
+        """Validate, clamp and count; returns the command actually sent.
+
+        np.clip(x, lo, hi) is np.minimum(np.maximum(x, lo), hi) (the same values), at a
+        quarter of the call overhead; the 1 kHz path makes four such clips.
+        """
+        target = self._checked(command.q_target, "q_target")
+        raw = None if command.dq_ff is None else self._checked(command.dq_ff, "dq_ff")
         if self._previous is None:
             raise RuntimeError("SafetyClamp.apply before reset")
-        target = np.asarray(command.q_target, dtype=float)
-        prev = self._previous
-        stepped = np.clip(target, prev - self._delta, prev + self._delta)
-        self.counts.step += stepped != target
-        q = np.clip(stepped, self.lower, self.upper)
-        self.counts.position += q != stepped
+        prev, delta, counts = self._previous, self._delta, self.counts
+        stepped = np.minimum(np.maximum(target, prev - delta), prev + delta)
+        counts.step += stepped != target
+        q = np.minimum(np.maximum(stepped, self.lower), self.upper)
+        counts.position += q != stepped
         dq = None
-        if command.dq_ff is not None:
-            raw = np.asarray(command.dq_ff, dtype=float)
-            dq = np.clip(raw, -self.velocity_limit, self.velocity_limit)
-            self.counts.velocity += dq != raw
+        if raw is not None:
+            dq = np.minimum(np.maximum(raw, -self.velocity_limit), self.velocity_limit)
+            counts.velocity += dq != raw
             dq.setflags(write=False)
         self._previous = q
         q.setflags(write=False)
         return JointCommand(q, dq)
+
+    def _checked(self, value, name: str) -> np.ndarray:
+        """``value`` as a float array, validated (:meth:`validate`'s errors).
+
+        Fast path for a float64 array of the right length: x . x is finite only if every
+        element is (one BLAS call); anything else goes through the full check.
+        """
+        if (type(value) is np.ndarray and value.dtype == np.float64
+                and value.shape == self._shape and math.isfinite(value.dot(value))):
+            return value
+        self._validate_field(name, value)
+        return np.asarray(value, dtype=float)

@@ -68,6 +68,14 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
+def _as_slice(index: np.ndarray):
+    """A run of consecutive indices as a slice (a view instead of a gather), else the array."""
+    index = np.asarray(index)
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
 def frame_offset(model: Hoap2Model, frame: str, parent: str) -> np.ndarray:
     """Placement (4x4) of a model frame in a parent link's frame (constant: a fixed joint)."""
     q = np.zeros(len(model.joint_names))
@@ -101,7 +109,8 @@ class SoleSensors:
         self.corners = np.array(corners)  # (2, 4, 3) in each foot frame: fl, fr, rl, rr
         self.centres = np.array(centres)  # (2, 3) sole centres in the foot frames
         self.leg_dofs, self.leg_cols = dofs, cols
-        self._leg_dofs = np.concatenate(dofs)  # both legs' DOFs, left then right (12,)
+        self._leg_dofs = _as_slice(np.concatenate(dofs))  # both legs' DOFs, left then right
+        self._leg_cols = [_as_slice(c) for c in cols]  # Jacobian columns (slices: no copy)
         self._JT = np.zeros((2, 6, 6))
         self.centres_list = self.centres.tolist()
         c = self.corners[0].tolist()
@@ -121,7 +130,7 @@ class SoleSensors:
             tau_c = self.robot.getConstraintForces()
         JT = self._JT  # (2, 6, 6), rows of [w; v]; filled in place, solve copies it
         for k, foot in enumerate(self.feet):
-            JT[k] = foot.getWorldJacobian(self.centres[k])[:, self.leg_cols[k]].T
+            JT[k] = foot.getWorldJacobian(self.centres[k])[:, self._leg_cols[k]].T
         tau = tau_c[self._leg_dofs].reshape(2, 6, 1)
         wrenches = np.linalg.solve(JT, tau)[:, :, 0]  # (n_o, f) per foot, world, at o
         out = np.zeros(8)

@@ -114,6 +114,12 @@ class ServoLaw:
     def __init__(self, servo: ServoModel, dof_index: np.ndarray, n_dofs: int):
         n = len(dof_index)
         self.index = np.asarray(dof_index)
+        # DART numbers the 21 joints after the 6 root DOFs in model order: a slice then
+        # (a view, no gather) for the per-tick target update
+        run = np.arange(self.index[0], self.index[0] + n) if n else self.index
+        self._slot = (slice(int(self.index[0]), int(self.index[0]) + n)
+                      if n and np.array_equal(self.index, run) else self.index)
+        self._dq_zero = True  # _dq holds zeros (no feed-forward), skip rewriting them
         self.limit = float(servo.torque_limit)
         self._kp, self._kd = np.zeros(n_dofs), np.zeros(n_dofs)
         self._q, self._dq = np.zeros(n_dofs), np.zeros(n_dofs)
@@ -141,8 +147,13 @@ class ServoLaw:
 
     def set_target(self, q_cmd: np.ndarray, dq_ff: np.ndarray | None) -> None:
         """The servo targets [rad], [rad/s] (model order) until the next call."""
-        self._q[self.index] = q_cmd
-        self._dq[self.index] = 0.0 if dq_ff is None else dq_ff
+        self._q[self._slot] = q_cmd
+        if dq_ff is not None:
+            self._dq[self._slot] = dq_ff
+            self._dq_zero = False
+        elif not self._dq_zero:
+            self._dq[self._slot] = 0.0
+            self._dq_zero = True
 
     def torques(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Generalised forces (n_dofs,) for DART's full q, dq; root DOFs get zero.
