@@ -10,7 +10,7 @@ three ways, each over ``--seconds`` of simulated time:
 1. physics alone: ``DartBackend._physics_tick`` (five 0.2 ms steps of the servo
    law and DART's ``world.step()``, plus the constraint-force and fist-contact
    bookkeeping), and a copy of its loop that times servo and DART apart;
-2. the sensors: the per-tick divergence check and sensor sampling;
+2. the sensors: the per-tick state fetch, divergence check and sensor sampling;
 3. the HAL in the loop: ``read() -> write(hold) -> step()`` through the
    public contract, timed per call.
 
@@ -69,10 +69,11 @@ def _physics_tick(backend, ticks: int) -> dict[str, float]:
 
 
 def _sensors(backend, ticks: int) -> dict[str, float]:
-    """Per-tick check + sensor sampling [us]."""
+    """Per-tick state fetch, divergence check and sensor sampling [us]."""
     pc = CLOCK
     start = pc()
     for k in range(ticks):
+        backend._fetch()
         backend._check(k)
         backend._sense()
     wall = pc() - start

@@ -47,6 +47,8 @@ reads +9.81 m/s^2 along the IMU's z.
 
 from __future__ import annotations
 
+import math
+
 import dartpy as dart
 import numpy as np
 
@@ -57,6 +59,10 @@ GRAVITY = np.array([0.0, 0.0, -9.81])  # [m/s^2]
 # Frame.getTransform(WORLD) returns the same matrix as getWorldTransform() at less than
 # half the binding cost (~1.5 us against ~4 us: the no-argument call converts defaults)
 WORLD = dart.dynamics.Frame.World()
+try:  # the gufunc behind np.linalg.solve (private: fall back to the public call without it)
+    from numpy.linalg._umath_linalg import solve as _GUFUNC_SOLVE
+except ImportError:  # pragma: no cover
+    _GUFUNC_SOLVE = None
 LEG_JOINTS = ("hip_yaw", "hip_pitch", "hip_roll", "knee", "ankle_pitch", "ankle_roll")
 
 
@@ -66,6 +72,20 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a0, a1, a2 = a.tolist()
     b0, b1, b2 = b.tolist()
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.linalg.solve for stacked float64 systems, without its ~4 us per-call wrapper.
+
+    Calls the LAPACK gufunc that np.linalg.solve itself calls (same result, bit for
+    bit); a non-finite result (a singular leg Jacobian) is redone by np.linalg.solve,
+    which raises LinAlgError as before.
+    """
+    if _GUFUNC_SOLVE is not None:
+        x = _GUFUNC_SOLVE(a, b, signature="dd->d")
+        if math.isfinite(x.sum()):
+            return x
+    return np.linalg.solve(a, b)
 
 
 def _as_slice(index: np.ndarray):
@@ -132,19 +152,21 @@ class SoleSensors:
         for k, foot in enumerate(self.feet):
             JT[k] = foot.getWorldJacobian(self.centres[k])[:, self._leg_cols[k]].T
         tau = tau_c[self._leg_dofs].reshape(2, 6, 1)
-        wrenches = np.linalg.solve(JT, tau)[:, :, 0]  # (n_o, f) per foot, world, at o
+        wrenches = _solve(JT, tau)[:, :, 0]  # (n_o, f) per foot, world, at o
         out = np.zeros(8)
         for k, foot in enumerate(self.feet):
-            wrench = wrenches[k]
             R = foot.getTransform(WORLD).rotation()
-            n, f = R.T @ wrench[:3], R.T @ wrench[3:]
-            F = float(f[2])
+            # two matrix-vector products, not one matrix product: BLAS sums the latter in
+            # another order (last-bit differences in the sensor values)
+            wrench = wrenches[k]
+            n0, n1, _ = (R.T @ wrench[:3]).tolist()
+            F = (R.T @ wrench[3:]).tolist()[2]
             if F <= 1e-9:
                 self.in_contact[k] = False
                 continue
             self.in_contact[k] = True
             x, y, _ = self.centres_list[k]
-            out[4 * k:4 * k + 4] = self._split_xy(F, x + -float(n[1]) / F, y + float(n[0]) / F)
+            out[4 * k:4 * k + 4] = self._split_xy(F, x + -n1 / F, y + n0 / F)
         out.setflags(write=False)
         self.forces = out
         return out
