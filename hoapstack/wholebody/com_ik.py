@@ -44,10 +44,11 @@ balance (primary) part is never scaled. Nothing is clipped afterwards.
 Evaluation (one tick, few numpy calls). J is one product of a constant 0/+-1
 selection matrix with the kinematics' stacked Jacobian, written next to r' in
 one buffer [J | r'], so that a single product gives J^# [J | r'] = [J^# J | q'_1]
-(q'_1 = J^# r'), and a second J_a [J^# J | q'_1] gives J_a J^# J (hence
-J_a N = J_a - J_a J^# J) and J_a q'_1 together; N k = k - (J^# J) k reuses
-the first product. The 3 x 3 inverse of the fist task is the closed form
-(:mod:`.damped`).
+(q'_1 = J^# r'); its left block is turned into N = I - J^# J in place, so
+J_a [N | q'_1] gives J_a N and J_a q'_1 together and [N | q'_1] [k; 1] the
+whole solution q'_1 + N k. The 3 x 3 inverse of the fist task is the closed
+form (:mod:`.damped`). When no joint is near its speed or position limit (the
+usual tick) one test over [q'; q + q' dt] skips the limit handling.
 """
 
 from __future__ import annotations
@@ -131,8 +132,10 @@ class ComIk:
         self.limit_counts = np.zeros(n, dtype=int)
         self.speed_scalings = 0
         self.vmax = np.asarray(model.velocity_limit, dtype=float) * 0.98
+        self._check = np.zeros((2, n))
+        self._check_bound = np.stack([self.vmax, self._half - 1e-12])
         self.min_eig = np.inf  # smallest eigenvalue estimate of J W^-1 J^T in the last solve
-        self._arm: np.ndarray | None = None  # the null-space (arm) part of the last solution
+        self._q1: np.ndarray | None = None  # the primary part of the last solution (arm task on)
         self._feet_rel = np.zeros(3)     # held p_l - p_r (torso axes)
         self._feet_rel_xyz = (0.0, 0.0, 0.0)
         self._feet_rot = np.zeros((2, 3, 3))
@@ -145,11 +148,14 @@ class ComIk:
         self._lin = np.zeros(len(self.kin.J_all))
         self._JW = np.zeros((12, n))
         self._A = np.zeros((12, 12))
+        self._A_diag = self._A.reshape(-1)[::13]  # a view of its diagonal
         self._Jp = np.zeros((n, 12))
         self._Z = np.zeros((n, n + 1))
         self._Y = np.zeros((3, n + 1))
         self._Jhat = np.zeros((3, n))
         self._JhW = np.zeros((3, n))
+        self._eye = np.eye(n)
+        self._xk = np.ones(n + 1)
 
     def hold_feet(self, q: np.ndarray) -> None:
         """Take the feet's relative placement at posture q as the one to hold."""
@@ -220,7 +226,10 @@ class ComIk:
     def solve_prepared(self, q: np.ndarray, v_com: np.ndarray, v_fist: np.ndarray | None):
         """:meth:`solve` after :meth:`prepare` (same arguments and result)."""
         self._build_task(v_com)
-        qd = self._fit_speed(self._solve_weighted(self.w_com, self.w_arm, v_fist))
+        qd = self._solve_weighted(self.w_com, self.w_arm, v_fist)
+        if self._inside(q, qd):  # the usual tick: no speed or limit handling needed
+            return qd, 0
+        qd = self._fit_speed(qd)
         out = self._outward(q, qd)
         if out is None:
             return qd, 0
@@ -241,6 +250,17 @@ class ComIk:
                 break
         return qd, locked
 
+    def _inside(self, q: np.ndarray, qd: np.ndarray) -> bool:
+        """True when no joint is over its speed (|q'| > vmax) or in its limit band
+        (|q + q' dt - mid| > half): then :meth:`_fit_speed` and :meth:`_outward` would
+        change nothing. Both tests in one pass over the rows [q'; q - mid + q' dt]; the
+        band bound is 1e-12 rad tighter, so rounding never hides a joint from them."""
+        X = self._check
+        np.subtract(q, self._mid, out=X[1])
+        X[1] += qd * self.dt
+        X[0] = qd
+        return np.count_nonzero(np.abs(X) > self._check_bound) == 0
+
     def _outward(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
         """Joints whose next target would enter the limit margin while moving outwards.
 
@@ -255,11 +275,16 @@ class ComIk:
         return out if out.any() else None
 
     def _fit_speed(self, qd: np.ndarray) -> np.ndarray:
-        """Scale the null-space part (``self._arm``) so that |q'_i| <= the velocity limit."""
+        """Scale the null-space (arm) part so that |q'_i| <= the velocity limit.
+
+        The last solve's primary part q'_1 is ``self._q1`` (None without an arm task);
+        the arm part is q' - q'_1 = N k.
+        """
         over = np.abs(qd) > self.vmax
-        if self._arm is None or np.count_nonzero(over) == 0:
+        if self._q1 is None or np.count_nonzero(over) == 0:
             return qd
-        base, arm = qd - self._arm, self._arm
+        base = self._q1
+        arm = qd - base
         # largest s in [0, 1] with |base + s arm| <= vmax for every joint
         s = 1.0
         for i in np.flatnonzero(over):
@@ -293,15 +318,16 @@ class ComIk:
         J = self.J
         JW = np.multiply(J, w_com, out=self._JW)          # J W^-1, (12, 21)
         Ainv, self.min_eig = damped_inverse(np.matmul(JW, J.T, out=self._A),
-                                            self.eps2, self.lam2_max)
+                                            self.eps2, self.lam2_max, self._A_diag)
         Jp = np.matmul(JW.T, Ainv, out=self._Jp)          # J#, (21, 12)
         Z = np.matmul(Jp, self._Jr, out=self._Z)           # [J# J | q'_1], (21, 22)
-        self._arm = None
+        self._q1 = None
         if v_fist is None:
             return Z[:, n].copy()
-        Ja = self.kin.J_fist
-        Y = np.matmul(Ja, Z, out=self._Y)                  # [J_a J# J | J_a q'_1], (3, 22)
-        Jhat = np.subtract(Ja, Y[:, :n], out=self._Jhat)   # J_a N, (3, 21)
+        P = Z[:, :n]
+        np.subtract(self._eye, P, out=P)                   # Z = [N | q'_1]
+        Y = np.matmul(self.kin.J_fist, Z, out=self._Y)     # [J_a N | J_a q'_1], (3, 22)
+        Jhat = Y[:, :n]
         JhW = np.multiply(Jhat, w_arm, out=self._JhW)
         Binv, _ = damped_inverse3((JhW @ Jhat.T).tolist(), self.eps2, self.lam2_max)
         fx, fy, fz = _floats3(v_fist)
@@ -310,6 +336,7 @@ class ComIk:
         b = Binv
         u = (b[0] * e0 + b[1] * e1 + b[2] * e2, b[3] * e0 + b[4] * e1 + b[5] * e2,
              b[6] * e0 + b[7] * e1 + b[8] * e2)            # B^-1 e
-        kvec = np.dot(u, JhW)                              # k = W_a^-1 Jhat^T B^-1 e, (21,)
-        self._arm = kvec - Z[:, :n] @ kvec                 # N k = k - (J# J) k
-        return Z[:, n] + self._arm
+        xk = self._xk                                       # [k; 1], k = W_a^-1 Jhat^T B^-1 e
+        np.dot(u, JhW, out=xk[:n])
+        self._q1 = Z[:, n]
+        return Z @ xk                                       # q'_1 + N k

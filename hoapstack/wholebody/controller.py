@@ -145,11 +145,17 @@ class Controller:
         s.com[:] = est.com
         s.com_velocity[:] = est.com_velocity
         cx, cy, cz = est.com_xyz
-        # ZMP p = sum f_i s_i / sum f_i, both sums from one product with [s_i, 1]
-        forces = frame.sole_forces
-        sx, sy, total = (np.maximum(forces, 0.0) @ self._zmp_points).tolist()
+        # ZMP p = sum f_i s_i / sum f_i over f_i = max(reading, 0), eight sensors in floats
+        raw = frame.sole_forces.tolist()
+        sx = sy = total = 0.0
+        for f, (px, py) in zip(raw, self._zmp_points, strict=True):
+            if f <= 0.0:  # a sensor cannot pull (NaN passes through, as with np.maximum)
+                continue
+            sx += f * px
+            sy += f * py
+            total += f
         s.force_total = total
-        if not math.isfinite(cx + cy + cz + float(forces.sum())):
+        if not math.isfinite(cx + cy + cz + sum(raw)):
             self.safety.trip(t, "non-finite sensor data")
             return self._hold()
         if total >= _MIN_FORCE:  # without contact keep the last ZMP; the monitor counts the ticks
@@ -180,8 +186,7 @@ class Controller:
         base = _se3(est.R_wb, est.p_wb)
         self._sensors = SoleSensors.from_model(model, q, base)
         self._polygon = self._sensors.polygon()
-        pts = self._sensors.points
-        self._zmp_points = np.column_stack([pts, np.ones(len(pts))])  # [s_i, 1], (8, 3)
+        self._zmp_points = tuple(tuple(p) for p in self._sensors.points.tolist())
         self._inner = self._polygon.shrunk(cfg.zmp_inset)
         self.com_origin = est.com.copy()
         self._hold_ref = ComReference.hold(self.com_origin)

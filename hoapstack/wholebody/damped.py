@@ -35,15 +35,17 @@ except ImportError:  # pragma: no cover - other numpy layouts
 _TINY = 1e-12  # added to the diagonal: never exactly singular
 
 
-def damped_inverse(A: np.ndarray, eps2: float, lam2_max: float):
+def damped_inverse(A: np.ndarray, eps2: float, lam2_max: float, diag: np.ndarray | None = None):
     """(A + lambda^2 I)^-1 of a symmetric PSD n x n matrix, damped as in the module docstring.
 
-    A (C-contiguous) gets 1e-12 added to its diagonal in place.
+    A (C-contiguous) gets 1e-12 added to its diagonal in place; ``diag`` may pass
+    a view of that diagonal (a buffer reused every tick).
 
     Returns:
         the inverse (a new array) and the estimate s of the smallest eigenvalue.
     """
-    diag = A.reshape(-1)[:: len(A) + 1]  # a view of the diagonal
+    if diag is None:
+        diag = A.reshape(-1)[:: len(A) + 1]  # a view of the diagonal
     diag += _TINY
     inv = _inv(A)
     norm2 = float(np.vdot(inv, inv))  # ||A^-1||_F^2
