@@ -67,6 +67,7 @@ REALTIME_SLACK = 0.02  # [s] behind schedule before real-time pacing restarts fr
 FIST_NEAR = 0.02  # [m]: closer than this at a tick's start, the fist-ball force is evaluated
 
 _FEET = frozenset({"l_foot", "r_foot"})
+_CONTACT_NAMES = _FEET | {"ball", "ball_stand"}
 _NO_BALL = np.full(3, np.nan)
 _NO_BALL.setflags(write=False)
 
@@ -121,6 +122,10 @@ class DartBackend(Backend):
             fist = frame_offset(model, "r_fist", "r_forearm")[:3, 3]
             self.contact = FistBallContact(cfg.ball, forearm, fist, self.ball)
         self._body_name, self._bodies = body_names(world)
+        # the bodies whose contacts the ground truth names (a membership test each is
+        # ~0.1 us; the whole colliding set costs ~2 us to convert)
+        self._contact_bodies = tuple((name, body) for body in self._bodies
+                                     if (name := self._body_name[id(body)]) in _CONTACT_NAMES)
         self._tau_c = np.zeros(robot.getNumDofs())  # constraint forces, mean over a tick [N, N m]
         self.q_start = q0.copy()
         self.q_start.setflags(write=False)
@@ -168,7 +173,7 @@ class DartBackend(Backend):
     def _on_close(self) -> None:
         """Drop the world (DART frees it with the last reference)."""
         self.world = self.robot = self.ball_skel = self.contact = None
-        self._bodies = []
+        self._bodies, self._contact_bodies = [], ()
 
     def _on_error(self, reason: str) -> None:
         """Hold: the servos keep the last target (a diverged world stops integrating)."""
@@ -255,9 +260,9 @@ class DartBackend(Backend):
         self.imu.update(R, w, v)
         self._torso = (R, p, w, v)
         self._sole = self.soles.update(self._tau_c)
-        colliding = self.world.getLastCollisionResult().getCollidingBodyNodes()
-        self._colliding = frozenset(self._body_name[id(b)] for b in colliding
-                                    if id(b) in self._body_name)
+        result = self.world.getLastCollisionResult()
+        self._colliding = frozenset(name for name, body in self._contact_bodies
+                                    if result.inCollision(body))
 
     def _read(self) -> SensorFrame:
         health = Health.FAULT if self._diverged or self.error_reason else Health.OK

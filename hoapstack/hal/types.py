@@ -35,16 +35,29 @@ def _ro(a, shape: tuple[int, ...], name: str) -> np.ndarray:
     backends build for each frame): nobody holds a writable view of it, so sharing it
     is as safe as a copy, and each copy costs ~0.5 us at 1 kHz.
     """
-    if (type(a) is np.ndarray and a.dtype == np.float64 and a.flags.owndata
-            and not a.flags.writeable):
-        if a.shape != shape:
-            raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-        return a
+    if type(a) is np.ndarray and a.dtype == np.float64:
+        flags = a.flags
+        if flags.owndata and not flags.writeable:
+            if a.shape != shape:
+                raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+            return a
     out = np.array(a, dtype=float)
     if out.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {out.shape}")
     out.setflags(write=False)
     return out
+
+
+def _set_ro(obj, name: str, shape: tuple[int, ...]) -> None:
+    """Replace a frozen dataclass field by its read-only array (no store when unchanged)."""
+    a = getattr(obj, name)
+    out = _ro(a, shape, name)
+    if out is not a:
+        object.__setattr__(obj, name, out)
+
+
+_TRUTH_SHAPES = (("base_pose", (7,)), ("base_velocity", (6,)), ("com", (3,)),
+                 ("ball_position", (3,)), ("ball_velocity", (3,)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,9 +80,8 @@ class GroundTruth:
     contacts: frozenset[str] = frozenset()
 
     def __post_init__(self):
-        for name, shape in (("base_pose", (7,)), ("base_velocity", (6,)), ("com", (3,)),
-                            ("ball_position", (3,)), ("ball_velocity", (3,))):
-            object.__setattr__(self, name, _ro(getattr(self, name), shape, name))
+        for name, shape in _TRUTH_SHAPES:
+            _set_ro(self, name, shape)
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,10 +111,10 @@ class SensorFrame:
     link: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self):
-        n = len(self.q)
-        for name, shape in (("q", (n,)), ("dq", (n,)), ("sole_forces", (8,)), ("gyro", (3,)),
+        n = (len(self.q),)
+        for name, shape in (("q", n), ("dq", n), ("sole_forces", (8,)), ("gyro", (3,)),
                             ("accel", (3,))):
-            object.__setattr__(self, name, _ro(getattr(self, name), shape, name))
+            _set_ro(self, name, shape)
 
 
 @dataclass(frozen=True, slots=True)
