@@ -44,9 +44,9 @@ balance (primary) part is never scaled. Nothing is clipped afterwards.
 Evaluation (one tick, few numpy calls). J is one product of a constant 0/+-1
 selection matrix with the kinematics' stacked Jacobian, written next to r' in
 one buffer [J | r'], so that a single product gives J^# [J | r'] = [J^# J | q'_1]
-(q'_1 = J^# r'); its left block is turned into N = I - J^# J in place, so
-J_a [N | q'_1] gives J_a N and J_a q'_1 together and [N | q'_1] [k; 1] the
-whole solution q'_1 + N k. The 3 x 3 inverse of the fist task is the closed
+(q'_1 = J^# r'), and a second J_a [J^# J | q'_1] gives J_a J^# J (hence
+J_a N = J_a - J_a J^# J) and J_a q'_1 together; [J^# J | q'_1] [-k; 1] + k
+is the whole solution q'_1 + N k. The 3 x 3 inverse of the fist task is the closed
 form (:mod:`.damped`). When no joint is near its speed or position limit (the
 usual tick) one test over [q'; q + q' dt] skips the limit handling.
 """
@@ -56,11 +56,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from hoapstack.model import Hoap2Model
 from hoapstack.wholebody.damped import damped_inverse, damped_inverse3
-from hoapstack.wholebody.kinematics import Kinematics
+from hoapstack.wholebody.kinematics import Kinematics, log3
 
 RIGHT_ARM = ("r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow")
 
@@ -125,10 +124,12 @@ class ComIk:
         self._mid, self._half = 0.5 * (self.lo + self.hi), 0.5 * (self.hi - self.lo)
         self.kin = Kinematics(model)
         self._T = _selection(len(self.kin.J_all))
-        # [J | r'] in one buffer (see the module docstring); J and r are views into it
-        self._Jr = np.zeros((12, n + 1))
-        self.J = self._Jr[:, :n]
-        self.r = self._Jr[:, n]
+        # [J | r'] in one buffer (see the module docstring), stored transposed so that
+        # every product can write into a C-contiguous block (np.dot(..., out=) needs that
+        # and costs half of np.matmul's dispatch); J and r are views into it
+        self._JrT = np.zeros((n + 1, 12))
+        self.J = self._JrT[:n].T
+        self.r = self._JrT[n]
         self.limit_counts = np.zeros(n, dtype=int)
         self.speed_scalings = 0
         self.vmax = np.asarray(model.velocity_limit, dtype=float) * 0.98
@@ -154,7 +155,6 @@ class ComIk:
         self._Y = np.zeros((3, n + 1))
         self._Jhat = np.zeros((3, n))
         self._JhW = np.zeros((3, n))
-        self._eye = np.eye(n)
         self._xk = np.ones(n + 1)
 
     def hold_feet(self, q: np.ndarray) -> None:
@@ -202,11 +202,11 @@ class ComIk:
             self._rot_shift = (0.0,) * 6
         else:
             np.subtract(q, q_kin, out=self._dq)
-            d = np.matmul(k.J_all, self._dq, out=self._lin).tolist()  # CoM, fist, left, right
+            d = np.dot(k.J_all, self._dq, out=self._lin).tolist()  # CoM, fist, left, right
             self.pos_t = (cx + d[0], cy + d[1], cz + d[2], fx + d[3], fy + d[4], fz + d[5],
                           lx + d[6], ly + d[7], lz + d[8], rx + d[12], ry + d[13], rz + d[14])
             self._rot_shift = (d[9], d[10], d[11], d[15], d[16], d[17])  # left w, right w
-        np.matmul(self._T, k.J_all, out=self.J)
+        np.dot(k.J_all.T, self._T.T, out=self._JrT[:self._n])  # J^T = J_all^T T^T
 
     @property
     def com_t(self) -> np.ndarray:
@@ -307,36 +307,37 @@ class ComIk:
         # orientation error in torso axes, log(R R_held^T), to first order at the target
         M = np.matmul(k.sole_rot, self._feet_rot_T)  # both feet at once, (2, 3, 3)
         sl0, sl1, sl2, sr0, sr1, sr2 = self._rot_shift
-        wr0, wr1, wr2 = pin.log3(M[1]).tolist()
-        wl0, wl1, wl2 = pin.log3(M[0]).tolist()
+        Ml, Mr = M.tolist()
+        wr0, wr1, wr2 = log3(Mr)
+        wl0, wl1, wl2 = log3(Ml)
         r[:] = (vx - ex, vy - ey, vz - ez, vx + ex, vy + ey, vz + ez,
                 -K * (wr0 + sr0), -K * (wr1 + sr1), -K * (wr2 + sr2),
                 -K * (wl0 + sl0), -K * (wl1 + sl1), -K * (wl2 + sl2))
 
     def _solve_weighted(self, w_com, w_arm, v_fist):
         n = self._n
-        J = self.J
-        JW = np.multiply(J, w_com, out=self._JW)          # J W^-1, (12, 21)
-        Ainv, self.min_eig = damped_inverse(np.matmul(JW, J.T, out=self._A),
+        JW = np.multiply(self.J, w_com, out=self._JW)      # J W^-1, (12, 21)
+        Ainv, self.min_eig = damped_inverse(np.dot(JW, self._JrT[:n], out=self._A),
                                             self.eps2, self.lam2_max, self._A_diag)
-        Jp = np.matmul(JW.T, Ainv, out=self._Jp)          # J#, (21, 12)
-        Z = np.matmul(Jp, self._Jr, out=self._Z)           # [J# J | q'_1], (21, 22)
+        Jp = np.dot(JW.T, Ainv, out=self._Jp)              # J#, (21, 12)
+        Z = np.dot(Jp, self._JrT.T, out=self._Z)           # [J# J | q'_1], (21, 22)
         self._q1 = None
         if v_fist is None:
             return Z[:, n].copy()
-        P = Z[:, :n]
-        np.subtract(self._eye, P, out=P)                   # Z = [N | q'_1]
-        Y = np.matmul(self.kin.J_fist, Z, out=self._Y)     # [J_a N | J_a q'_1], (3, 22)
-        Jhat = Y[:, :n]
+        Ja = self.kin.J_fist
+        Y = np.dot(Ja, Z, out=self._Y)                     # [J_a J# J | J_a q'_1], (3, 22)
+        Jhat = np.subtract(Ja, Y[:, :n], out=self._Jhat)   # J_a N, (3, 21)
         JhW = np.multiply(Jhat, w_arm, out=self._JhW)
-        Binv, _ = damped_inverse3((JhW @ Jhat.T).tolist(), self.eps2, self.lam2_max)
+        Binv, _ = damped_inverse3(JhW.dot(Jhat.T).tolist(), self.eps2, self.lam2_max)
         fx, fy, fz = _floats3(v_fist)
         y0, y1, y2 = Y[:, n].tolist()
         e0, e1, e2 = fx - y0, fy - y1, fz - y2             # r_a' - J_a q'_1
         b = Binv
         u = (b[0] * e0 + b[1] * e1 + b[2] * e2, b[3] * e0 + b[4] * e1 + b[5] * e2,
              b[6] * e0 + b[7] * e1 + b[8] * e2)            # B^-1 e
-        xk = self._xk                                       # [k; 1], k = W_a^-1 Jhat^T B^-1 e
-        np.dot(u, JhW, out=xk[:n])
+        xk = self._xk                                       # [-k; 1], k = W_a^-1 Jhat^T B^-1 e
+        np.dot((-u[0], -u[1], -u[2]), JhW, out=xk[:n])
         self._q1 = Z[:, n]
-        return Z @ xk                                       # q'_1 + N k
+        qd = Z.dot(xk)                                      # q'_1 - J# J k
+        qd -= xk[:n]                                        # + k: q'_1 + N k
+        return qd

@@ -80,7 +80,7 @@ class FlatFeetEstimator:
             k.H_sole[k.LEFT].tolist()
         cx, cy, cz = k.com.tolist()
         wx, wy, wz = self._left_sole_world
-        vel = (k.J_all @ dq).tolist()  # CoM, fist, left sole [v; w], right sole (torso axes)
+        vel = k.J_all.dot(dq).tolist()  # CoM, fist, left sole [v; w], right sole (torso axes)
         ox, oy, oz = vel[9:12]
         ax, ay, az = cx - plx, cy - ply, cz - plz  # c_b - p_l
         # R^T x = (sum_j R[j][i] x_j)_i
