@@ -16,13 +16,13 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
+from dataclasses import replace
 from pathlib import Path
 
 from hoapstack.commands.common import positive_int, print_json
-from hoapstack.learning.report import finish
+from hoapstack.learning.report import finish, mean_recent
 from hoapstack.learning.rollout import EnvSpec
-from hoapstack.learning.train import ALGOS, TrainConfig, Trainer, saved_config
+from hoapstack.learning.train import ALGOS, CHECKPOINT, TrainConfig, Trainer, saved_config
 
 DEFAULT_EPISODES = {"ac": 2000, "cmaes": 500}
 
@@ -61,47 +61,70 @@ def register(sub) -> None:
     p.add_argument("--resume", type=Path, metavar="DIR",
                    help="continue the run in DIR with its settings (--episodes: the new total; "
                         "as many as done: just export)")
+    p.add_argument("--runs", type=positive_int, default=1,
+                   help="independent runs with seeds SEED, SEED+1, ... (Fig. 5 averages them; "
+                        "the best run's policy is exported; default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     p.set_defaults(func=run)
+
+
+def _configs(args, run_dir: Path) -> list[tuple[TrainConfig, Path, bool]]:
+    """(config, folder, resume) of each run: one folder, or ``seed<S>`` folders for --runs > 1."""
+    from hoapstack.learning.task import TaskConfig  # DART and the controller: only when run
+
+    if args.resume:
+        subdirs = sorted(d for d in run_dir.glob("seed*") if (d / CHECKPOINT).is_file())
+        out = []
+        for d in subdirs or [run_dir]:
+            saved = saved_config(d)
+            cfg = TrainConfig(**{f: getattr(saved, f) for f in saved.__dataclass_fields__}
+                              | {"episodes": args.episodes or saved.episodes,
+                                 "workers": args.workers or saved.workers})
+            out.append((cfg, d, True))
+        return out
+    base = TrainConfig(algo=args.algo, episodes=args.episodes or DEFAULT_EPISODES[args.algo],
+                       seed=args.seed, workers=args.workers or os.cpu_count() or 1,
+                       env=EnvSpec("punch", {"model_error": args.model_error,
+                                             "task": TaskConfig(init_spread=args.init_spread)}))
+    if args.runs == 1:
+        return [(base, run_dir, False)]
+    return [(replace(base, seed=args.seed + k), run_dir / f"seed{args.seed + k}", False)
+            for k in range(args.runs)]
 
 
 def run(args) -> int:
     from hoapstack.hal.perturb import preset
     preset(args.model_error)  # unknown names fail here, with the valid ones listed
     run_dir = args.resume or args.run_dir or args.out.with_name(args.out.stem + "_run")
-    from hoapstack.learning.task import TaskConfig  # DART and the controller: only when run
-
-    spread = args.init_spread
-    if args.resume:
-        saved = saved_config(args.resume)
-        config = TrainConfig(**{f: getattr(saved, f) for f in saved.__dataclass_fields__}
-                             | {"episodes": args.episodes or saved.episodes,
-                                "workers": args.workers or saved.workers})
-    else:
-        config = TrainConfig(algo=args.algo, episodes=args.episodes or DEFAULT_EPISODES[args.algo],
-                             seed=args.seed, workers=args.workers or os.cpu_count() or 1,
-                             env=EnvSpec("punch", {"model_error": args.model_error,
-                                                   "task": TaskConfig(init_spread=spread)}))
-    trainer = Trainer(config, run_dir, resume=args.resume is not None)
-    c = trainer.config
-    print(f"training {c.algo} for {c.episodes} episodes (seed {c.seed}, {c.workers} workers, "
-          f"model error {c.env.options.get('model_error')}) in {run_dir}", file=sys.stderr)
-    start = time.perf_counter()
-    trainer.train(progress=True)
-    wall = time.perf_counter() - start
-    policy = trainer.deterministic_policy()
+    trainers = []
+    for config, folder, resume in _configs(args, run_dir):
+        trainer = Trainer(config, folder, resume=resume)
+        c = trainer.config
+        print(f"training {c.algo} for {c.episodes} episodes (seed {c.seed}, {c.workers} "
+              f"workers, model error {c.env.options.get('model_error')}) in {folder}",
+              file=sys.stderr)
+        trainer.train(progress=True)
+        trainers.append(trainer)
+    # the exported policy: the run with the best ball momentum over its last 50 episodes
+    best = max(trainers, key=lambda tr: mean_recent(tr.history.momentum))
+    c = best.config
     print("recording the learned policy and writing the pictures ...", file=sys.stderr)
-    summary = finish(args.out, run_dir, policy, c.env, [trainer.history.returns],
-                     [trainer.history.momentum],
-                     meta={"algo": c.algo, "seed": c.seed, "episodes": trainer.done,
-                           "workers": c.workers, "model_error": c.env.options.get("model_error"),
-                           "train_wall_s": wall}, workers=c.workers)
-    summary |= {"episodes": trainer.done, "train_wall_s": wall,
-                "falls_in_training": int(sum(trainer.history.fell))}
+    summary = finish(args.out, run_dir, best.deterministic_policy(), c.env,
+                     [tr.history.returns for tr in trainers],
+                     [tr.history.momentum for tr in trainers],
+                     meta={"algo": c.algo, "seed": c.seed, "episodes": best.done,
+                           "runs": len(trainers), "workers": c.workers,
+                           "model_error": c.env.options.get("model_error"),
+                           "train_wall_s": best.history.wall_s}, workers=c.workers)
+    summary |= {"episodes": best.done, "runs": len(trainers), "seed": c.seed,
+                "train_wall_s": [tr.history.wall_s for tr in trainers],
+                "falls_in_training": [int(sum(tr.history.fell)) for tr in trainers],
+                "final_momentum_50": [mean_recent(tr.history.momentum) for tr in trainers]}
     if args.json:
         print_json(summary)
     else:
-        print(f"{trainer.done} episodes in {wall:.0f} s; ball momentum initial "
+        print(f"{best.done} episodes x {len(trainers)} run(s), "
+              f"{sum(summary['train_wall_s']):.0f} s; ball momentum initial "
               f"{summary['momentum_initial']:.4f}, learned {summary['momentum_learned']:.4f} "
               f"kg m/s; wrote {summary['out']} and the PNGs in {run_dir}")
     return 0

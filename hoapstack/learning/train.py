@@ -18,6 +18,7 @@ from __future__ import annotations
 import os
 import pickle
 import sys
+import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -94,6 +95,7 @@ class History:
     returns: list[float] = field(default_factory=list)
     momentum: list[float] = field(default_factory=list)
     fell: list[bool] = field(default_factory=list)
+    wall_s: float = 0.0   # wall time spent training [s], over all resumes
 
     def add(self, ep: Episode) -> None:
         self.returns.append(ep.ret)
@@ -195,6 +197,7 @@ class Trainer:
         bar = tqdm(total=c.episodes, initial=self.done, disable=not progress, file=sys.stderr,
                    unit="ep", desc=f"train {c.algo}", dynamic_ncols=True)
         batches = 0
+        t0 = time.perf_counter()
         with RolloutPool(c.env, c.workers) as pool:
             while self._remaining_batches() and (stop_after is None or batches < stop_after):
                 before = self.done
@@ -206,9 +209,13 @@ class Trainer:
                                 momentum=f"{np.mean(self.history.momentum[recent]):.4f}",
                                 refresh=False)
                 if self.done - last_ckpt >= c.checkpoint_every:
+                    self.history.wall_s = (getattr(self.history, "wall_s", 0.0)
+                                           + time.perf_counter() - t0)
+                    t0 = time.perf_counter()
                     self.save_checkpoint()
                     last_ckpt = self.done
         bar.close()
+        self.history.wall_s = getattr(self.history, "wall_s", 0.0) + time.perf_counter() - t0
         self.save_checkpoint()
         return self.policy
 
