@@ -347,12 +347,16 @@ class DartBackend(Backend):
         (on the state :meth:`_fetch` took at the end of the tick)."""
         t = tick * DT
         p, v = self._p, self._v
-        if not (np.isfinite(p.sum()) and np.isfinite(v.sum())):
-            bad = np.flatnonzero(~(np.isfinite(p) & np.isfinite(v)))[0]
-            self._diverge(self._dof_owner(bad), "state", float(p[bad] if not np.isfinite(p[bad])
-                                                            else v[bad]), t)
+        # x . x is finite iff every element is, short of |x| > 1e154 (then the exact test)
+        if not (math.isfinite(p.dot(p)) and math.isfinite(v.dot(v))):
+            bad = np.flatnonzero(~(np.isfinite(p) & np.isfinite(v)))
+            if bad.size:
+                bad = bad[0]
+                self._diverge(self._dof_owner(bad), "state",
+                              float(p[bad] if not np.isfinite(p[bad]) else v[bad]), t)
         dq, limit = self._dq, self.config.max_joint_speed
-        if dq.max() > limit or dq.min() < -limit:  # the rare case: find the worst joint
+        # every |dq_i| <= limit when dq . dq < limit^2 (a sum of squares bounds each one)
+        if dq.dot(dq) >= limit * limit and (dq.max() > limit or dq.min() < -limit):
             worst = int(np.argmax(np.abs(dq)))
             self._diverge(self.model.joint_names[worst], "velocity", float(dq[worst]), t)
         linear = v[3:6]
@@ -363,7 +367,8 @@ class DartBackend(Backend):
             bp, bv = self._ball_q, self._ball_dq
             linear = bv[3:]
             ball_speed = math.sqrt(linear.dot(linear))
-            if not (np.isfinite(ball_speed) and np.isfinite(bp.sum())):
+            if not (math.isfinite(ball_speed) and (math.isfinite(bp.dot(bp))
+                                                   or np.isfinite(bp).all())):
                 self._diverge("ball", "state", float("nan"), t)
             if ball_speed > self.config.max_body_speed:
                 self._diverge("ball", "speed", ball_speed, t)
