@@ -19,7 +19,8 @@ table_t                 (Nt,)         feedback table axis, t [s], increasing
 table_mean              (Nx, Nt)      mu on the grid [m/s] (must match theta)
 nominal_t               (N,)          time of the nominal run [s], 1 ms steps from 0
 nominal_com             (N, 3)        CoM of the deterministic policy's run [m], world
-nominal_q               (N, 21)       joint angles of that run [rad], canonical order
+nominal_q               (N, 21)       measured joint angles of that run [rad], canonical order
+nominal_q_target        (N, 21)       joint targets sent in that run [rad], after the HAL clamps
 joint_names             (21,)         str, the canonical joint order
 task_json               ()            str, JSON of the task parameters
 meta_json               ()            str, JSON of how it was made (algo, seed, ...)
@@ -90,6 +91,7 @@ class Learned:
     nominal_t: np.ndarray
     nominal_com: np.ndarray
     nominal_q: np.ndarray
+    nominal_q_target: np.ndarray
     joint_names: tuple[str, ...]
     task: dict
     meta: dict
@@ -117,7 +119,8 @@ def feedback_table(policy: GaussianPolicy, n_com: int = 41, n_t: int = 71,
 
 
 def save_learned(path, policy: GaussianPolicy, *, nominal_t, nominal_com, nominal_q,
-                 joint_names, task: dict, meta: dict, desc_hash: str | None = None) -> Path:
+                 nominal_q_target, joint_names, task: dict, meta: dict,
+                 desc_hash: str | None = None) -> Path:
     """Write a learned.npz atomically (temporary file, then rename). Returns the path."""
     path = Path(path)
     com, t, table = feedback_table(policy)
@@ -131,6 +134,7 @@ def save_learned(path, policy: GaussianPolicy, *, nominal_t, nominal_com, nomina
         "nominal_t": np.asarray(nominal_t, dtype=float),
         "nominal_com": np.asarray(nominal_com, dtype=float),
         "nominal_q": np.asarray(nominal_q, dtype=float),
+        "nominal_q_target": np.asarray(nominal_q_target, dtype=float),
         "joint_names": np.array(list(joint_names), dtype=str),
         "task_json": np.array(json.dumps(task, sort_keys=True)),
         "meta_json": np.array(json.dumps(meta, sort_keys=True)),
@@ -151,6 +155,7 @@ _SPEC = {
     "rbf_width_scale": ("f", ()), "table_com_x": ("f", ("X",)), "table_t": ("f", ("T",)),
     "table_mean": ("f", ("X", "T")), "nominal_t": ("f", ("N",)),
     "nominal_com": ("f", ("N", 3)), "nominal_q": ("f", ("N", N_JOINTS)),
+    "nominal_q_target": ("f", ("N", N_JOINTS)),
     "joint_names": ("U", (N_JOINTS,)), "task_json": ("U", ()), "meta_json": ("U", ()),
     "description_hash": ("U", ()),
 }
@@ -247,6 +252,7 @@ def load_learned(path, *, expected_hash: str | None = None, check_hash: bool = T
                    table_com_x=_ro(data["table_com_x"]), table_t=_ro(data["table_t"]),
                    table_mean=_ro(data["table_mean"]), nominal_t=_ro(nt),
                    nominal_com=_ro(data["nominal_com"]), nominal_q=_ro(data["nominal_q"]),
+                   nominal_q_target=_ro(data["nominal_q_target"]),
                    joint_names=tuple(str(n) for n in data["joint_names"]), task=task, meta=meta,
                    description_hash=got)
 

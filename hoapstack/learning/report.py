@@ -40,7 +40,8 @@ def finish(out, run_dir, policy: GaussianPolicy, spec: EnvSpec, runs_returns: li
     trace = nominal.info["trace"]
     task = nominal.info.get("task", {})
     path = save_learned(out, policy, nominal_t=trace["t"], nominal_com=trace["com"],
-                        nominal_q=trace["q"], joint_names=trace["joint_names"], task=task,
+                        nominal_q=trace["q"], nominal_q_target=trace["q_target"],
+                        joint_names=trace["joint_names"], task=task,
                         meta=meta | {"momentum_initial": base.momentum,
                                      "momentum_nominal": nominal.momentum})
     plots.learning_curve(run_dir / "learning_curve.png", runs_returns, baseline=base.ret,

@@ -160,7 +160,7 @@ class PunchEnv(gym.Env):
     # -- setup ----------------------------------------------------------------------
     def _place_ball(self) -> BallConfig:
         """Ball centre: the fist's planned contact point (torso frame, crouched start) plus
-        one radius (and ``ball_ahead``) along torso x, in the world."""
+        one radius along torso x, in the world."""
         from hoapstack.calibration import load_calibration
         q0 = load_calibration(self.model.joint_names).posture("crouched")
         base = self.model.standing_base(q0)
@@ -200,7 +200,7 @@ class PunchEnv(gym.Env):
         self.backend.activate()
         self.controller = Controller(self.model, self.controller_config)
         self._record = bool(options.get("record", False))
-        self._trace = {"t": [], "com": [], "q": [], "com_x": []}
+        self._trace = {"t": [], "com": [], "q": [], "q_target": [], "com_x": []}
         self._s_max, self._airborne, self._k = 0.0, 0, 0
         self._touching = False
         self._coms: list[np.ndarray] = []
@@ -249,7 +249,7 @@ class PunchEnv(gym.Env):
         b, T = self.backend, self.task
         try:
             frame = b.read()
-            b.write(self.controller.tick(frame, ref))
+            applied = b.write(self.controller.tick(frame, ref))
             b.step()
         except HalError as err:
             self._ended = f"simulation: {err}"
@@ -262,6 +262,7 @@ class PunchEnv(gym.Env):
             self._trace["t"].append(t)
             self._trace["com"].append(truth.com)
             self._trace["q"].append(frame.q)
+            self._trace["q_target"].append(applied.q_target)
             self._trace["com_x"].append(self.controller.state.com[0])
         self._check_fall(frame)
         touching = "ball" in truth.contacts
@@ -316,6 +317,7 @@ class PunchEnv(gym.Env):
         if self._record:
             tr = self._trace
             info["trace"] = {"t": np.array(tr["t"]), "com": np.array(tr["com"]),
-                             "q": np.array(tr["q"]), "com_x": np.array(tr["com_x"]),
+                             "q": np.array(tr["q"]), "q_target": np.array(tr["q_target"]),
+                             "com_x": np.array(tr["com_x"]),
                              "joint_names": list(self.model.joint_names)}
         return info

@@ -21,6 +21,7 @@ def saved(tmp_path):
     names = [f"j{i}" for i in range(21)]
     path = ex.save_learned(tmp_path / "learned.npz", pol, nominal_t=np.arange(N) * 0.001,
                            nominal_com=rng.normal(size=(N, 3)), nominal_q=rng.normal(size=(N, 21)),
+                           nominal_q_target=rng.normal(size=(N, 21)),
                            joint_names=names, task={"psi": np.pi / 3, "t_end": 3.0},
                            meta={"algo": "cmaes", "seed": 1})
     return path, pol
@@ -88,6 +89,7 @@ def test_missing_key_is_rejected(saved):
     ("theta", np.zeros(99), "theta has 99 weights"),
     ("nominal_com", np.zeros((N, 2)), "nominal_com has shape"),
     ("nominal_q", np.zeros((N + 1, 21)), "nominal_q has shape"),
+    ("nominal_q_target", np.zeros((N, 20)), "nominal_q_target has shape"),
     ("table_mean", np.zeros((3, 3)), "table_mean has shape"),
     ("theta", np.full(100, np.nan), "non-finite"),
     ("joint_names", np.zeros(21), "dtype"),

@@ -30,7 +30,10 @@ def test_short_cmaes_run_beats_the_initial_policy_and_exports(tmp_path):
     learned = load_learned(out)
     np.testing.assert_array_equal(learned.theta, policy.theta)
     n = len(learned.nominal_t)
-    assert learned.nominal_q.shape == (n, 21) and abs(n * 0.001 - 1.2) < 0.002
+    assert learned.nominal_q.shape == learned.nominal_q_target.shape == (n, 21)
+    assert abs(n * 0.001 - 1.2) < 0.002
+    # the targets lead the measured angles by the servo lag, within a few hundredths of a rad
+    assert np.abs(learned.nominal_q_target - learned.nominal_q).max() < 0.05
     assert learned.task["t_b"] > 0.9
     for png in ("learning_curve", "momentum_curve", "policy", "com_trajectories"):
         assert (tmp_path / "run" / f"{png}.png").stat().st_size > 5000
