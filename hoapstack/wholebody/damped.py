@@ -52,6 +52,7 @@ def damped_inverse(A: np.ndarray, eps2: float, lam2_max: float, diag: np.ndarray
     s = 1.0 / math.sqrt(norm2) if 0.0 < norm2 < math.inf else 0.0
     if s < eps2:
         diag += lam2_max * (1.0 - s / eps2)
+        diag += _TINY  # as before the damping (keeps LAPACK quiet with lambda = 0)
         inv = _inv(A)
     return inv, s
 
@@ -85,5 +86,6 @@ def damped_inverse3(B, eps2: float, lam2_max: float):
     s = 1.0 / math.sqrt(norm2) if 0.0 < norm2 < math.inf else 0.0
     if s < eps2:
         lam2 = lam2_max * (1.0 - s / eps2)
-        inv, _ = _inv3(a + lam2, b, c, d, e + lam2, f, g, h, i + lam2)
+        a, e, i = a + lam2 + _TINY, e + lam2 + _TINY, i + lam2 + _TINY
+        inv, _ = _inv3(a, b, c, d, e, f, g, h, i)
     return inv, s
