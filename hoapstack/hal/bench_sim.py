@@ -20,6 +20,15 @@ other processes share the machine (the wall-clock figure of the same run is
 ``wall_real_time_factor``). Each timing is cut into ten chunks and the
 fastest chunk counts, because other processes also evict caches and steal
 whole chunks; the load is printed as ``load_average``.
+
+Reading the breakdown: DART updates body transforms lazily, so the first
+getter after ``world.step()`` that needs a body's world pose (the sole
+sensors' Jacobians, the fist-ball gap, the CoM in the ground truth) pays
+for that part of the forward kinematics, which ``world.step()`` alone would
+pay inside the next step. The parts therefore overlap a little and ``other``
+(the HAL loop minus the parts timed alone) also holds the cache misses of
+the interleaved loop; ``python_us_per_tick`` is the whole tick minus the
+DART steps timed alone.
 """
 
 from __future__ import annotations
@@ -80,6 +89,24 @@ def _sensors(backend, ticks: int) -> dict[str, float]:
     return {"wall": wall, "sensors_us": wall / ticks * 1e6}
 
 
+def _sensor_parts(backend, ticks: int) -> dict[str, float]:
+    """The sensors' three parts apart [us]: state fetch + checks, sole sensors, the rest."""
+    pc = CLOCK
+    t_check = t_soles = 0.0
+    start = pc()
+    for k in range(ticks):
+        a = pc()
+        backend._fetch()
+        backend._check(k)
+        b = pc()
+        backend.soles.update(backend._tau_c)
+        t_soles += pc() - b
+        t_check += b - a
+    wall = pc() - start
+    return {"wall": wall, "fetch_and_checks_us": t_check / ticks * 1e6,
+            "sole_sensors_us": t_soles / ticks * 1e6}
+
+
 def _best(timing, backend, ticks: int, chunks: int) -> dict[str, float]:
     """The fastest of ``chunks`` runs of ``ticks / chunks`` ticks each, scaled to ``ticks``:
     on a shared machine the least-disturbed chunk is the figure that repeats."""
@@ -128,6 +155,7 @@ def measure(seconds: float = 2.0, progress=None, chunks: int = 10) -> dict:
     if progress:
         progress.update(1)
     sensors_us = _best(_sensors, backend, ticks, chunks)["sensors_us"]
+    parts = _best(_sensor_parts, backend, ticks, chunks)
     if progress:
         progress.update(1)
     hal = _best(_hal_loop, backend, ticks, chunks)
@@ -157,7 +185,14 @@ def measure(seconds: float = 2.0, progress=None, chunks: int = 10) -> dict:
         "real_time_factor": sim / hal["wall"],
         "wall_real_time_factor": sim / (hal["clock_wall"] * ticks / max(1, ticks // chunks)),
         "tick_us": tick_us,
+        "python_us_per_tick": tick_us - dart_tick,  # everything but DART's world.step
         "breakdown_us_per_tick": breakdown,
+        "sensors_us_per_tick": {
+            "fetch_and_checks": parts["fetch_and_checks_us"],
+            "sole_sensors": parts["sole_sensors_us"],
+            "imu_torso_contacts": sensors_us - parts["fetch_and_checks_us"]
+            - parts["sole_sensors_us"],
+        },
         "timing": f"thread CPU time, fastest of {chunks} chunks per timing",
         "load_average": os.getloadavg()[0],
         "cpus": os.cpu_count(),
@@ -190,7 +225,10 @@ def run(args) -> int:
     print(f"  HAL in the loop:    real-time factor {out['real_time_factor']:.2f} "
           f"({out['tick_us']:.0f} us/tick; wall clock {out['wall_real_time_factor']:.2f})")
     print("  where a tick goes [us of CPU] (other: call overhead and cache misses of the")
-    print("  interleaved loop):")
+    print(f"  interleaved loop; all but DART: {out['python_us_per_tick']:.0f} us):")
     for name, us in out["breakdown_us_per_tick"].items():
         print(f"    {name:20s} {us:7.1f}")
+    print("  of which sensors_and_checks:")
+    for name, us in out["sensors_us_per_tick"].items():
+        print(f"      {name:18s} {us:7.1f}")
     return 0
