@@ -142,9 +142,9 @@ class Controller:
         est = self.estimator
         self.ik.kin.update(frame.q)  # the one kinematics pass of the tick (measured q)
         est.update_from(self.ik.kin, frame.dq)
-        s.com[:] = est.com
-        s.com_velocity[:] = est.com_velocity
-        cx, cy, cz = est.com_xyz
+        s.com[:] = com = est.com_xyz
+        s.com_velocity[:] = est.com_velocity_xyz
+        cx, cy, cz = com
         # ZMP p = sum f_i s_i / sum f_i over f_i = max(reading, 0), eight sensors in floats
         raw = frame.sole_forces.tolist()
         sx = sy = total = 0.0
@@ -168,7 +168,7 @@ class Controller:
         com_error = s.com_error = self._com_error(ref, cx, cy)
         if self.safety.check(t, frame.health, total, s.zmp_margin, com_error):
             return self._hold()
-        q_dot = self._control(t, ref, frame.q, (cx, cy, cz), est.com_velocity_xyz, (zx, zy))
+        q_dot = self._control(t, ref, frame.q, com, est.com_velocity_xyz, (zx, zy))
         self.q_target += q_dot * cfg.dt
         return JointCommand(self.q_target.copy(), q_dot)
 

@@ -46,13 +46,31 @@ class FlatFeetEstimator:
     def __init__(self, model: Hoap2Model):
         self.kin = Kinematics(model)
         self.left_sole_world = np.zeros(3)
-        self.R_wb = np.eye(3)
-        self.p_wb = np.zeros(3)
-        self.com = np.zeros(3)
-        self.com_velocity = np.zeros(3)
-        # the same as float tuples, for the controller's 1 kHz arithmetic
-        self.com_xyz = self.com_velocity_xyz = (0.0, 0.0, 0.0)
+        # the estimate as float tuples (the controller's 1 kHz arithmetic); R_wb, p_wb,
+        # com and com_velocity give them as arrays
+        self.R_wb_rows = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        self.p_wb_xyz = self.com_xyz = self.com_velocity_xyz = (0.0, 0.0, 0.0)
         self._left_sole_world = (0.0, 0.0, 0.0)
+
+    @property
+    def R_wb(self) -> np.ndarray:
+        """Torso rotation in the world, (3, 3) (a new array)."""
+        return np.array(self.R_wb_rows)
+
+    @property
+    def p_wb(self) -> np.ndarray:
+        """Torso position in the world [m], (3,) (a new array)."""
+        return np.array(self.p_wb_xyz)
+
+    @property
+    def com(self) -> np.ndarray:
+        """CoM in the world [m], (3,) (a new array)."""
+        return np.array(self.com_xyz)
+
+    @property
+    def com_velocity(self) -> np.ndarray:
+        """CoM velocity in the world [m/s], (3,) (a new array)."""
+        return np.array(self.com_velocity_xyz)
 
     def start(self, q: np.ndarray) -> None:
         """Fix the world frame from the first posture (feet flat, soles' midpoint at x = y = 0)."""
@@ -75,26 +93,24 @@ class FlatFeetEstimator:
         c' = R^T [(v_C - v_l) + (c_b - p_l) x w_l]. The 3-vector algebra runs in
         Python floats (cheaper than one numpy call per 3-vector operation).
         """
-        self.R_wb[:] = k.sole_rot[k.LEFT].T
         (r00, r01, r02, plx), (r10, r11, r12, ply), (r20, r21, r22, plz), _ = \
             k.H_sole[k.LEFT].tolist()
+        self.R_wb_rows = ((r00, r10, r20), (r01, r11, r21), (r02, r12, r22))  # R^T
         cx, cy, cz = k.com.tolist()
         wx, wy, wz = self._left_sole_world
         vel = k.J_all.dot(dq).tolist()  # CoM, fist, left sole [v; w], right sole (torso axes)
         ox, oy, oz = vel[9:12]
         ax, ay, az = cx - plx, cy - ply, cz - plz  # c_b - p_l
         # R^T x = (sum_j R[j][i] x_j)_i
-        self.p_wb[:] = (wx - (r00 * plx + r10 * ply + r20 * plz),
-                        wy - (r01 * plx + r11 * ply + r21 * plz),
-                        wz - (r02 * plx + r12 * ply + r22 * plz))
-        com = self.com_xyz = (r00 * ax + r10 * ay + r20 * az + wx,
-                              r01 * ax + r11 * ay + r21 * az + wy,
-                              r02 * ax + r12 * ay + r22 * az + wz)
+        self.p_wb_xyz = (wx - (r00 * plx + r10 * ply + r20 * plz),
+                         wy - (r01 * plx + r11 * ply + r21 * plz),
+                         wz - (r02 * plx + r12 * ply + r22 * plz))
+        self.com_xyz = (r00 * ax + r10 * ay + r20 * az + wx,
+                        r01 * ax + r11 * ay + r21 * az + wy,
+                        r02 * ax + r12 * ay + r22 * az + wz)
         bx = vel[0] - vel[6] + (ay * oz - az * oy)
         by = vel[1] - vel[7] + (az * ox - ax * oz)
         bz = vel[2] - vel[8] + (ax * oy - ay * ox)
-        vc = self.com_velocity_xyz = (r00 * bx + r10 * by + r20 * bz,
-                                      r01 * bx + r11 * by + r21 * bz,
-                                      r02 * bx + r12 * by + r22 * bz)
-        self.com[:] = com
-        self.com_velocity[:] = vc
+        self.com_velocity_xyz = (r00 * bx + r10 * by + r20 * bz,
+                                 r01 * bx + r11 * by + r21 * bz,
+                                 r02 * bx + r12 * by + r22 * bz)

@@ -82,8 +82,8 @@ class PunchTrajectory:
         if u < 1.0:
             s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
             ds = 30.0 * u * u * (1.0 - u) ** 2 / P.raise_duration
-            return (tuple(a + s * d for a, d in zip(self._start, self._span, strict=True)),
-                    tuple(ds * d for d in self._span))
+            (ax, ay, az), (dx, dy, dz) = self._start, self._span
+            return (ax + s * dx, ay + s * dy, az + s * dz), (ds * dx, ds * dy, ds * dz)
         x, vx = self._pre[0], 0.0
         tau = t - P.t_a
         quarter = 0.25 / P.frequency
