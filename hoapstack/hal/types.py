@@ -31,9 +31,10 @@ class Health(IntFlag):
 def _ro(a, shape: tuple[int, ...], name: str) -> np.ndarray:
     """A read-only float array of ``shape``: a copy, or ``a`` itself when it already is one.
 
-    No copy for a float64 array that owns its data and is already read-only (what the
-    backends build for each frame): nobody holds a writable view of it, so sharing it
-    is as safe as a copy, and each copy costs ~0.5 us at 1 kHz.
+    No copy for a float64 array that owns its data and is already read-only: the
+    backends build such arrays fresh for each frame and keep no writable view of them,
+    so sharing one is as safe as a copy (each copy costs ~0.5 us, ten per frame at
+    1 kHz). A caller that passes one must not write through a view made earlier.
     """
     if type(a) is np.ndarray and a.dtype == np.float64:
         flags = a.flags
