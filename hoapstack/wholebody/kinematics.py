@@ -85,17 +85,16 @@ class Kinematics:
     def update(self, q: np.ndarray, fist: bool = True) -> None:
         """Forward kinematics and Jacobians at joint angles q [rad], (21,).
 
-        One pinocchio pass: ``computeJointJacobians`` (forward kinematics and every
-        joint's Jacobian in the world frame), then per frame only that frame's
-        placement (``updateFramePlacement``; the model has 71 frames, three are
-        used) and ``getFrameJacobian``, which reads the joint Jacobians without
-        recomputing them; ``jacobianCenterOfMass(..., False)`` likewise reuses them
-        and leaves the CoM in ``data.com[0]``.
+        One pinocchio pass: ``jacobianCenterOfMass(model, data, q, False)`` runs the
+        forward kinematics and, on the way, fills every joint's Jacobian in the world
+        frame (``data.J``, as ``computeJointJacobians`` would, bit for bit), the CoM
+        (``data.com[0]``) and its Jacobian. Then per frame only that frame's placement
+        (``updateFramePlacement``; the model has 71 frames, three are used) and
+        ``getFrameJacobian``, which reads ``data.J`` without recomputing it.
         """
         pm, d = self.pm, self.data
         self._q[BASE_NQ:] = q
-        pin.computeJointJacobians(pm, d, self._q)
-        self.J_com[:] = pin.jacobianCenterOfMass(pm, d, False)[:, BASE_NV:]
+        self.J_com[:] = pin.jacobianCenterOfMass(pm, d, self._q, False)[:, BASE_NV:]
         self.com[:] = d.com[0]
         lf, rf = self._soles
         H, J_sole = self.H_sole, self.J_sole
