@@ -103,7 +103,7 @@ class ServoLaw:
 
     Gains and targets are kept as full-length DOF vectors (zero on the six root
     DOFs), so each physics step is a few vector operations on DART's own arrays
-    with no fancy indexing and no allocation.
+    with no fancy indexing.
 
     Args:
         servo: gains and limits.
@@ -123,7 +123,6 @@ class ServoLaw:
         self.limit = float(servo.torque_limit)
         self._kp, self._kd = np.zeros(n_dofs), np.zeros(n_dofs)
         self._q, self._dq = np.zeros(n_dofs), np.zeros(n_dofs)
-        self._tau, self._damp, self._mag = np.zeros(n_dofs), np.zeros(n_dofs), np.zeros(n_dofs)
         self.set_gains(np.broadcast_to(np.asarray(servo.kp, dtype=float), (n,)),
                        np.broadcast_to(np.asarray(servo.kd, dtype=float), (n,)))
         self.saturated = np.zeros(n, dtype=np.int64)  # physics steps at the torque limit, per joint
@@ -158,20 +157,14 @@ class ServoLaw:
     def torques(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Generalised forces (n_dofs,) for DART's full q, dq; root DOFs get zero.
 
-        The result is a buffer owned by the law, valid until the next call (DART's
-        ``setForces`` copies it). Each operation writes into preallocated arrays, in
-        the order of the formula, so the torques are bit-identical to the plain
-        expression ``kp (q_cmd - q) + kd (dq_ff - dq)``.
+        Kept as plain expressions on purpose: preallocated output buffers gained
+        nothing, and testing saturation with a float max-reduction instead of the
+        boolean any() measured 3-4 us slower per physics step in the loop with
+        world.step() (the DART step after it got slower; bench sim).
         """
-        tau, damp, mag = self._tau, self._damp, self._mag
-        np.subtract(self._q, q, out=tau)
-        np.multiply(self._kp, tau, out=tau)
-        np.subtract(self._dq, dq, out=damp)
-        np.multiply(self._kd, damp, out=damp)
-        np.add(tau, damp, out=tau)
-        np.abs(tau, out=mag)
-        # fmax ignores NaN, as the element-wise test |tau| > limit does
-        if np.fmax.reduce(mag) > self.limit:  # rare: skip the clip's cost on the common path
-            self.saturated += mag[self.index] > self.limit
+        tau = self._kp * (self._q - q) + self._kd * (self._dq - dq)
+        over = np.abs(tau) > self.limit
+        if over.any():  # rare: skip the clip's cost on the common path
+            self.saturated += over[self.index]
             np.clip(tau, -self.limit, self.limit, out=tau)
         return tau
