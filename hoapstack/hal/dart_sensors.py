@@ -75,15 +75,17 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """np.linalg.solve for stacked float64 systems, without its ~4 us per-call wrapper.
+    """np.linalg.solve for stacked float64 systems, without most of its ~5 us wrapper.
 
     Calls the LAPACK gufunc that np.linalg.solve itself calls (same result, bit for
     bit); a non-finite result (a singular leg Jacobian) is redone by np.linalg.solve,
     which raises LinAlgError as before.
     """
     if _GUFUNC_SOLVE is not None:
-        x = _GUFUNC_SOLVE(a, b, signature="dd->d")
-        if math.isfinite(x.sum()):
+        with np.errstate(invalid="ignore"):  # a singular system: NaN here, raised below
+            x = _GUFUNC_SOLVE(a, b, signature="dd->d")
+        flat = x.reshape(-1)  # x . x is finite iff all of x is (short of overflow: redone)
+        if math.isfinite(flat.dot(flat)):
             return x
     return np.linalg.solve(a, b)
 
