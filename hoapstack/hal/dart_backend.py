@@ -28,6 +28,16 @@ finish after their deadline set :attr:`Health.LATE`). Deterministic: DART runs
 single-threaded with no randomness, so the same configuration and commands
 give a bit-identical trajectory (:meth:`DartBackend.state_hash`).
 
+Cost (``hoapstack bench sim``): DART's five ``world.step()`` calls take
+~320 us of a ~490 us tick on this machine (a real-time factor of ~3.1 for
+DART alone, ~2.0 with the HAL in the loop). The Python side is kept to one
+fetch of each DART vector per tick (:meth:`_fetch`: the checks, the frame and
+the ground truth share it), the cheaper DART bindings (``getTransform(World)``
+and ``getSpatialVelocity(World, World)`` return the same numbers as
+``getWorldTransform()`` and the separate velocity getters at half the cost),
+and frames that take the backend's fresh read-only arrays without copying
+them again. None of this changes a bit of the trajectory or of the frames.
+
 Divergence: after every tick the state is checked (finite, joint speeds below
 ``max_joint_speed``, torso and ball speeds below ``max_body_speed``); a
 violation raises :class:`~hoapstack.hal.exceptions.SimulationDiverged`
