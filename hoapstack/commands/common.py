@@ -33,6 +33,14 @@ def finite_float(text: str) -> float:
     return value
 
 
+def spread_m(text: str) -> float:
+    """argparse type: an initial CoM offset range along psi, within [0, 0.02] m."""
+    value = finite_float(text)
+    if not 0.0 <= value <= 0.02:
+        raise argparse.ArgumentTypeError(f"must be within [0, 0.02] m, got {text!r}")
+    return value
+
+
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1."""
     try:

@@ -14,21 +14,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from hoapstack.commands.common import positive_int, print_json
+from hoapstack.commands.common import positive_int, print_json, spread_m
 from hoapstack.learning.evaluate import evaluate
 from hoapstack.learning.export import MalformedLearnedFile, load_learned
 from hoapstack.learning.rollout import EnvSpec
-
-
-def _spread(text: str) -> float:
-    import argparse
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 0.0 <= value <= 0.02:
-        raise argparse.ArgumentTypeError(f"must be within [0, 0.02] m, got {text!r}")
-    return value
 
 
 def register(sub) -> None:
@@ -39,7 +28,7 @@ def register(sub) -> None:
     p.add_argument("--runs", type=positive_int, default=5, help="runs per policy (default 5)")
     p.add_argument("--model-error", default="nominal",
                    help="simulated model error: nominal, right_hand_mass_x2, body_com_x_plus_1cm")
-    p.add_argument("--spread", type=_spread, default=0.003,
+    p.add_argument("--spread", type=spread_m, default=0.003,
                    help="initial CoM offset range along psi [m] (default 0.003)")
     p.add_argument("--workers", type=positive_int, default=1, help="rollout processes")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -13,28 +13,18 @@ and the PNGs: learning_curve, momentum_curve, policy, com_trajectories.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from dataclasses import replace
 from pathlib import Path
 
-from hoapstack.commands.common import positive_int, print_json
+from hoapstack.commands.common import positive_int, print_json, spread_m
 from hoapstack.learning.report import finish, mean_recent
 from hoapstack.learning.rollout import EnvSpec
 from hoapstack.learning.train import ALGOS, CHECKPOINT, TrainConfig, Trainer, saved_config
 
 DEFAULT_EPISODES = {"ac": 2000, "cmaes": 500}
 
-
-def _spread(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 0.0 <= value <= 0.02:
-        raise argparse.ArgumentTypeError(f"must be within [0, 0.02] m, got {text!r}")
-    return value
 
 
 def register(sub) -> None:
@@ -52,7 +42,7 @@ def register(sub) -> None:
                         "run's)")
     p.add_argument("--model-error", default="nominal",
                    help="simulated model error: nominal, right_hand_mass_x2, body_com_x_plus_1cm")
-    p.add_argument("--init-spread", type=_spread, default=0.01,
+    p.add_argument("--init-spread", type=spread_m, default=0.01,
                    help="each training episode starts with the CoM offset along psi by a "
                         "uniform draw in [-SPREAD, SPREAD] m, so that the policy learns "
                         "feedback (default 0.01)")
