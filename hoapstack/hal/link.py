@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from hoapstack.hal import protocol as P
 from hoapstack.hal.exceptions import HalError
-from hoapstack.hal.framing import StreamDecoder
+from hoapstack.hal.framing import FramingCounters, StreamDecoder
 
 
 class LinkError(HalError):
@@ -28,10 +28,12 @@ class LinkLost(LinkError):
 
 
 @dataclass
-class LinkCounters:
+class LinkCounters(FramingCounters):
     """Health of one link since it was made (kept across reconnects).
 
-    Framing-level counts come from :class:`~hoapstack.hal.framing.StreamDecoder`;
+    The framing-level counts (inherited from
+    :class:`~hoapstack.hal.framing.FramingCounters`) are written by the link's
+    :class:`~hoapstack.hal.framing.StreamDecoder`;
     ``protocol_errors`` are frames with a good CRC but a wrong size or type,
     ``version_errors`` frames of another protocol version, ``seq_gaps`` frames
     the peer sent that never arrived, ``timeouts`` waits for an answer that
@@ -39,12 +41,6 @@ class LinkCounters:
     command already answered, ``reconnects`` sessions opened after the first.
     """
 
-    frames: int = 0
-    crc_errors: int = 0
-    framing_errors: int = 0
-    overflows: int = 0
-    resyncs: int = 0
-    bytes_discarded: int = 0
     protocol_errors: int = 0
     version_errors: int = 0
     seq_gaps: int = 0
