@@ -8,7 +8,7 @@ import pytest
 
 from hoapstack.exceptions import ModelError, UnknownName
 from hoapstack.geometry import polygon_margin
-from hoapstack.hal.dart_loader import load_skeleton
+from hoapstack.hal.dart.loader import load_skeleton
 from hoapstack.model import Hoap2Model
 
 KEY_POINTS_Q0 = {  # the spec's key points at q = 0, torso frame [m]

@@ -15,9 +15,9 @@ from __future__ import annotations
 import importlib
 
 BENCHES = (
-    "hoapstack.hal.bench_sim",
-    "hoapstack.hal.bench_serial",
-    "hoapstack.wholebody.bench",
+    "hoapstack.bench.sim",
+    "hoapstack.bench.serial",
+    "hoapstack.bench.controller",
 )
 
 

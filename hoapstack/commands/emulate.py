@@ -22,10 +22,10 @@ import sys
 from hoapstack.calibration import load_calibration
 from hoapstack.commands.common import positive_float, positive_int, print_json
 from hoapstack.exceptions import HoapError
-from hoapstack.hal.device import Device
-from hoapstack.hal.emulator import FAULTS, Emulator, FaultSpec
-from hoapstack.hal.plants import DartPlant, KinematicPlant
-from hoapstack.hal.protocol import PROTOCOL_VERSION
+from hoapstack.hal.emulator.firmware import Device
+from hoapstack.hal.emulator.plants import DartPlant, KinematicPlant
+from hoapstack.hal.emulator.runner import FAULTS, Emulator, FaultSpec
+from hoapstack.hal.wire.protocol import PROTOCOL_VERSION
 from hoapstack.model import Hoap2Model
 
 
@@ -84,9 +84,9 @@ def make_plant(kind: str, model: Hoap2Model, q0, posture: str = "crouched",
     if kind == "kinematic":
         return KinematicPlant(model, q0)
     try:
-        from hoapstack.hal.dart_backend import DartBackend
+        from hoapstack.hal.dart.backend import DartBackend
     except ModuleNotFoundError as err:
-        raise EmulatorError(f"the DART plant needs hoapstack.hal.dart_backend: {err}") from err
+        raise EmulatorError(f"the DART plant needs hoapstack.hal.dart.backend: {err}") from err
     return DartPlant(DartBackend(model, posture=posture, calibration=calibration))
 
 

@@ -36,7 +36,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from hoapstack.hal.perturb import preset
+    from hoapstack.hal.dart.plant_errors import preset
     preset(args.model_error)
     learned = load_learned(args.policy)
     from hoapstack.learning.task import env_options  # DART and the controller: only when run

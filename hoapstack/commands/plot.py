@@ -6,7 +6,7 @@ Example::
     hoapstack plot run.npz -o run.png
 
 The log is the ``.npz`` that ``hoapstack sim --log`` writes (format in
-:mod:`hoapstack.wholebody.scenario`).
+:mod:`hoapstack.runtime.scenario`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from hoapstack.commands.common import print_json
-from hoapstack.wholebody.scenario import load_log
+from hoapstack.runtime.scenario import load_log
 
 
 def register(sub) -> None:

@@ -15,7 +15,7 @@ import argparse
 
 from hoapstack.commands.common import positive_float
 from hoapstack.hal.exceptions import HalError
-from hoapstack.hal.rt import RtOptions
+from hoapstack.hal.serial.rt import RtOptions
 
 
 def cpu_list(text: str) -> tuple[int, ...]:

@@ -17,30 +17,21 @@ backend-specific options come from :data:`BACKEND_OPTIONS` (name -> function
 from __future__ import annotations
 
 import importlib
-import math
 import sys
-import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
-
-import numpy as np
+from dataclasses import asdict
 
 from hoapstack.commands import serial_options
 from hoapstack.commands.common import positive_float, print_json
-from hoapstack.hal.backend import DT
+from hoapstack.constants import TICK
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.registry import make_backend, names
-from hoapstack.hal.types import JointCommand, SensorFrame
-
-Controller = Callable[[SensorFrame], JointCommand]
+from hoapstack.runtime.loop import run_loop
 
 CONTROLLERS: dict[str, str] = {
-    "hold": "hoapstack.commands.sim:joint_hold",
-    "wholebody": "hoapstack.wholebody.scenario:make_sim_controller",
+    "hold": "hoapstack.runtime.loop:joint_hold",
+    "wholebody": "hoapstack.runtime.scenario:make_sim_controller",
 }
-
-FALL_HEIGHT_RATIO = 0.7  # fallen: torso below 70 % of its start height (or no load on the soles)
-
 
 def _dart_options(args) -> dict:
     options = {"realtime": args.realtime}
@@ -57,111 +48,6 @@ def _mock_options(args) -> dict:
 
 BACKEND_OPTIONS: dict[str, Callable] = {"dart": _dart_options, "mock": _mock_options,
                                         "hoap2": serial_options.backend_options}
-
-
-def joint_hold(backend, args=None) -> Controller:
-    """Hold the start posture: the backend's ``q_start`` (the posture a simulated robot was
-    built in, so the servos keep the targets they settled under), else the measured angles."""
-    q_start = getattr(backend, "q_start", None)
-    q_hold = np.array(q_start if q_start is not None else backend.hold_command().q_target)
-    command = JointCommand(q_hold)
-
-    def hold(frame: SensorFrame) -> JointCommand:
-        return command
-
-    return hold
-
-
-@dataclass(frozen=True, slots=True)
-class RunResult:
-    """What a run did.
-
-    Attributes:
-        fell: the torso dropped below 70 % of its start height, or the soles carried
-            less than 10 % of the weight for 50 ms.
-        com_drift_m: largest distance of the CoM from its start [m] (ground truth when
-            the backend has it, else the model's CoM with the feet flat).
-        sim_seconds: time the run covered [s] (frame stamps).
-        wall_seconds: wall-clock time [s].
-        ticks: 1 ms ticks run.
-        clamp_count: HAL clamps that acted (all kinds, all joints).
-        clamps: non-zero clamp counts by kind and joint.
-        feet_contact_fraction: ticks with both feet in contact / ticks (truth; NaN without).
-        min_sole_force_n: smallest total sole force seen [N].
-        error: the backend's error reason, if it entered ERROR.
-    """
-
-    fell: bool
-    com_drift_m: float
-    sim_seconds: float
-    wall_seconds: float
-    ticks: int
-    clamp_count: int
-    clamps: dict
-    feet_contact_fraction: float
-    min_sole_force_n: float
-    error: str | None
-
-    @property
-    def real_time_factor(self) -> float:
-        return self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else math.inf
-
-
-def run_loop(backend, controller: Controller, duration: float, progress=None) -> RunResult:
-    """Run an ACTIVE backend for ``duration`` [s]: read, control, write, step, each tick.
-
-    Args:
-        backend: a configured and activated backend.
-        controller: frame -> command, called once per tick.
-        duration: simulated (or real) time to run [s].
-        progress: optional tqdm-like object, updated in ticks.
-    """
-    model = backend.model
-    weight = model.total_mass * 9.81
-    first = backend.read()
-    com0 = _com(model, first)
-    height0 = _torso_height(model, first)
-    n = int(round(duration / DT))
-    drift, both_feet, unloaded, min_force, fell = 0.0, 0, 0, math.inf, False
-    t_start = time.perf_counter()
-    frame = first
-    error = None
-    try:
-        for k in range(n):
-            backend.write(controller(frame))
-            backend.step()
-            frame = backend.read()
-            drift = max(drift, float(np.linalg.norm(_com(model, frame) - com0)))
-            load = float(frame.sole_forces.sum())
-            min_force = min(min_force, load)
-            unloaded = unloaded + 1 if load < 0.1 * weight else 0
-            if frame.truth is not None:
-                both_feet += {"l_foot", "r_foot"} <= frame.truth.contacts
-            if unloaded >= 50 or _torso_height(model, frame) < FALL_HEIGHT_RATIO * height0:
-                fell = True
-            if progress is not None and (k + 1) % 100 == 0:
-                progress.update(100)
-    except HalError as err:
-        error = str(err)
-    wall = time.perf_counter() - t_start
-    ticks = backend.ticks
-    sim_seconds = frame.t - first.t
-    fraction = both_feet / max(1, round(sim_seconds / DT)) if first.truth is not None else math.nan
-    return RunResult(fell, drift, sim_seconds, wall, ticks,
-                     backend.clamp.counts.total, backend.clamp.counts.as_dict(model.joint_names),
-                     fraction, min_force, error)
-
-
-def _com(model, frame: SensorFrame) -> np.ndarray:
-    if frame.truth is not None:
-        return np.asarray(frame.truth.com)
-    return model.com(frame.q, model.standing_base(frame.q))
-
-
-def _torso_height(model, frame: SensorFrame) -> float:
-    if frame.truth is not None:
-        return float(frame.truth.base_pose[2])
-    return float(model.standing_base(frame.q).translation[2])
 
 
 def _sim_extras(backend) -> dict:
@@ -196,7 +82,7 @@ def add_arguments(p) -> None:
 
 
 def _wholebody_arguments(p) -> None:
-    """Options of ``--controller wholebody`` (see hoapstack.wholebody.scenario)."""
+    """Options of ``--controller wholebody`` (see hoapstack.runtime.scenario)."""
     g = p.add_argument_group("wholebody controller")
     g.add_argument("--com-ref", metavar="REF", default="hold",
                    help="CoM reference along the psi line: hold | step:SIZE_M[:T0_S] | "
@@ -229,7 +115,7 @@ def run(args) -> int:
         controller = _load(CONTROLLERS[args.controller])(backend, args)
         if getattr(args, "log", None) and not hasattr(controller, "save"):
             raise HalError(f"--log needs --controller wholebody, not {args.controller!r}")
-        with tqdm(total=round(args.duration / DT), unit="tick", file=sys.stderr,
+        with tqdm(total=round(args.duration / TICK), unit="tick", file=sys.stderr,
                   leave=False, mininterval=0.5) as bar:
             result = run_loop(backend, controller, args.duration, bar)
     out = {"backend": args.backend, "controller": args.controller,

@@ -83,7 +83,7 @@ def _configs(args, run_dir: Path) -> list[tuple[TrainConfig, Path, bool]]:
 
 
 def run(args) -> int:
-    from hoapstack.hal.perturb import preset
+    from hoapstack.hal.dart.plant_errors import preset
     preset(args.model_error)  # unknown names fail here, with the valid ones listed
     run_dir = args.resume or args.run_dir or args.out.with_name(args.out.stem + "_run")
     trainers = []

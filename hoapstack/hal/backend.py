@@ -23,13 +23,12 @@ import abc
 
 import numpy as np
 
+from hoapstack.constants import TICK
 from hoapstack.hal.clamps import SafetyClamp
 from hoapstack.hal.exceptions import BackendFault, HalError, LifecycleError
 from hoapstack.hal.lifecycle import READABLE, State
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
-
-DT = 0.001  # command period [s]: the HOAP-2 servo loop runs at 1 kHz
 
 
 class Backend(abc.ABC):
@@ -44,12 +43,12 @@ class Backend(abc.ABC):
 
     def __init__(self, model: Hoap2Model, max_step: float = 0.01):
         self.model = model
-        self.dt = DT
+        self.dt = TICK
         self.state = State.UNCONFIGURED
         self.error_reason: str | None = None
         self.ticks = 0
         self.clamp = SafetyClamp(model.joint_names, model.lower, model.upper,
-                                 model.velocity_limit, DT, max_step)
+                                 model.velocity_limit, TICK, max_step)
         self.last_frame: SensorFrame | None = None
 
     @property

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hoapstack.constants import TICK
 from hoapstack.hal.exceptions import CommandError
 from hoapstack.hal.types import JointCommand
 
@@ -60,7 +61,7 @@ class SafetyClamp:
     lower: np.ndarray
     upper: np.ndarray
     velocity_limit: np.ndarray
-    dt: float = 0.001
+    dt: float = TICK
     max_step: float = 0.01
     counts: ClampCounts = field(init=False)
     _previous: np.ndarray | None = field(init=False, default=None)

@@ -37,13 +37,12 @@ import numpy as np
 import pinocchio as pin
 
 from hoapstack.calibration import load_calibration
-from hoapstack.hal.backend import DT, Backend
+from hoapstack.constants import GRAVITY, TICK
+from hoapstack.hal.backend import Backend
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.types import GroundTruth, Health, JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
-
-GRAVITY = 9.81  # [m/s^2]
 
 
 class InjectedFault(HalError):
@@ -94,7 +93,7 @@ class MockBackend(Backend):
         super().__init__(model, max_step)
         if not (lag >= 0 and math.isfinite(lag)):
             raise HalError(f"lag must be >= 0, got {lag}")
-        self.alpha = 1.0 if lag == 0 else 1.0 - math.exp(-DT / lag)
+        self.alpha = 1.0 if lag == 0 else 1.0 - math.exp(-TICK / lag)
         self.faults = faults if faults is not None else MockFaults()
         self.posture, self.initial_q = posture, initial_q
         self.rng = np.random.default_rng(self.faults.seed)
@@ -122,7 +121,7 @@ class MockBackend(Backend):
         if self.state is not State.ACTIVE:
             return  # servos hold: a kinematic robot keeps its posture
         q_new = self.q + self.alpha * (self.q_cmd - self.q)
-        self.dq = (q_new - self.q) / DT
+        self.dq = (q_new - self.q) / TICK
         self.q = q_new
 
     def _read(self) -> SensorFrame:
@@ -138,7 +137,7 @@ class MockBackend(Backend):
             if draw[2] < f.late_rate:
                 self.injected["late"] += 1
                 fresh = self._fresh()
-                self._last = _flagged(fresh, Health.LATE, fresh.t - DT)
+                self._last = _flagged(fresh, Health.LATE, fresh.t - TICK)
                 return self._last
         frame = self._fresh()
         self._last = frame
@@ -155,7 +154,7 @@ class MockBackend(Backend):
         truth = GroundTruth(pose, np.zeros(6), com, np.full(3, np.nan), np.zeros(3),
                             frozenset({"l_foot", "r_foot"}))
         health = Health.FAULT if self.error_reason else Health.OK
-        return SensorFrame(self.ticks * DT, q, self.dq, forces, np.zeros(3), accel, health, truth)
+        return SensorFrame(self.ticks * TICK, q, self.dq, forces, np.zeros(3), accel, health, truth)
 
 
 def _flagged(frame: SensorFrame, flag: Health, t: float) -> SensorFrame:

@@ -19,8 +19,8 @@ from hoapstack.hal.exceptions import UnknownBackend
 
 BACKENDS: dict[str, str] = {
     "mock": "hoapstack.hal.mock:MockBackend",
-    "dart": "hoapstack.hal.dart_backend:DartBackend",
-    "hoap2": "hoapstack.hal.hoap2:Hoap2Backend",
+    "dart": "hoapstack.hal.dart.backend:DartBackend",
+    "hoap2": "hoapstack.hal.serial.backend:Hoap2Backend",
 }
 
 

@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hoapstack.constants import TICK
 from hoapstack.exceptions import HoapError
 from hoapstack.learning.features import FeatureError, RbfFeatures
 from hoapstack.learning.policy import GaussianPolicy
@@ -50,7 +51,6 @@ from hoapstack.paths import default_calibration, default_urdf, description_hash
 
 FORMAT_VERSION = 1
 KIND = "hoapstack.learned"
-NOMINAL_DT = 0.001
 N_JOINTS = 21
 
 
@@ -235,8 +235,8 @@ def load_learned(path, *, expected_hash: str | None = None, check_hash: bool = T
                        data["table_mean"], rtol=0, atol=1e-9):
         raise MalformedLearnedFile(path, "table_mean is not the policy mean on its axes")
     nt = data["nominal_t"]
-    if nt.size and (abs(nt[0]) > 1e-9 or not np.allclose(np.diff(nt), NOMINAL_DT, atol=1e-9)):
-        raise MalformedLearnedFile(path, f"nominal_t must start at 0 in {NOMINAL_DT} s steps")
+    if nt.size and (abs(nt[0]) > 1e-9 or not np.allclose(np.diff(nt), TICK, atol=1e-9)):
+        raise MalformedLearnedFile(path, f"nominal_t must start at 0 in {TICK} s steps")
     try:
         task, meta = json.loads(str(data["task_json"])), json.loads(str(data["meta_json"]))
     except json.JSONDecodeError as err:

@@ -1,6 +1,6 @@
 """The ball-punching task as a Gymnasium environment (Matsubara et al. 2008, sec. 5).
 
-Each episode builds a fresh DART world (:class:`~hoapstack.hal.dart_backend.DartBackend`,
+Each episode builds a fresh DART world (:class:`~hoapstack.hal.dart.backend.DartBackend`,
 0.2 ms physics, 1 ms ticks) and a fresh whole-body controller
 (:class:`~hoapstack.wholebody.controller.Controller`, nominal model, the punch
 enabled), lock-stepped. Time t [s] is the simulated time since the reset.
@@ -48,7 +48,7 @@ the penalty (a policy that punches by throwing itself forward just before the en
 must not look like one that stays up).
 
 Model errors (``model_error``): the simulated robot is perturbed
-(:mod:`hoapstack.hal.perturb`); the controller keeps the nominal model.
+(:mod:`hoapstack.hal.dart.plant_errors`); the controller keeps the nominal model.
 """
 
 from __future__ import annotations
@@ -59,17 +59,16 @@ from dataclasses import asdict, dataclass
 import gymnasium as gym
 import numpy as np
 
+from hoapstack.constants import GRAVITY, PHYSICS_DT, TICK
 from hoapstack.geometry import polygon_margin
-from hoapstack.hal.dart_backend import DartBackend
-from hoapstack.hal.dart_ball import BallConfig
+from hoapstack.hal.dart.backend import DartBackend
+from hoapstack.hal.dart.ball import BallConfig
+from hoapstack.hal.dart.plant_errors import resolve
 from hoapstack.hal.exceptions import HalError
-from hoapstack.hal.perturb import resolve
 from hoapstack.model import Hoap2Model
 from hoapstack.wholebody.controller import Controller, ControllerConfig
 from hoapstack.wholebody.punch import PunchParams
 from hoapstack.wholebody.references import PSI_DIR, ComReference
-
-TICK = 0.001
 
 # The punch of the task: the whole-body controller's fist trajectory, raised and struck
 # 0.8 s earlier than its default (impact near 1.40 s instead of 2.2 s). The paper's
@@ -129,7 +128,7 @@ class PunchEnv(gym.Env):
     """The punching task (see the module docstring).
 
     Args:
-        model_error: a :mod:`hoapstack.hal.perturb` preset name (or perturbations).
+        model_error: a :mod:`hoapstack.hal.dart.plant_errors` preset name (or perturbations).
         task: the task's numbers.
         punch: the fist trajectory (default :data:`TASK_PUNCH`).
         controller: controller options (its ``punch`` is replaced by ``punch``).
@@ -183,7 +182,7 @@ class PunchEnv(gym.Env):
         return {"task": asdict(self.task), "punch": asdict(self.punch), "t_b": self.t_b,
                 "reward_window": list(self._window),
                 "ball_position": list(self.ball.position), "psi_dir": PSI_DIR.tolist(),
-                "model_error": me, "tick": TICK, "physics_dt": 0.0002}
+                "model_error": me, "tick": TICK, "physics_dt": PHYSICS_DT}
 
     # -- gymnasium --------------------------------------------------------------------
     def reset(self, *, seed=None, options=None):
@@ -303,7 +302,7 @@ class PunchEnv(gym.Env):
         """xi = c + c' / omega [m] (x, y) of the true CoM, c' over the last 10 ms."""
         c = self._coms[-1]
         v = (c - self._coms[0]) / (TICK * (len(self._coms) - 1))
-        return c[:2] + v[:2] / math.sqrt(9.81 / c[2])
+        return c[:2] + v[:2] / math.sqrt(GRAVITY / c[2])
 
     def _check_capture_point(self) -> None:
         if len(self._coms) > 1 and polygon_margin(self.capture_point(), self.polygon) < 0.0:

@@ -57,6 +57,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hoapstack.constants import TICK
 from hoapstack.model import Hoap2Model
 from hoapstack.wholebody.damped import damped_inverse, damped_inverse3
 from hoapstack.wholebody.kinematics import Kinematics, log3
@@ -107,7 +108,7 @@ class ComIk:
         limit_margin: distance to a joint limit [rad] at which an outward-moving joint locks.
     """
 
-    def __init__(self, model: Hoap2Model, dt: float = 0.001, weights: IkWeights = IkWeights(),
+    def __init__(self, model: Hoap2Model, dt: float = TICK, weights: IkWeights = IkWeights(),
                  feedback: float = 20.0, eps: float = 0.01, lam_max: float = 0.01,
                  limit_margin: float = 0.005):
         self.model, self.dt, self.weights, self.feedback = model, dt, weights, feedback

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from hoapstack.constants import GRAVITY, TICK
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
 from hoapstack.wholebody.com_ik import ComIk, IkWeights
@@ -41,7 +42,7 @@ from hoapstack.wholebody.punch import PunchParams, PunchTrajectory
 from hoapstack.wholebody.references import ComReference
 from hoapstack.wholebody.safety import SafetyLimits, SafetyMonitor
 from hoapstack.wholebody.zmp import SoleSensors, zmp_from_forces
-from hoapstack.wholebody.zmp_compensation import G, ZmpCompensator
+from hoapstack.wholebody.zmp_compensation import ZmpCompensator
 
 _MIN_FORCE = 1e-6  # [N] total sole force below which there is no contact (zmp_from_forces)
 
@@ -50,7 +51,7 @@ _MIN_FORCE = 1e-6  # [N] total sole force below which there is no contact (zmp_f
 class ControllerConfig:
     """Gains and options of the whole-body controller ([m], [s])."""
 
-    dt: float = 0.001
+    dt: float = TICK
     zmp_gain: float = 0.05        # k of the ZMP compensation per tick
     pid_pole: float = 8.0         # [1/s] triple pole of the IP PID
     k_com: float = 4.0            # K_C [1/s] of the position mode
@@ -96,7 +97,7 @@ class Controller:
         self.ik = ComIk(model, config.dt, config.weights)
         self.compensator = ZmpCompensator(config.dt, config.zmp_gain, config.zmp_feedback)
         self.pid: InvertedPendulumPid | None = None
-        self.safety = SafetyMonitor(config.safety, model.total_mass * G)
+        self.safety = SafetyMonitor(config.safety, model.total_mass * GRAVITY)
         self.state = TickState()
         self.ticks = 0
         self.irregular_ticks = 0
@@ -197,7 +198,7 @@ class Controller:
         self._fist_hold_xyz = tuple(self._fist_hold.tolist())
         if cfg.punch is not None:
             self._punch = PunchTrajectory(self._fist_hold, cfg.punch)
-        omega2 = G / self._height
+        omega2 = GRAVITY / self._height
         self.pid = InvertedPendulumPid(PidGains.from_poles(cfg.pid_pole, omega2), cfg.dt)
         zmp, _ = zmp_from_forces(frame.sole_forces, self._sensors.points)
         zmp = zmp if zmp is not None else est.com[:2]  # the first frame may precede contact
@@ -222,7 +223,7 @@ class Controller:
         ik.prepare(self.q_target, q_measured)
         cx, cy, cz = com
         vx, vy, _ = com_velocity
-        omega2 = G / max(cz, 0.05)
+        omega2 = GRAVITY / max(cz, 0.05)
         # the PID's x'' is the commanded one: the measured x'' = w^2 (x - p) carries the
         # servo-compliance rocking mode (see zmp_compensation) and destabilises the loop
         ax, ay = self.compensator.acceleration_xy()

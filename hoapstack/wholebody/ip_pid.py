@@ -34,6 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hoapstack.constants import TICK
+
 
 @dataclass(frozen=True, slots=True)
 class PidGains:
@@ -62,7 +64,7 @@ class InvertedPendulumPid:
         dt: tick [s].
     """
 
-    def __init__(self, gains: PidGains, dt: float = 0.001):
+    def __init__(self, gains: PidGains, dt: float = TICK):
         self.gains, self.dt = gains, dt
         self.zmp_objective = np.zeros(2)
         self.integral = np.zeros(2)  # int (v - v_ref) dt [m]

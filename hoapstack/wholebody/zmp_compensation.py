@@ -55,7 +55,7 @@ import math
 
 import numpy as np
 
-G = 9.81  # [m/s^2]
+from hoapstack.constants import TICK
 
 
 class ZmpCompensator:
@@ -68,7 +68,7 @@ class ZmpCompensator:
         max_speed: cap on |Delta r| / dt [m/s]; reaching it is counted in ``saturations``.
     """
 
-    def __init__(self, dt: float = 0.001, gain: float = 0.05, beta: float = 0.25,
+    def __init__(self, dt: float = TICK, gain: float = 0.05, beta: float = 0.25,
                  max_speed: float = 0.3):
         if not 0.0 < gain <= 1.0:
             raise ValueError(f"gain must be in (0, 1], got {gain}")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from hoapstack.hal.perturb import PerturbationError
+from hoapstack.hal.dart.plant_errors import PerturbationError
 from hoapstack.learning.task import PunchEnv, TaskConfig
 from hoapstack.wholebody.punch import PunchParams
 from hoapstack.wholebody.references import PSI_DIR

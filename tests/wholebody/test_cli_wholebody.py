@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hoapstack.cli import main
-from hoapstack.wholebody.scenario import LogError, load_log
+from hoapstack.runtime.scenario import LogError, load_log
 
 KEYS = ("fell", "com_rms_error_m", "com_max_error_m", "zmp_min_margin_m", "ticks", "clamp_count")
 

@@ -11,13 +11,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 
-from hoapstack.hal.dart_backend import DartBackend
+from hoapstack.hal.dart.backend import DartBackend
 from hoapstack.hal.types import SOLE_FORCE_ORDER, SensorFrame
+from hoapstack.runtime.scenario import Push, WholeBodyRun
 from hoapstack.wholebody.com_ik import RIGHT_ARM
 from hoapstack.wholebody.controller import Controller, ControllerConfig
 from hoapstack.wholebody.punch import PunchParams
 from hoapstack.wholebody.references import PSI_DIR, ComReference, Sine, Step
-from hoapstack.wholebody.scenario import Push, WholeBodyRun
 
 
 @dataclass

@@ -1,0 +1,1 @@
+"""Measurement code behind ``hoapstack bench ...``: figures are printed, never asserted."""

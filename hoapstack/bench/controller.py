@@ -1,0 +1,163 @@
+"""``hoapstack bench controller``: time of one whole-body controller tick [us].
+
+Example::
+
+    hoapstack bench controller --json
+
+Runs the DART robot lock-stepped under the whole-body controller (punch
+scenario by default, so the arm task and the velocity scaling run too) and
+times only ``Controller.tick`` with ``time.perf_counter_ns`` around each
+call (``tick_us_*``: live, with DART's step between ticks evicting caches).
+It then replays the recorded frames through a fresh controller, which
+computes the same commands, timing ticks back to back (``replay_us_*``:
+the hot-cache figure, closer to a deployment loop whose other work is a
+serial exchange). Prints p50, p99, max and mean. A third pass replays the
+frames with timers around the tick's stages (``stages_us``: median per tick
+of kinematics, estimator, IK prepare / task / solve, the IK's total, the
+control step's total; the timers add ~0.3 us each, so the stages are
+slightly above their share of the plain tick). ``load_average`` is the
+machine's 1/5/15-minute load at the end: on a shared 2-core machine the p99
+mostly measures preemption by other processes. The goal on this project's
+2-core machine is p50 <= 50 us and p99 <= 150 us; figures are measured,
+never asserted.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections import defaultdict
+
+import numpy as np
+
+from hoapstack.commands.common import positive_int, print_json
+
+GOAL_P50_US, GOAL_P99_US = 50.0, 150.0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("controller", help="whole-body controller tick time (p50/p99 us)",
+                       description="Time Controller.tick on the DART robot (lock-stepped), "
+                                   "tick only, in microseconds.")
+    p.add_argument("--ticks", type=positive_int, default=3000,
+                   help="ticks to time (default 3000 = the 3 s punch)")
+    p.add_argument("--no-punch", action="store_true", help="quiet stance instead of the punch")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def measure(ticks: int = 3000, punch: bool = True, progress=None) -> dict:
+    """Tick times [us] of the controller driving the DART robot."""
+    from hoapstack.hal.dart.backend import DartBackend
+    from hoapstack.wholebody.controller import Controller, ControllerConfig
+    from hoapstack.wholebody.punch import PunchParams
+
+    backend = DartBackend()
+    backend.configure()
+    backend.activate()
+    controller = Controller(backend.model,
+                            ControllerConfig(punch=PunchParams() if punch else None))
+    times, replay = np.zeros(ticks), np.zeros(ticks)
+    clock = time.perf_counter_ns
+    frames = []
+    for k in range(ticks):
+        frame = backend.read()
+        frames.append(frame)
+        t0 = clock()
+        command = controller.tick(frame)
+        times[k] = (clock() - t0) * 1e-3
+        backend.write(command)
+        backend.step()
+        if progress is not None and (k + 1) % 100 == 0:
+            progress.update(100)
+    backend.close()
+    again = Controller(backend.model, controller.config)
+    for k, frame in enumerate(frames):
+        t0 = clock()
+        again.tick(frame)
+        replay[k] = (clock() - t0) * 1e-3
+    stages = stage_times(Controller(backend.model, controller.config), frames)
+    times, replay = times[1:], replay[1:]  # the first tick builds the controller's world frame
+    return {
+        "tick_us_p50": float(np.percentile(times, 50)),
+        "tick_us_p99": float(np.percentile(times, 99)),
+        "tick_us_max": float(times.max()),
+        "tick_us_mean": float(times.mean()),
+        "replay_us_p50": float(np.percentile(replay, 50)),
+        "replay_us_p99": float(np.percentile(replay, 99)),
+        "replay_us_mean": float(replay.mean()),
+        "stages_us": stages,
+        "load_average": [round(x, 2) for x in os.getloadavg()],
+        "ticks": int(len(times)),
+        "scenario": "punch" if punch else "stance",
+        "goal_us": {"p50": GOAL_P50_US, "p99": GOAL_P99_US},
+        "tripped": controller.tripped,
+    }
+
+
+# stage name -> (object path from the controller, method); timed per call
+_STAGES = {
+    "kinematics": ("ik.kin", "update"),
+    "estimator": ("estimator", "update_from"),
+    "ik_prepare": ("ik", "prepare"),
+    "ik_task": ("ik", "_build_task"),
+    "ik_solve": ("ik", "_solve_weighted"),
+    "ik_total": ("ik", "solve_prepared"),
+    "control_total": ("", "_control"),
+}
+
+
+def stage_times(controller, frames) -> dict:
+    """Median time per tick [us] of each stage in ``_STAGES``, replaying ``frames``.
+
+    Wraps the methods on the instances only (the classes stay untouched).
+    """
+    clock = time.perf_counter_ns
+    per_tick: dict[str, float] = defaultdict(float)
+    rows: dict[str, list[float]] = defaultdict(list)
+
+    def timed(name, fn):
+        def call(*args, **kwargs):
+            t0 = clock()
+            out = fn(*args, **kwargs)
+            per_tick[name] += (clock() - t0) * 1e-3
+            return out
+        return call
+
+    for name, (path, method) in _STAGES.items():
+        obj = controller
+        for part in filter(None, path.split(".")):
+            obj = getattr(obj, part)
+        setattr(obj, method, timed(name, getattr(obj, method)))
+    for k, frame in enumerate(frames):
+        per_tick.clear()
+        t0 = clock()
+        controller.tick(frame)
+        total = (clock() - t0) * 1e-3
+        if k == 0:
+            continue  # the first tick builds the world frame
+        for name in _STAGES:
+            rows[name].append(per_tick[name])
+        rows["tick"].append(total)
+    return {name: round(float(np.median(v)), 2) for name, v in rows.items()}
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    with tqdm(total=args.ticks, unit="tick", file=sys.stderr, leave=False,
+              mininterval=0.5) as bar:
+        out = measure(args.ticks, not args.no_punch, bar)
+    if args.json:
+        print_json(out)
+    else:
+        print(f"controller tick ({out['scenario']}, {out['ticks']} ticks): "
+              f"p50 {out['tick_us_p50']:.1f} us, p99 {out['tick_us_p99']:.1f} us, "
+              f"max {out['tick_us_max']:.1f} us; replayed back to back: p50 "
+              f"{out['replay_us_p50']:.1f} us, p99 {out['replay_us_p99']:.1f} us "
+              f"(goal p50 <= {GOAL_P50_US:.0f}, p99 <= {GOAL_P99_US:.0f}); load "
+              f"{out['load_average']}")
+        print("replayed stages (median us per tick): " +
+              ", ".join(f"{k} {v:.1f}" for k, v in out["stages_us"].items()))
+    return 0

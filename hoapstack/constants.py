@@ -1,0 +1,24 @@
+"""Physical and timing constants, each defined once.
+
+Everything that needs g, the control period or the physics step imports it from here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+GRAVITY = 9.81
+"""Magnitude of the gravitational acceleration g [m/s^2]."""
+
+GRAVITY_VECTOR = np.array([0.0, 0.0, -GRAVITY])
+"""Gravity in the world frame (z up) [m/s^2]."""
+GRAVITY_VECTOR.setflags(write=False)
+
+TICK = 0.001
+"""Control period [s]: the HOAP-2 servo loop and the whole-body controller run at 1 kHz."""
+
+PHYSICS_DT = 0.0002
+"""The DART physics step [s]: five per control tick."""
+
+SUBSTEPS = round(TICK / PHYSICS_DT)
+"""Physics steps per control tick."""

@@ -1,0 +1,1 @@
+"""Deployment of learned policies on the robot over Zenoh, recorded to MCAP (to come)."""

@@ -1,0 +1,123 @@
+"""The simulated world's parts: the run configuration, the robot skeleton, the floor.
+
+:class:`DartConfig` is everything that defines a run; :func:`build_robot`
+turns the URDF into the simulated robot (model error, armature, joint limits,
+sole friction, the start posture with the soles flat on z = 0);
+:func:`make_floor` is the rigid floor, a box whose top face is z = 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import dartpy as dart
+import numpy as np
+
+from hoapstack.constants import PHYSICS_DT, SUBSTEPS, TICK
+from hoapstack.hal.dart.ball import BallConfig
+from hoapstack.hal.dart.loader import load_skeleton
+from hoapstack.hal.dart.plant_errors import LinkPerturbation, apply_to_skeleton, resolve
+from hoapstack.hal.dart.servo import ServoModel, add_armature
+from hoapstack.hal.exceptions import HalError
+from hoapstack.model import Hoap2Model
+
+
+@dataclass(frozen=True, slots=True)
+class DartConfig:
+    """Everything that defines a simulated run (same config + commands = same trajectory).
+
+    Attributes:
+        physics_dt: physics step [s]; ``substeps * physics_dt`` must be the 1 ms tick.
+        substeps: physics steps per command tick.
+        posture: calibration posture to start in.
+        initial_q: start angles [rad] (21,) overriding ``posture``.
+        servo: servo gains, torque limit and armature.
+        ball: the ball and its contact.
+        model_error: perturbations of the simulated robot (a preset name or LinkPerturbations).
+        floor_friction: Coulomb friction coefficient of floor and soles.
+        realtime: pace ``step()`` to the wall clock.
+        max_joint_speed: above this a joint is declared exploded [rad/s].
+        max_body_speed: above this the torso or ball is declared exploded [m/s].
+        calibration: calibration file (postures), the robot's default when None.
+    """
+
+    physics_dt: float = PHYSICS_DT
+    substeps: int = SUBSTEPS
+    posture: str = "crouched"
+    initial_q: tuple[float, ...] | None = None
+    servo: ServoModel = field(default_factory=ServoModel)
+    ball: BallConfig = field(default_factory=BallConfig)
+    model_error: str | tuple[LinkPerturbation, ...] = ()
+    floor_friction: float = 1.0
+    realtime: bool = False
+    max_joint_speed: float = 100.0
+    max_body_speed: float = 20.0
+    calibration: str | None = None
+
+    def __post_init__(self):
+        if self.substeps < 1 or not self.physics_dt > 0:
+            raise HalError(f"physics_dt and substeps must be positive, got {self.physics_dt}, "
+                           f"{self.substeps}")
+        if abs(self.physics_dt * self.substeps - TICK) > 1e-12:
+            raise HalError(f"substeps * physics_dt must equal the {TICK} s tick, got "
+                           f"{self.substeps} x {self.physics_dt}")
+        resolve(self.model_error)  # fail early on an unknown preset
+
+
+def build_robot(model: Hoap2Model, cfg: DartConfig, q0: np.ndarray):
+    """The simulated HOAP-2 at rest in posture q0, soles flat on z = 0.
+
+    Returns:
+        The DART skeleton and the DART DOF index of each model joint, (21,).
+    """
+    robot = load_skeleton(model.urdf_path)
+    apply_to_skeleton(robot, cfg.model_error)
+    add_armature(robot, model.joint_names, cfg.servo.armature)
+    dof_index = np.array([robot.getDof(n).getIndexInSkeleton() for n in model.joint_names])
+    for name in model.joint_names:
+        robot.getJoint(name).setLimitEnforcement(True)
+    for i in range(robot.getNumBodyNodes()):
+        for node in robot.getBodyNode(i).getShapeNodes():
+            if node.hasDynamicsAspect():
+                node.getDynamicsAspect().setFrictionCoeff(cfg.floor_friction)
+    base = model.standing_base(q0)
+    T = dart.math.Isometry3.Identity()
+    T.set_rotation(base.rotation)
+    T.set_translation(base.translation)
+    positions = np.zeros(robot.getNumDofs())
+    positions[:6] = dart.dynamics.FreeJoint.convertToPositions(T)
+    positions[dof_index] = q0
+    robot.setPositions(positions)
+    robot.setVelocities(np.zeros(robot.getNumDofs()))
+    return robot, dof_index
+
+
+def make_floor(friction: float):
+    """The rigid floor: a static 4 m x 4 m box whose top face is z = 0."""
+    floor = dart.dynamics.Skeleton("floor")
+    joint, body = floor.createWeldJointAndBodyNodePair()
+    body.setName("floor")
+    node = body.createShapeNode(dart.dynamics.BoxShape([4.0, 4.0, 0.1]))
+    node.createCollisionAspect()
+    node.createDynamicsAspect().setFrictionCoeff(friction)
+    T = dart.math.Isometry3.Identity()
+    T.set_translation([0.0, 0.0, -0.05])  # top face at z = 0
+    joint.setTransformFromParentBodyNode(T)
+    return floor
+
+
+def body_names(world) -> tuple[dict[int, str], list]:
+    """id(body node) -> name, to classify colliding bodies without DART name calls.
+
+    pybind11 hands back the same Python wrapper for a C++ object while one is
+    alive, so the caller keeps the returned wrappers; a dict lookup by id
+    costs ~0.1 us where ``getName()`` costs ~3 us.
+    """
+    out, bodies = {}, []
+    for k in range(world.getNumSkeletons()):
+        skel = world.getSkeleton(k)
+        for i in range(skel.getNumBodyNodes()):
+            body = skel.getBodyNode(i)
+            bodies.append(body)
+            out[id(body)] = body.getName()
+    return out, bodies
