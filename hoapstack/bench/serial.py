@@ -6,7 +6,7 @@ Example::
 
 Starts ``hoapstack emulate`` in a child process (kinematic plant by default,
 so the figure is the link's cost rather than the physics'), drives the
-Hoap2Backend through ``ticks`` active ticks of a slow joint motion, and
+SerialBackend through ``ticks`` active ticks of a slow joint motion, and
 reports the send -> answer time of each tick (TARGET out, STATE in: encode,
 pty write, the emulator's decode + plant tick + encode, pty read, decode) as
 p50 / p99 / max in microseconds and as a share of the 1 ms budget, with the
@@ -25,7 +25,7 @@ import numpy as np
 from hoapstack.commands.common import positive_int
 from hoapstack.constants import TICK
 from hoapstack.hal.emulator.process import EmulatorProcess
-from hoapstack.hal.serial.backend import Hoap2Backend
+from hoapstack.hal.serial.backend import SerialBackend
 from hoapstack.hal.types import JointCommand
 
 
@@ -49,7 +49,7 @@ def bench_serial(ticks: int = 5000, plant: str = "kinematic", progress=None) -> 
     """Run the benchmark (see the module docstring)."""
     with tempfile.TemporaryDirectory(prefix="hoap2-bench-") as tmp:
         with EmulatorProcess(Path(tmp) / "hoap2", plant=plant) as emu:
-            backend = Hoap2Backend(port=str(emu.link), deadline=0.5, device_deadline=5.0,
+            backend = SerialBackend(port=str(emu.link), deadline=0.5, device_deadline=5.0,
                                    timeout=0.01)
             with backend:
                 backend.activate()

@@ -5,7 +5,7 @@ Example::
     hoapstack sim --backend hoap2 --port /tmp/hoap2 --rt-priority 80 --lock-memory --cpus 1
 
 :func:`add_arguments` adds ``--port``, ``--baud``, the watchdog and the real-time
-options; :func:`backend_options` turns them into ``Hoap2Backend`` keyword
+options; :func:`backend_options` turns them into ``SerialBackend`` keyword
 arguments (``realtime`` paces the loop to the 1 ms period).
 """
 
@@ -15,7 +15,6 @@ import argparse
 
 from hoapstack.commands.common import positive_float
 from hoapstack.hal.exceptions import HalError
-from hoapstack.hal.serial.rt import RtOptions
 
 
 def cpu_list(text: str) -> tuple[int, ...]:
@@ -57,16 +56,12 @@ def add_arguments(p) -> None:
 
 
 def backend_options(args) -> dict:
-    """``Hoap2Backend`` keyword arguments from parsed ``args``."""
+    """``SerialBackend`` keyword arguments from parsed ``args``."""
     if not args.port:
         raise HalError("--backend hoap2 needs --port PATH (a device path or pyserial URL, e.g. "
                        "the --link of `hoapstack emulate`)")
     if getattr(args, "model_error", None):
         raise HalError("--model-error needs a simulated robot (--backend dart)")
-    rt = None
-    if args.rt_priority is not None or args.lock_memory or args.cpus is not None:
-        rt = RtOptions(args.rt_priority, args.lock_memory, args.cpus)
-    # the device's watchdog stays looser than the host's, so the host notices first
     return {"port": args.port, "baud": args.baud, "deadline": args.deadline,
-            "device_deadline": max(0.1, 2 * args.deadline), "on_loss": args.on_loss,
-            "pace": getattr(args, "realtime", False), "rt": rt}
+            "on_loss": args.on_loss, "realtime": getattr(args, "realtime", False),
+            "rt_priority": args.rt_priority, "lock_memory": args.lock_memory, "cpus": args.cpus}

@@ -20,11 +20,13 @@ subclass while active sends the backend to ERROR with the reason attached, and
 from __future__ import annotations
 
 import abc
+from typing import Any, ClassVar
 
 import numpy as np
 
 from hoapstack.constants import TICK
 from hoapstack.hal.clamps import SafetyClamp
+from hoapstack.hal.config import BackendConfig, with_fields
 from hoapstack.hal.exceptions import BackendFault, HalError, LifecycleError
 from hoapstack.hal.lifecycle import READABLE, State
 from hoapstack.hal.types import JointCommand, SensorFrame
@@ -35,13 +37,23 @@ class Backend(abc.ABC):
     """A HOAP-2, simulated or real.
 
     Args:
-        model: the nominal robot model (names, limits).
-        max_step: cap on the change of a joint target per tick [rad].
+        model: the nominal robot model (names, limits); the default model when None.
+        config: the backend's :attr:`config_class` instance; its defaults when None.
+        **fields: config fields overriding ``config`` (``DartBackend(realtime=True)``).
     """
 
-    name = "backend"
+    name: ClassVar[str] = "backend"
+    config_class: ClassVar[type[BackendConfig]] = BackendConfig
 
-    def __init__(self, model: Hoap2Model, max_step: float = 0.01):
+    def __init__(self, model: Hoap2Model | None = None, config: BackendConfig | None = None,
+                 **fields: Any):
+        model = model if model is not None else Hoap2Model()
+        config = config if config is not None else self.config_class()
+        if not isinstance(config, self.config_class):
+            raise HalError(f"backend {self.name!r} takes a {self.config_class.__name__}, "
+                           f"got {type(config).__name__}")
+        self.config = with_fields(config, fields, self.name)
+        max_step = self.config.max_step
         self.model = model
         self.dt = TICK
         self.state = State.UNCONFIGURED

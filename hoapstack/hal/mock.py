@@ -31,7 +31,7 @@ at a given tick that sends the backend to ERROR.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -39,6 +39,7 @@ import pinocchio as pin
 from hoapstack.calibration import load_calibration
 from hoapstack.constants import GRAVITY, TICK
 from hoapstack.hal.backend import Backend
+from hoapstack.hal.config import BackendConfig
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.types import GroundTruth, Health, JointCommand, SensorFrame
@@ -72,38 +73,54 @@ class MockFaults:
                 raise HalError(f"{name} must be in [0, 1], got {value}")
 
 
+@dataclass(frozen=True, slots=True)
+class MockConfig(BackendConfig):
+    """The mock's settings.
+
+    Attributes:
+        lag: first-order time constant tau [s]; 0 follows the command exactly.
+        faults: what to inject.
+        posture: calibration posture to start in.
+        initial_q: start angles [rad] overriding ``posture``.
+    """
+
+    lag: float = 0.0
+    faults: MockFaults = field(default_factory=MockFaults)
+    posture: str = "crouched"
+    initial_q: tuple[float, ...] | None = None
+
+    def __post_init__(self):
+        if not (self.lag >= 0 and math.isfinite(self.lag)):
+            raise HalError(f"lag must be >= 0, got {self.lag}")
+
+
 class MockBackend(Backend):
     """Commands become state (see the module docstring).
 
     Args:
         model: the nominal model; loaded when None.
-        lag: first-order time constant tau [s]; 0 follows the command exactly.
-        faults: what to inject.
-        posture: calibration posture to start in.
-        initial_q: start angles [rad] overriding ``posture``.
-        max_step: the HAL's per-tick target change cap [rad].
+        config: a :class:`MockConfig`; its defaults when None.
+        **fields: MockConfig fields overriding ``config`` (e.g. ``lag=0.01``).
     """
 
     name = "mock"
+    config_class = MockConfig
+    config: MockConfig
 
-    def __init__(self, model: Hoap2Model | None = None, lag: float = 0.0,
-                 faults: MockFaults | None = None, posture: str = "crouched",
-                 initial_q=None, max_step: float = 0.01):
-        model = model if model is not None else Hoap2Model()
-        super().__init__(model, max_step)
-        if not (lag >= 0 and math.isfinite(lag)):
-            raise HalError(f"lag must be >= 0, got {lag}")
+    def __init__(self, model: Hoap2Model | None = None, config: MockConfig | None = None,
+                 **fields):
+        super().__init__(model, config, **fields)
+        lag = self.config.lag
         self.alpha = 1.0 if lag == 0 else 1.0 - math.exp(-TICK / lag)
-        self.faults = faults if faults is not None else MockFaults()
-        self.posture, self.initial_q = posture, initial_q
+        self.faults = self.config.faults
         self.rng = np.random.default_rng(self.faults.seed)
         self.injected = {"dropped": 0, "stale": 0, "late": 0}
 
     def _on_configure(self) -> None:
-        if self.initial_q is not None:
-            q = np.array(self.initial_q, dtype=float)
+        if self.config.initial_q is not None:
+            q = np.array(self.config.initial_q, dtype=float)
         else:
-            q = load_calibration(self.model.joint_names).posture(self.posture)
+            q = load_calibration(self.model.joint_names).posture(self.config.posture)
         self.q, self.dq = q, np.zeros_like(q)
         self.q_start = q.copy()
         self.q_start.setflags(write=False)

@@ -52,7 +52,6 @@ one anyway (e.g. a CMA-ES sweep over wild parameters) should run episodes in
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import math
 import time
@@ -91,18 +90,16 @@ class DartBackend(Backend):
     Args:
         model: the nominal model (joint order, sensor frames, limits); loaded when None.
         config: the simulation; ``DartConfig()`` when None.
-        max_step: the HAL's per-tick target change cap [rad].
         **fields: DartConfig fields overriding ``config`` (e.g. ``realtime=True``).
     """
 
     name = "dart"
+    config_class = DartConfig
+    config: DartConfig
 
     def __init__(self, model: Hoap2Model | None = None, config: DartConfig | None = None,
-                 max_step: float = 0.01, **fields):
-        model = model if model is not None else Hoap2Model()
-        super().__init__(model, max_step)
-        config = config if config is not None else DartConfig()
-        self.config = dataclasses.replace(config, **fields) if fields else config
+                 **fields):
+        super().__init__(model, config, **fields)
         self.world = None
         self.servo = None
         self._p = None  # DART positions at the end of the last tick (see _fetch)

@@ -14,6 +14,7 @@ import dartpy as dart
 import numpy as np
 
 from hoapstack.constants import PHYSICS_DT, SUBSTEPS, TICK
+from hoapstack.hal.config import BackendConfig
 from hoapstack.hal.dart.ball import BallConfig
 from hoapstack.hal.dart.loader import load_skeleton
 from hoapstack.hal.dart.plant_errors import LinkPerturbation, apply_to_skeleton, resolve
@@ -23,7 +24,7 @@ from hoapstack.model import Hoap2Model
 
 
 @dataclass(frozen=True, slots=True)
-class DartConfig:
+class DartConfig(BackendConfig):
     """Everything that defines a simulated run (same config + commands = same trajectory).
 
     Attributes:

@@ -3,7 +3,7 @@
 Example::
 
     with EmulatorProcess(tmp_path / "hoap2", plant="kinematic") as emu:
-        backend = Hoap2Backend(model, str(emu.link))
+        backend = SerialBackend(model, port=str(emu.link))
         ...
 
 The context manager starts the emulator, waits until its link appears (or the

@@ -2,7 +2,7 @@
 
 Example::
 
-    backend = Hoap2Backend(Hoap2Model(), "/dev/ttyUSB0", baud=3_000_000)
+    backend = SerialBackend(Hoap2Model(), port="/dev/ttyUSB0", baud=3_000_000)
     with backend:                    # configure: open the port, handshake, check the device
         backend.activate()           # servos on, holding the measured posture
         for _ in range(1000):
@@ -32,11 +32,12 @@ import time
 
 import numpy as np
 
-from hoapstack.calibration import Calibration, load_calibration
+from hoapstack.calibration import load_calibration
 from hoapstack.hal.backend import Backend
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
-from hoapstack.hal.serial.rt import LoopStats, RtOptions, RtReport, apply_rt
+from hoapstack.hal.serial.config import SerialConfig
+from hoapstack.hal.serial.rt import LoopStats, RtReport, apply_rt
 from hoapstack.hal.serial.session import DeviceMismatch, check_device, handshake
 from hoapstack.hal.serial.state import DeviceState
 from hoapstack.hal.types import Health, JointCommand, SensorFrame
@@ -52,47 +53,32 @@ class DeviceFault(HalError):
     """The device reported a fault or a state that stops control (e-stop, its watchdog)."""
 
 
-class Hoap2Backend(Backend):
-    """HOAP-2 over a serial link.
+class SerialBackend(Backend):
+    """HOAP-2 over a serial link (settings: :class:`~hoapstack.hal.serial.config.SerialConfig`).
 
     Args:
         model: the nominal model (names, limits); loaded when None.
-        port: device path or pyserial URL (required).
-        baud: line rate [bit/s]; 1 kHz STATE + TARGET need about 2.3 Mbit/s.
-        calibration: the robot's calibration; the default file when None.
-        deadline: watchdog: longest time without a valid STATE [s].
-        timeout: wait for one answer before asking again [s].
-        retries: repeats of a command per tick.
-        on_loss: "hold" or "power_down": what the servos do on a fault.
-        device_deadline: the device's own watchdog deadline [s].
-        handshake_timeout: wait for the answer to HELLO [s], per attempt.
-        pace: wait for the 1 ms period in ``step`` (deployment); False runs as
-            fast as the link answers (lock-step against the emulator).
-        rt: real-time options applied on configure.
-        max_step: cap on the change of target per tick [rad].
+        config: the serial settings (``port`` is required).
+        **fields: SerialConfig fields overriding ``config`` (e.g. ``port="/dev/ttyUSB0"``).
     """
 
     name = "hoap2"
+    config_class = SerialConfig
+    config: SerialConfig
 
-    def __init__(self, model: Hoap2Model | None = None, port: str | None = None,
-                 baud: int = 3_000_000,
-                 calibration: Calibration | None = None, *, deadline: float = 0.02,
-                 timeout: float = 0.002, retries: int = 2, on_loss: str = "hold",
-                 device_deadline: float = 0.1, handshake_timeout: float = 0.25,
-                 pace: bool = False, rt: RtOptions | None = None, max_step: float = 0.01):
-        model = model if model is not None else Hoap2Model()
-        super().__init__(model, max_step)
-        if not port:
-            raise HalError("the hoap2 backend needs a port: a device path or pyserial URL "
-                           "(--port PATH)")
-        if on_loss not in ON_LOSS:
-            raise ValueError(f"on_loss must be one of {', '.join(ON_LOSS)}, got {on_loss!r}")
-        self.port, self.baud = port, baud
-        self.calibration = calibration or load_calibration(model.joint_names)
-        self.deadline, self.timeout, self.retries = deadline, timeout, retries
-        self.on_loss = ON_LOSS[on_loss]
-        self.device_deadline_ms = int(round(device_deadline * 1000))
-        self.handshake_timeout, self.pace, self.rt = handshake_timeout, pace, rt
+    def __init__(self, model: Hoap2Model | None = None, config: SerialConfig | None = None,
+                 **fields):
+        if config is None:
+            config = SerialConfig(**fields)  # validates the port before anything else
+            fields = {}
+        super().__init__(model, config, **fields)
+        cfg, model = self.config, self.model
+        self.port, self.baud = cfg.port, cfg.baud
+        self.calibration = cfg.calibration or load_calibration(model.joint_names)
+        self.deadline, self.timeout, self.retries = cfg.deadline, cfg.timeout, cfg.retries
+        self.on_loss = ON_LOSS[cfg.on_loss]
+        self.device_deadline_ms = int(round(cfg.device_watchdog * 1000))
+        self.handshake_timeout, self.pace, self.rt = cfg.handshake_timeout, cfg.realtime, cfg.rt
         self.counters = LinkCounters()
         self._logged: dict[str, int] = {}
         self.loop = LoopStats(self.dt)

@@ -1,4 +1,4 @@
-"""Hoap2Backend against the emulator in another process, over a real pseudo-terminal."""
+"""SerialBackend against the emulator in another process, over a real pseudo-terminal."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 
 from hoapstack.hal.emulator.process import EmulatorProcess
 from hoapstack.hal.lifecycle import State
-from hoapstack.hal.serial.backend import Hoap2Backend
+from hoapstack.hal.serial.backend import SerialBackend
 from hoapstack.hal.types import Health, JointCommand
 from hoapstack.hal.wire.protocol import Status
 from hoapstack.model import Hoap2Model
@@ -25,7 +25,7 @@ def emulator(tmp_path):
 
 @pytest.fixture
 def backend(emulator, model, calibration):
-    b = Hoap2Backend(model, str(emulator.link), calibration=calibration, **EASY)
+    b = SerialBackend(model, port=str(emulator.link), calibration=calibration, **EASY)
     yield b
     b.close()
 
@@ -104,12 +104,12 @@ def test_deactivate_turns_the_servos_off(backend):
 def test_missing_port_is_a_clear_error(model):
     """Constructing without a port names the option to give."""
     with pytest.raises(Exception, match="needs a port"):
-        Hoap2Backend(model)
+        SerialBackend(model)
 
 
 def test_unopenable_port_is_a_clear_error(model, tmp_path):
     """A port that does not exist fails configure with its path in the message."""
-    b = Hoap2Backend(model, str(tmp_path / "nothing"), **EASY)
+    b = SerialBackend(model, port=str(tmp_path / "nothing"), **EASY)
     with pytest.raises(Exception, match="cannot open .*nothing"):
         b.configure()
     assert b.state is State.ERROR
@@ -129,7 +129,7 @@ def test_registry_builds_the_serial_backend(emulator):
 
 def test_pyserial_url_without_a_device_times_out_clearly(model):
     """A pyserial URL opens (loop:// echoes our own HELLO back); no VERSION comes: a clear error."""
-    b = Hoap2Backend(model, "loop://", handshake_timeout=0.05)
+    b = SerialBackend(model, port="loop://", handshake_timeout=0.05)
     with pytest.raises(Exception, match=r"loop://: no answer to HELLO after 3 tries of 50 ms"):
         b.configure()
     assert b.counters.timeouts == 3 and b.state is State.ERROR
@@ -139,7 +139,7 @@ def test_pyserial_url_without_a_device_times_out_clearly(model):
 def test_second_host_on_the_same_port_is_refused(backend, emulator, model):
     """While one backend holds the port, a second one cannot open it (exclusive lock)."""
     backend.configure()
-    other = Hoap2Backend(model, str(emulator.link), **EASY)
+    other = SerialBackend(model, port=str(emulator.link), **EASY)
     with pytest.raises(Exception, match="cannot open .*lock"):
         other.configure()
     other.close()

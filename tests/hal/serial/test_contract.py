@@ -8,7 +8,7 @@ import pytest
 from hoapstack.hal.emulator.process import EmulatorProcess
 from hoapstack.hal.exceptions import CommandError, LifecycleError
 from hoapstack.hal.lifecycle import State
-from hoapstack.hal.serial.backend import Hoap2Backend
+from hoapstack.hal.serial.backend import SerialBackend
 from hoapstack.hal.types import SOLE_FORCE_ORDER, JointCommand
 
 pytestmark = pytest.mark.timeout(60)
@@ -22,7 +22,7 @@ def link(tmp_path_factory):
 
 @pytest.fixture
 def backend(link, model, calibration):
-    b = Hoap2Backend(model, link, calibration=calibration, deadline=1.0, device_deadline=5.0,
+    b = SerialBackend(model, port=link, calibration=calibration, deadline=1.0, device_deadline=5.0,
                      timeout=0.01)
     yield b
     b.close()

@@ -1,4 +1,4 @@
-"""Hoap2Backend on a bad link: corruption, drops, delays, link loss and reconnect, mismatches."""
+"""SerialBackend on a bad link: corruption, drops, delays, link loss and reconnect, mismatches."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from hoapstack.hal.emulator.process import EmulatorProcess
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
-from hoapstack.hal.serial.backend import Hoap2Backend
+from hoapstack.hal.serial.backend import SerialBackend
 from hoapstack.hal.serial.session import CalibrationMismatch, JointSetMismatch, VersionMismatch
 from hoapstack.hal.types import Health, JointCommand
 from hoapstack.hal.wire.protocol import Status
@@ -41,7 +41,7 @@ def _emulator(tmp_path, fault=None, *extra):
 def test_corrupted_answers_are_counted_and_survived(tmp_path, model, calibration):
     """With 20 % of answers damaged the loop stays active, tracks, and counts every kind."""
     with _emulator(tmp_path, "corrupt", "--fault-rate", "0.2", "--seed", "3") as emu:
-        b = Hoap2Backend(model, str(emu.link), calibration=calibration, **EASY)
+        b = SerialBackend(model, port=str(emu.link), calibration=calibration, **EASY)
         with b:
             b.activate()
             frames = _run(b, 800)
@@ -65,7 +65,7 @@ def test_corrupted_answers_are_counted_and_survived(tmp_path, model, calibration
 def test_dropped_answers_show_as_sequence_gaps(tmp_path, model, calibration):
     """Lost answers appear as sequence gaps and timeouts; retries recover every tick."""
     with _emulator(tmp_path, "drop", "--fault-rate", "0.1", "--seed", "4") as emu:
-        with Hoap2Backend(model, str(emu.link), calibration=calibration, **EASY) as b:
+        with SerialBackend(model, port=str(emu.link), calibration=calibration, **EASY) as b:
             b.activate()
             frames = _run(b, 500)
             link = b.read().link
@@ -79,7 +79,7 @@ def test_dropped_answers_show_as_sequence_gaps(tmp_path, model, calibration):
 def test_late_answers_are_duplicates_not_double_ticks(tmp_path, model, calibration):
     """Answers held back past the timeout are retried; the late copies count as duplicates."""
     with _emulator(tmp_path, "delay", "--fault-rate", "0.05", "--fault-delay", "0.006") as emu:
-        with Hoap2Backend(model, str(emu.link), calibration=calibration, **EASY) as b:
+        with SerialBackend(model, port=str(emu.link), calibration=calibration, **EASY) as b:
             b.activate()
             _run(b, 400)
             link = b.read().link
@@ -95,7 +95,7 @@ def test_link_loss_trips_the_watchdog_and_reconnects(tmp_path, model, calibratio
     # a deadline well above this shared machine's stalls, so only the pulled cable trips it
     with _emulator(tmp_path, "disconnect", "--fault-after", "300",
                    "--fault-duration", "0.5") as emu:
-        b = Hoap2Backend(model, str(emu.link), calibration=calibration, deadline=0.1,
+        b = SerialBackend(model, port=str(emu.link), calibration=calibration, deadline=0.1,
                          timeout=0.004, device_deadline=0.15, on_loss=on_loss)
         try:
             b.configure()
@@ -142,7 +142,7 @@ def test_calibration_mismatch_is_refused(tmp_path, model, calibration):
     path = _calibration_file(tmp_path, lambda t, d: t.replace(
         "r_knee = { sign = 1, offset_counts = 0 }", "r_knee = { sign = 1, offset_counts = 12 }"))
     with _emulator(tmp_path, None, "--calibration", path) as emu:
-        b = Hoap2Backend(model, str(emu.link), calibration=calibration, **EASY)
+        b = SerialBackend(model, port=str(emu.link), calibration=calibration, **EASY)
         with pytest.raises(CalibrationMismatch, match="calibration mismatch: device calibration "
                                                       "hash [0-9a-f]{16}, host's .*calibration"):
             b.configure()
@@ -157,7 +157,7 @@ def test_joint_set_mismatch_is_refused(tmp_path, model, calibration):
     path = _calibration_file(tmp_path, lambda t, d: t.replace(
         '"r_hip_yaw", "r_hip_roll"', '"r_hip_roll", "r_hip_yaw"'))
     with _emulator(tmp_path, None, "--calibration", path) as emu:
-        b = Hoap2Backend(model, str(emu.link), calibration=calibration, **EASY)
+        b = SerialBackend(model, port=str(emu.link), calibration=calibration, **EASY)
         with pytest.raises(JointSetMismatch, match="joint set mismatch: device 'hoap2-emu' "
                                                    "reports 21 joints"):
             b.configure()
@@ -167,7 +167,7 @@ def test_joint_set_mismatch_is_refused(tmp_path, model, calibration):
 def test_protocol_version_mismatch_is_refused(tmp_path, model, calibration):
     """A device speaking protocol version 2 is refused with both versions named."""
     with _emulator(tmp_path, None, "--protocol-version", "2") as emu:
-        b = Hoap2Backend(model, str(emu.link), calibration=calibration, **EASY)
+        b = SerialBackend(model, port=str(emu.link), calibration=calibration, **EASY)
         with pytest.raises(VersionMismatch, match="device speaks version 2, this host speaks "
                                                   "version 1"):
             b.configure()
@@ -179,7 +179,7 @@ def test_estop_powers_down_and_must_be_released(tmp_path, model, calibration):
     """E-stop: ERROR with the ESTOP health bit and servos off; activation is refused until
     the stop is released, then control resumes."""
     with _emulator(tmp_path) as emu:
-        with Hoap2Backend(model, str(emu.link), calibration=calibration, **EASY) as b:
+        with SerialBackend(model, port=str(emu.link), calibration=calibration, **EASY) as b:
             b.activate()
             _run(b, 50)
             b.estop()

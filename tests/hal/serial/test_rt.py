@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from hoapstack.hal.emulator.process import EmulatorProcess
-from hoapstack.hal.serial.backend import Hoap2Backend
+from hoapstack.hal.serial.backend import SerialBackend
 from hoapstack.hal.serial.rt import LoopStats, RtOptions, apply_rt
 
 pytestmark = pytest.mark.timeout(90)
@@ -66,8 +66,8 @@ def test_loop_stats_percentiles_and_overruns():
 def test_paced_loop_keeps_its_period_in_the_backend_state(tmp_path, model, calibration):
     """With pacing on, the backend's own loop statistics show no tick shorter than 1 ms."""
     with EmulatorProcess(tmp_path / "hoap2") as emu:
-        with Hoap2Backend(model, str(emu.link), calibration=calibration, deadline=1.0,
-                          device_deadline=5.0, timeout=0.01, pace=True) as b:
+        with SerialBackend(model, port=str(emu.link), calibration=calibration, deadline=1.0,
+                          device_deadline=5.0, timeout=0.01, realtime=True) as b:
             b.activate()
             hold = b.hold_command()
             for _ in range(300):

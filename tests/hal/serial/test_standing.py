@@ -14,7 +14,7 @@ import pytest
 from hoapstack.geometry import polygon_margin
 from hoapstack.hal.emulator.process import EmulatorProcess
 from hoapstack.hal.lifecycle import State
-from hoapstack.hal.serial.backend import Hoap2Backend
+from hoapstack.hal.serial.backend import SerialBackend
 
 pytestmark = pytest.mark.timeout(120)
 TICKS = 5000
@@ -32,7 +32,7 @@ def test_wholebody_stands_for_5_s_through_the_emulator(tmp_path, model, calibrat
     both feet loaded, and the DART ground truth shows the torso neither dropped nor moved."""
     weight = model.total_mass * 9.81
     with EmulatorProcess(tmp_path / "hoap2", plant="dart") as emu:
-        backend = Hoap2Backend(model, str(emu.link), calibration=calibration, deadline=1.0,
+        backend = SerialBackend(model, port=str(emu.link), calibration=calibration, deadline=1.0,
                                device_deadline=5.0, timeout=0.02)
         with backend:
             backend.activate()
@@ -77,7 +77,7 @@ def test_link_loss_holds_the_simulated_robot_standing(tmp_path, model, calibrati
     extra = ["--fault-after", "300", "--fault-duration", "0.5"]
     with EmulatorProcess(tmp_path / "hoap2", plant="dart", fault="disconnect",
                          extra=extra) as emu:
-        backend = Hoap2Backend(model, str(emu.link), calibration=calibration, deadline=0.1,
+        backend = SerialBackend(model, port=str(emu.link), calibration=calibration, deadline=0.1,
                                device_deadline=0.15, timeout=0.02)
         with backend:
             backend.activate()
