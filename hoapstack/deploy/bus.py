@@ -1,0 +1,250 @@
+"""Zenoh session and bus helpers: a loopback-only default config, typed publish/subscribe.
+
+By default a node works with no configuration on one machine and is visible on loopback
+only: peer mode, multicast scouting off (nothing is sent to the LAN), listening on
+``tcp/127.0.0.1:<port>`` and connecting only to the endpoints given. ``--listen`` and
+``--connect`` override the endpoints; ``--zenoh-config FILE`` (JSON5, Zenoh's own format)
+replaces the defaults altogether, with ``--listen``/``--connect`` still applied on top.
+
+Everything else is Zenoh's: liveliness tokens and subscribers for "is the peer there",
+``RingChannel`` for latest-value subscribers, a queryable for the status.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import threading
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import zenoh
+
+from hoapstack.deploy.errors import BusConfigError, InvalidEndpoint, PayloadRejected
+from hoapstack.deploy.keys import Keys
+from hoapstack.deploy.messages import Status
+from hoapstack.deploy.schema import Message
+from hoapstack.deploy.validate import Limits, receive
+
+M = TypeVar("M", bound=Message)
+
+DEFAULT_LISTEN = "tcp/127.0.0.1:0"
+"""Listen on loopback, on a port the OS picks."""
+
+_IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+_HOST_PORT = re.compile(r"(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):(\d{1,5})")
+
+
+def check_endpoint(endpoint: str) -> str:
+    """Return ``endpoint`` if it is ``<proto>/<host>:<port>`` (or ``unixsock-stream/<path>``).
+
+    Zenoh itself accepts e.g. ``tcp/127.0.0.1:abc`` in a config and fails only later, so
+    endpoints from the command line are checked here, with a message that says what is wrong.
+
+    Raises:
+        InvalidEndpoint: naming the endpoint and the problem.
+    """
+    proto, sep, address = endpoint.partition("/")
+    if not sep or not address:
+        raise InvalidEndpoint(endpoint, "no '<protocol>/' prefix")
+    if proto == "unixsock-stream":
+        return endpoint
+    if proto not in _IP_PROTOCOLS:
+        raise InvalidEndpoint(endpoint, f"protocol {proto!r} is not one of "
+                                        f"{', '.join(_IP_PROTOCOLS)}, unixsock-stream")
+    m = _HOST_PORT.fullmatch(address)
+    if m is None:
+        raise InvalidEndpoint(endpoint, "address is not <host>:<port>")
+    if not 0 <= int(m.group(2)) <= 65535:
+        raise InvalidEndpoint(endpoint, f"port {m.group(2)} is not in 0..65535")
+    return endpoint
+
+
+def make_config(*, listen: Iterable[str] | None = None, connect: Iterable[str] = (),
+                config_file: str | Path | None = None, lease: float | None = None) -> zenoh.Config:
+    """Build the Zenoh config of a hoapstack node.
+
+    Args:
+        listen: endpoints to listen on; default ``tcp/127.0.0.1:0`` (none from a file).
+        connect: endpoints of peers to connect to (none: the file's, if any).
+        config_file: a Zenoh JSON5 config that replaces the loopback defaults.
+        lease: transport lease [s]; how long a silent (not closed) link is kept.
+
+    Raises:
+        InvalidEndpoint: for a malformed endpoint.
+        BusConfigError: if the file cannot be read or Zenoh refuses a setting.
+    """
+    listen = None if listen is None else [check_endpoint(e) for e in listen]
+    connect = [check_endpoint(e) for e in connect]
+    try:
+        if config_file is not None:
+            config = zenoh.Config.from_file(str(config_file))
+        else:
+            config = zenoh.Config()
+            config.insert_json5("mode", json.dumps("peer"))
+            # Off: multicast scouting would announce us to, and join, anything on the LAN.
+            config.insert_json5("scouting/multicast/enabled", "false")
+            listen = [DEFAULT_LISTEN] if listen is None else listen
+        if listen is not None:
+            config.insert_json5("listen/endpoints", json.dumps(listen))
+        if connect or config_file is None:
+            config.insert_json5("connect/endpoints", json.dumps(connect))
+        if lease is not None:
+            config.insert_json5("transport/link/tx/lease", str(round(lease * 1000)))
+    except zenoh.ZError as e:
+        raise BusConfigError(f"zenoh config: {e}") from None
+    return config
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--listen``, ``--connect`` (each repeatable) and ``--zenoh-config`` to a parser."""
+    parser.add_argument("--listen", action="append", metavar="ENDPOINT",
+                        help=f"endpoint to listen on (default {DEFAULT_LISTEN})")
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                        help="endpoint of a peer to connect to, e.g. tcp/127.0.0.1:7447")
+    parser.add_argument("--zenoh-config", type=Path, metavar="FILE",
+                        help="Zenoh JSON5 config file, replaces the loopback defaults")
+
+
+def config_from_args(args: argparse.Namespace) -> zenoh.Config:
+    """The config for arguments added by :func:`add_arguments`."""
+    return make_config(listen=args.listen, connect=args.connect, config_file=args.zenoh_config)
+
+
+class Bus:
+    """One Zenoh session of one node, with helpers for the keys of one robot.
+
+    Use as a context manager: leaving closes the session (and so undeclares its tokens).
+
+    Args:
+        config: from :func:`make_config`.
+        robot_id: the robot whose keys this bus uses and whose messages it accepts.
+        limits: bounds applied to received commands (default :class:`Limits`).
+    """
+
+    def __init__(self, config: zenoh.Config, robot_id: str, limits: Limits | None = None):
+        self.keys, self.limits = Keys(robot_id), limits or Limits()
+        try:
+            self.session = zenoh.open(config)
+        except zenoh.ZError as e:  # e.g. the listen port is taken
+            raise BusConfigError(f"cannot open a zenoh session: {e}") from None
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if not self.session.is_closed():
+            self.session.close()
+
+    def publisher(self, key: str, kind: type[Message]) -> zenoh.Publisher:
+        """A publisher on ``key`` whose samples say they are CDR of ``kind``'s schema."""
+        encoding = zenoh.Encoding.APPLICATION_CDR.with_schema(kind.NAME)
+        return self.session.declare_publisher(key, encoding=encoding)
+
+    def subscribe(self, key: str, kind: type[M], on_message: Callable[[M], Any],
+                  on_reject: Callable[[PayloadRejected], Any] | None = None) -> zenoh.Subscriber:
+        """Call ``on_message`` with each valid ``kind`` on ``key``, ``on_reject`` otherwise.
+
+        The callbacks run on a Zenoh thread: keep them short (count, store, hand over).
+        """
+        robot_id, limits = self.keys.robot_id, self.limits
+
+        def handle(sample: zenoh.Sample) -> None:
+            try:
+                msg = receive(kind, sample.payload.to_bytes(), robot_id=robot_id, limits=limits)
+            except PayloadRejected as e:
+                if on_reject is not None:
+                    on_reject(e)
+                return
+            on_message(msg)
+
+        return self.session.declare_subscriber(key, handle)
+
+    def latest(self, key: str, capacity: int = 1) -> zenoh.Subscriber:
+        """A subscriber that keeps only the newest ``capacity`` samples (a ``RingChannel``).
+
+        Poll it with ``try_recv()`` and pass ``sample.payload.to_bytes()`` to
+        :func:`~hoapstack.deploy.validate.receive`.
+        """
+        return self.session.declare_subscriber(key, zenoh.handlers.RingChannel(capacity))
+
+    def token(self, key: str) -> zenoh.LivelinessToken:
+        """Declare a liveliness token: it disappears for the others when this session ends.
+
+        Keep the returned token for as long as the node is alive: Zenoh undeclares a token
+        as soon as its Python object is dropped.
+        """
+        return self.session.liveliness().declare_token(key)
+
+    def watch(self, key_expr: str,
+              on_change: Callable[[str, bool], Any] | None = None) -> Liveliness:
+        """Follow the liveliness tokens matching ``key_expr`` (present ones included)."""
+        return Liveliness(self.session, key_expr, on_change)
+
+    def serve_status(self, status: Callable[[], Status]) -> zenoh.Queryable:
+        """Answer ``get`` on the status key with ``status()``, encoded."""
+        key = self.keys.status
+
+        def reply(query: zenoh.Query) -> None:
+            query.reply(key, status().encode(),
+                        encoding=zenoh.Encoding.APPLICATION_CDR.with_schema(Status.NAME))
+
+        return self.session.declare_queryable(key, reply)
+
+    def query_status(self, timeout: float = 1.0) -> Status | None:
+        """Ask the robot for its status; None if no valid answer within ``timeout`` [s]."""
+        for reply in self.session.get(self.keys.status, timeout=timeout):
+            if reply.ok is not None:
+                try:
+                    return receive(Status, reply.ok.payload.to_bytes(),
+                                   robot_id=self.keys.robot_id)
+                except PayloadRejected:
+                    continue
+        return None
+
+
+class Liveliness:
+    """The set of live tokens matching a key expression, kept by a liveliness subscriber.
+
+    Args:
+        session: an open session.
+        key_expr: e.g. ``Keys(id).alive_policies``.
+        on_change: optional ``f(key, alive)``, called on a Zenoh thread for each change.
+    """
+
+    def __init__(self, session: zenoh.Session, key_expr: str,
+                 on_change: Callable[[str, bool], Any] | None = None):
+        self._alive: set[str] = set()
+        self._changed = threading.Condition()
+        self.lost = 0
+        """Tokens that disappeared since the start."""
+        self._on_change = on_change
+        self.subscriber = session.liveliness().declare_subscriber(key_expr, self._handle,
+                                                                 history=True)
+
+    def _handle(self, sample: zenoh.Sample) -> None:
+        key, alive = str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT
+        with self._changed:
+            if alive:
+                self._alive.add(key)
+            elif key in self._alive:
+                self._alive.discard(key)
+                self.lost += 1
+            self._changed.notify_all()
+        if self._on_change is not None:
+            self._on_change(key, alive)
+
+    @property
+    def alive(self) -> frozenset[str]:
+        with self._changed:
+            return frozenset(self._alive)
+
+    def wait(self, predicate: Callable[[frozenset[str]], bool], timeout: float) -> bool:
+        """Block until ``predicate(alive)`` holds or ``timeout`` [s] passes; return it."""
+        with self._changed:
+            return self._changed.wait_for(lambda: predicate(frozenset(self._alive)), timeout)
