@@ -1,1 +1,14 @@
-"""Deployment of learned policies on the robot over Zenoh, recorded to MCAP (to come)."""
+"""Deployment of learned policies on the robot over Zenoh, recorded to MCAP.
+
+This first layer is the wire and the bus:
+
+- :mod:`.keys`: the key scheme, ``hoap/<robot id>/...``, and robot id checks;
+- :mod:`.cdr`, :mod:`.schema`, :mod:`.messages`: ROS 2 messages (``ros2msg`` + ``cdr``),
+  the same bytes over Zenoh and into MCAP;
+- :mod:`.validate`: checks on receipt; every bad payload raises
+  :class:`~.errors.PayloadRejected` with a countable code;
+- :mod:`.bus`: the loopback-only Zenoh config and session helpers;
+- :mod:`.watchdog`: staleness of the command stream.
+
+See ``docs/deploy.md``.
+"""

@@ -24,7 +24,7 @@ import re
 from typing import Any, ClassVar, Self
 
 from hoapstack.deploy.cdr import CdrReader, CdrWriter, check_finite
-from hoapstack.deploy.errors import PayloadRejected, Reject
+from hoapstack.deploy.errors import InvalidRobotId, PayloadRejected, Reject
 from hoapstack.deploy.keys import check_robot_id
 
 _UINT_BITS = {"uint8": 8, "uint16": 16, "uint32": 32, "uint64": 64}
@@ -168,8 +168,10 @@ class Message:
                 check_finite(name, values[name])
         try:
             return cls(**values)
-        except ValueError as e:  # a robot id outside [a-z0-9_-]{1,32}
+        except InvalidRobotId as e:  # well-formed string, but no robot id
             raise PayloadRejected(Reject.ROBOT_ID, str(e)) from None
+        except ValueError as e:  # the reader's checks should leave none; never leak one
+            raise PayloadRejected(Reject.BOUNDS, str(e)) from None
 
     @classmethod
     @functools.cache
