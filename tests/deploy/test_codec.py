@@ -5,7 +5,7 @@ from __future__ import annotations
 import struct
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 
 from hoapstack.deploy.cdr import ENCAPSULATION
 from hoapstack.deploy.messages import MESSAGE_TYPES, N_JOINTS, ComVelocityCommand, RobotState
@@ -24,6 +24,7 @@ def test_command_bytes_by_hand():
 
 @pytest.mark.parametrize("kind", MESSAGE_TYPES, ids=lambda k: k.__name__)
 def test_round_trip(kind, strategies):
+    @settings(deadline=None)  # a shared, loaded machine: no per-example time limit
     @given(strategies[kind])
     def check(msg):
         data = msg.encode()

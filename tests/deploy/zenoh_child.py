@@ -96,8 +96,12 @@ def _child(args: argparse.Namespace) -> int:
     return 0
 
 
-def measure(samples: int = 300) -> dict[str, float]:
+def measure(samples: int = 300, lease: float | None = 1.0) -> dict[str, float | int]:
     """Round-trip latency of a command through an echo child [ms], token loss after SIGKILL.
+
+    Args:
+        samples: round trips timed (after 20 for warm-up).
+        lease: the observer's transport lease [s]; None for Zenoh's default (10 s).
 
     Returns:
         ``rtt_p50_ms``, ``rtt_p99_ms``, ``rtt_max_ms`` and ``token_lost_ms``.
@@ -106,7 +110,7 @@ def measure(samples: int = 300) -> dict[str, float]:
 
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    with Bus(make_config(listen=[endpoint], lease=1.0), ROBOT) as bus:
+    with Bus(make_config(listen=[endpoint], lease=lease), ROBOT) as bus:
         alive = bus.watch(bus.keys.alive_any)
         got = threading.Event()
         bus.session.declare_subscriber(ECHO_KEY, lambda s: got.set())
@@ -145,12 +149,12 @@ def main() -> int:
     p.add_argument("mode", choices=["publish", "token", "echo", "measure"])
     p.add_argument("--connect", default="")
     p.add_argument("--count", type=int, default=100)
-    p.add_argument("--lease", type=float, default=1.0, help="[s]")
+    p.add_argument("--lease", type=float, default=1.0, help="[s]; 0: Zenoh's default")
     p.add_argument("--lifetime", type=float, default=30.0, help="[s] exit after this at most")
     args = p.parse_args()
     if args.mode == "measure":
-        for name, value in measure().items():
-            print(f"{name}: {value:.3f}")
+        for name, value in measure(lease=args.lease or None).items():
+            print(f"{name}: {value:.3f}" if isinstance(value, float) else f"{name}: {value}")
         return 0
     return _child(args)
 
