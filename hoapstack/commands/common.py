@@ -1,14 +1,28 @@
-"""Argument types and output helpers shared by the subcommands."""
+"""Argument types, the backend options and output helpers shared by the subcommands.
+
+The backend options are not written here: :func:`add_backend_arguments` offers, as
+``--flag``, every config field that a registered backend marks with
+:func:`hoapstack.hal.config.option` (a flag several backends share is added once), and
+:func:`backend_options` turns the given ones into the chosen backend's config fields,
+refusing one that backend does not have.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
 from typing import Any
 
 import numpy as np
+
+from hoapstack.hal.config import CLI, cli_fields
+from hoapstack.hal.exceptions import HalError
+from hoapstack.hal.registry import config_class, make_config, names
+
+BACKEND_FLAGS = "backend_flags"  # the parsed args' attribute: dest -> (flag, backends)
 
 
 def positive_float(text: str) -> float:
@@ -72,3 +86,67 @@ def print_json(obj: dict[str, Any]) -> None:
     """One strict JSON object on stdout."""
     json.dump(to_jsonable(obj), sys.stdout, allow_nan=False)
     sys.stdout.write("\n")
+
+
+def _argparse_kwargs(f: dataclasses.Field, cli: dict[str, Any]) -> dict[str, Any]:
+    """``add_argument`` keywords of a config field: a flag for a bool, else a typed value."""
+    kwargs = {k: v for k, v in cli.items() if k not in ("help", "flag")}
+    if isinstance(f.default, bool):
+        return {"action": "store_true"} | kwargs
+    if "type" not in kwargs and "choices" not in kwargs:
+        if isinstance(f.default, float):
+            kwargs["type"] = finite_float
+        elif isinstance(f.default, int):
+            kwargs["type"] = int
+    return kwargs
+
+
+def add_backend_arguments(p: argparse.ArgumentParser, default: str = "dart") -> None:
+    """``--backend`` and the options of every registered backend's config.
+
+    A backend whose class cannot be imported offers no options here (choosing it fails
+    with the import error); a flag the command already has is not offered again.
+    """
+    p.add_argument("--backend", choices=names(), default=default,
+                   help=f"robot backend (default {default})")
+    offered: dict[str, tuple[str, list[str], dataclasses.Field]] = {}
+    for name in names():
+        try:
+            fields = cli_fields(config_class(name))
+        except HalError:
+            continue
+        for f in fields:
+            flag = f.metadata[CLI].get("flag") or "--" + f.name.replace("_", "-")
+            if f.name in offered:
+                offered[f.name][1].append(name)
+            elif flag not in p._option_string_actions:
+                offered[f.name] = (flag, [name], f)
+    group = p.add_argument_group("backend options")
+    for dest, (flag, backends, f) in offered.items():
+        cli = f.metadata[CLI]
+        group.add_argument(flag, dest=dest, default=None,
+                           help=f"{', '.join(backends)}: {cli['help']}",
+                           **_argparse_kwargs(f, cli))
+    p.set_defaults(**{BACKEND_FLAGS: {dest: flag for dest, (flag, _, _) in offered.items()}})
+
+
+def backend_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The config fields of ``args.backend`` that were given on the command line.
+
+    Raises:
+        UsageError: an option given that ``args.backend`` does not have (named, exit 2).
+        HalError: a value the backend's config refuses (exit 1).
+    """
+    from hoapstack.cli import UsageError
+
+    known = {f.name for f in dataclasses.fields(config_class(args.backend))}
+    out = {}
+    for dest, flag in getattr(args, BACKEND_FLAGS).items():
+        value = getattr(args, dest)
+        if value is None:
+            continue
+        if dest not in known:
+            raise UsageError(f"{flag} is not an option of backend {args.backend!r}")
+        out[dest] = value
+    make_config(args.backend, **out)  # a refused value fails now, in one line
+    return out

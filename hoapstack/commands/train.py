@@ -18,21 +18,28 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from hoapstack.commands.common import positive_int, print_json, spread_m
+from hoapstack.commands.common import (
+    add_backend_arguments,
+    backend_options,
+    positive_int,
+    print_json,
+    spread_m,
+)
 from hoapstack.learning.report import finish, mean_recent
-from hoapstack.learning.rollout import EnvSpec
-from hoapstack.learning.train import ALGOS, CHECKPOINT, TrainConfig, Trainer, saved_config
-
-DEFAULT_EPISODES = {"ac": 2000, "cmaes": 500}
-
+from hoapstack.learning.train import (
+    ALGOS,
+    CHECKPOINT,
+    DEFAULT_EPISODES,
+    TrainConfig,
+    Trainer,
+    saved_config,
+)
 
 
 def register(sub) -> None:
     p = sub.add_parser("train", help="learn the CoM policy for the ball punch",
                        description=__doc__.split("\n\n")[0])
-    p.add_argument("--backend", choices=("dart",), default="dart",
-                   help="simulator to learn in (default: dart)")
-    p.add_argument("--algo", choices=ALGOS, default="cmaes",
+    p.add_argument("--algo", choices=tuple(ALGOS), default="cmaes",
                    help="ac: the paper's actor-critic; cmaes: CMA-ES (default)")
     p.add_argument("--episodes", type=positive_int,
                    help="episodes (default: 2000 for ac, 500 for cmaes)")
@@ -40,8 +47,6 @@ def register(sub) -> None:
     p.add_argument("--workers", type=positive_int,
                    help="rollout processes (default: the number of cores; on --resume: the "
                         "run's)")
-    p.add_argument("--model-error", default="nominal",
-                   help="simulated model error: nominal, right_hand_mass_x2, body_com_x_plus_1cm")
     p.add_argument("--init-spread", type=spread_m, default=0.01,
                    help="each training episode starts with the CoM offset along psi by a "
                         "uniform draw in [-SPREAD, SPREAD] m, so that the policy learns "
@@ -55,12 +60,13 @@ def register(sub) -> None:
                    help="independent runs with seeds SEED, SEED+1, ... (Fig. 5 averages them; "
                         "the best run's policy is exported; default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+    add_backend_arguments(p)
     p.set_defaults(func=run)
 
 
 def _configs(args, run_dir: Path) -> list[tuple[TrainConfig, Path, bool]]:
     """(config, folder, resume) of each run: one folder, or ``seed<S>`` folders for --runs > 1."""
-    from hoapstack.learning.task import TaskConfig  # DART and the controller: only when run
+    from hoapstack.learning.task import punch_spec  # the backend and controller: only when run
 
     if args.resume:
         subdirs = sorted(d for d in run_dir.glob("seed*") if (d / CHECKPOINT).is_file())
@@ -74,8 +80,8 @@ def _configs(args, run_dir: Path) -> list[tuple[TrainConfig, Path, bool]]:
         return out
     base = TrainConfig(algo=args.algo, episodes=args.episodes or DEFAULT_EPISODES[args.algo],
                        seed=args.seed, workers=args.workers or os.cpu_count() or 1,
-                       env=EnvSpec("punch", {"model_error": args.model_error,
-                                             "task": TaskConfig(init_spread=args.init_spread)}))
+                       env=punch_spec(args.backend, backend_options(args),
+                                      init_spread=args.init_spread))
     if args.runs == 1:
         return [(base, run_dir, False)]
     return [(replace(base, seed=args.seed + k), run_dir / f"seed{args.seed + k}", False)
@@ -83,8 +89,6 @@ def _configs(args, run_dir: Path) -> list[tuple[TrainConfig, Path, bool]]:
 
 
 def run(args) -> int:
-    from hoapstack.hal.dart.plant_errors import preset
-    preset(args.model_error)  # unknown names fail here, with the valid ones listed
     run_dir = args.resume or args.run_dir or args.out.with_name(args.out.stem + "_run")
     trainers = []
     for config, folder, resume in _configs(args, run_dir):

@@ -56,12 +56,17 @@ def with_fields(config: C, fields: dict[str, Any], backend: str) -> C:
     """``config`` with ``fields`` replaced; an unknown field is a one-line error naming it."""
     if not fields:
         return config
-    known = {f.name for f in dataclasses.fields(config)}
+    check_fields(type(config), fields, backend)
+    return dataclasses.replace(config, **fields)
+
+
+def check_fields(config_class: type[BackendConfig], fields: dict[str, Any], backend: str) -> None:
+    """A one-line error naming the ``fields`` that ``config_class`` does not have."""
+    known = {f.name for f in dataclasses.fields(config_class)}
     unknown = sorted(set(fields) - known)
     if unknown:
         raise HalError(f"backend {backend!r} has no option {', '.join(map(repr, unknown))}; "
                        f"its options: {', '.join(sorted(known))}")
-    return dataclasses.replace(config, **fields)
 
 
 def cli_fields(config_class: type[BackendConfig]) -> list[dataclasses.Field]:

@@ -39,6 +39,7 @@ import pinocchio as pin
 from hoapstack.calibration import load_calibration
 from hoapstack.constants import GRAVITY, TICK
 from hoapstack.hal.backend import Backend
+from hoapstack.hal.capabilities import StartPosture
 from hoapstack.hal.config import BackendConfig
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
@@ -94,7 +95,7 @@ class MockConfig(BackendConfig):
             raise HalError(f"lag must be >= 0, got {self.lag}")
 
 
-class MockBackend(Backend):
+class MockBackend(Backend, StartPosture):
     """Commands become state (see the module docstring).
 
     Args:
@@ -127,6 +128,9 @@ class MockBackend(Backend):
         self.q_cmd = q.copy()
         self._last: SensorFrame | None = None
         self.rng = np.random.default_rng(self.faults.seed)
+
+    def start_posture(self) -> np.ndarray:
+        return self.q_start
 
     def _write(self, command: JointCommand) -> None:
         self.q_cmd = np.array(command.q_target, dtype=float)

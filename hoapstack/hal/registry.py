@@ -21,7 +21,7 @@ from importlib.metadata import entry_points
 from typing import Any
 
 from hoapstack.hal.backend import Backend
-from hoapstack.hal.config import BackendConfig
+from hoapstack.hal.config import BackendConfig, check_fields
 from hoapstack.hal.exceptions import HalError, UnknownBackend
 from hoapstack.model import Hoap2Model
 
@@ -102,3 +102,15 @@ def make_backend(name: str, model: Hoap2Model | None = None,
         HalError: an option the backend does not have, or one it refuses.
     """
     return backend_class(name)(model, config, **fields)
+
+
+def make_config(name: str, **fields: Any) -> BackendConfig:
+    """The config of backend ``name`` with ``fields`` set, validated, without a backend.
+
+    Raises:
+        UnknownBackend: ``name`` is not registered.
+        HalError: a field the backend does not have (named), or a value it refuses.
+    """
+    cls = config_class(name)
+    check_fields(cls, fields, name)
+    return cls(**fields)

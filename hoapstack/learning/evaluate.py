@@ -10,9 +10,13 @@ runs). Momentum is the ball's mass times its largest horizontal speed.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from hoapstack.hal.registry import make_config
+from hoapstack.learning.export import MalformedLearnedFile, load_learned
 from hoapstack.learning.features import RbfFeatures
 from hoapstack.learning.policy import GaussianPolicy
 from hoapstack.learning.rollout import EnvSpec, Episode, Job, RolloutPool
@@ -63,3 +67,30 @@ def evaluate(policy: GaussianPolicy, spec: EnvSpec, runs: int = 5, spread: float
 
     return Evaluation(arr(first, "momentum"), arr(second, "momentum"), arr(first, "fell"),
                       arr(second, "fell"), arr(second, "ret"))
+
+
+def learned_task(path: str | Path, backend: str = "dart",
+                 backend_options: dict[str, Any] | None = None) -> tuple[GaussianPolicy, EnvSpec]:
+    """The policy of a learned file and the task it was learned on, on ``backend``.
+
+    Args:
+        path: a learned.npz (:mod:`.export`).
+        backend: the registered backend to run on.
+        backend_options: its config fields; ``model_error`` perturbs the simulated robot.
+
+    Raises:
+        MalformedLearnedFile: the file is not a learned policy of the punching task.
+        HalError: a backend option the backend does not have or refuses.
+    """
+    from hoapstack.learning.task import env_options  # the backend and controller: only now
+
+    options = dict(backend_options or {})
+    make_config(backend, **options)  # a bad option fails before the file is read
+    model_error = options.pop("model_error", "nominal")
+    learned = load_learned(path)
+    try:
+        env = env_options(learned.task, model_error, options)
+    except (KeyError, TypeError) as err:
+        raise MalformedLearnedFile(path, f"task_json does not describe a punching task "
+                                         f"({type(err).__name__}: {err})") from err
+    return learned.policy(), EnvSpec.for_backend("punch", env, backend)

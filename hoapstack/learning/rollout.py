@@ -12,11 +12,13 @@ comes from its own seed, so a run does not depend on scheduling.
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing as mp
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -29,26 +31,53 @@ class RolloutError(HoapError):
     """Rollouts that cannot be set up (an unknown environment)."""
 
 
+ENVS: dict[str, str] = {
+    "punch": "hoapstack.learning.task:PunchEnv",
+    "pointmass": "hoapstack.learning.pointmass:PointMassEnv",
+}
+"""The environments by kind: ``kind -> "module:class"`` (imported when built)."""
+
+
 @dataclass(frozen=True, slots=True)
 class EnvSpec:
     """What environment to build, picklable so that workers can build their own.
 
     Attributes:
-        kind: "punch" (:mod:`hoapstack.learning.task`) or "pointmass" (:mod:`.pointmass`).
+        kind: a key of :data:`ENVS`: "punch" (:mod:`hoapstack.learning.task`) or
+            "pointmass" (:mod:`.pointmass`).
         options: keyword arguments of the environment's constructor.
+        backend: the registered backend the environment runs on (passed as its
+            ``backend`` argument), None for an environment without one.
+        target: the backend's ``"module:Class"``: a worker whose registry lacks a
+            run-time registration registers it again (:func:`for_backend` fills it in).
     """
 
     kind: str = "punch"
     options: dict = field(default_factory=dict)
+    backend: str | None = None
+    target: str | None = None
 
-    def make(self):
-        if self.kind == "punch":
-            from hoapstack.learning.task import PunchEnv
-            return PunchEnv(**self.options)
-        if self.kind == "pointmass":
-            from hoapstack.learning.pointmass import PointMassEnv
-            return PointMassEnv(**self.options)
-        raise RolloutError(f"unknown environment kind {self.kind!r}; valid: punch, pointmass")
+    @classmethod
+    def for_backend(cls, kind: str, options: dict, backend: str) -> EnvSpec:
+        """A spec of ``kind`` on ``backend``, carrying its registry target."""
+        from hoapstack.hal.registry import target
+        return cls(kind, options, backend, target(backend))
+
+    def make(self) -> Any:
+        """A new environment (registers the backend's target first, if carried)."""
+        try:
+            where = ENVS[self.kind]
+        except KeyError:
+            raise RolloutError(f"unknown environment kind {self.kind!r}; valid: "
+                               f"{', '.join(ENVS)}") from None
+        options = dict(self.options)
+        if self.backend is not None:
+            if self.target is not None:
+                from hoapstack.hal.registry import register
+                register(self.backend, self.target)
+            options["backend"] = self.backend
+        module, _, name = where.partition(":")
+        return getattr(importlib.import_module(module), name)(**options)
 
 
 @dataclass(frozen=True, slots=True)

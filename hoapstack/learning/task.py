@@ -1,7 +1,9 @@
 """The ball-punching task as a Gymnasium environment (Matsubara et al. 2008, sec. 5).
 
-Each episode builds a fresh DART world (:class:`~hoapstack.hal.dart.backend.DartBackend`,
-0.2 ms physics, 1 ms ticks) and a fresh whole-body controller
+Each episode builds a fresh backend through the registry
+(:func:`~hoapstack.hal.registry.make_backend`; DART by default: 0.2 ms physics, 1 ms
+ticks; any backend that can hold a ball, :class:`~hoapstack.hal.capabilities.HasBall`,
+and reports ground truth) and a fresh whole-body controller
 (:class:`~hoapstack.wholebody.controller.Controller`, nominal model, the punch
 enabled), lock-stepped. Time t [s] is the simulated time since the reset.
 
@@ -35,7 +37,8 @@ the fist gives counts: S is updated on ticks with fist-ball contact and the tick
 after, and only horizontally (a ball rolling off its stand's edge gains speed,
 vertical and horizontal, that no punch gave it).
 
-Termination (reward ``fall_penalty`` = -5, ``fell`` in the info): both feet off the
+Termination (reward ``fall_penalty`` = -5, ``fell`` in the info; the criteria are
+:class:`~hoapstack.runtime.falls.FallCriteria`): both feet off the
 ground (every sole sensor below 0.5 N for 5 ticks), the true CoM outside the
 support polygon (tipping over an edge), the torso lower than
 ``min_torso_height`` or tilted more than ``max_tilt``, the controller's safety
@@ -59,13 +62,14 @@ from dataclasses import asdict, dataclass
 import gymnasium as gym
 import numpy as np
 
-from hoapstack.constants import GRAVITY, PHYSICS_DT, TICK
-from hoapstack.geometry import polygon_margin
-from hoapstack.hal.dart.backend import DartBackend
-from hoapstack.hal.dart.ball import BallConfig
-from hoapstack.hal.dart.plant_errors import resolve
+from hoapstack.constants import PHYSICS_DT, TICK
+from hoapstack.hal.backend import Backend
+from hoapstack.hal.capabilities import HasBall, MissingCapability, require, require_class
 from hoapstack.hal.exceptions import HalError
+from hoapstack.hal.registry import backend_class, make_backend, make_config
+from hoapstack.learning.rollout import EnvSpec
 from hoapstack.model import Hoap2Model
+from hoapstack.runtime.falls import FallCriteria, FallDetector
 from hoapstack.wholebody.controller import Controller, ControllerConfig
 from hoapstack.wholebody.punch import PunchParams
 from hoapstack.wholebody.references import PSI_DIR, ComReference
@@ -115,38 +119,83 @@ class TaskConfig:
     ball_radius: float = 0.035
 
 
-def env_options(task_dict: dict, model_error="nominal") -> dict:
+def env_options(task_dict: dict, model_error: object = "nominal",
+                backend_options: dict | None = None) -> dict:
     """PunchEnv keyword arguments that rebuild the task of :meth:`PunchEnv.task_dict`
     (starts not randomised: evaluation sets them)."""
     task = TaskConfig(**(task_dict["task"] | {"init_spread": 0.0}))
     p = dict(task_dict["punch"])
     p["pre_punch"] = tuple(p["pre_punch"])
-    return {"model_error": model_error, "task": task, "punch": PunchParams(**p)}
+    out = {"model_error": model_error, "task": task, "punch": PunchParams(**p)}
+    if backend_options:
+        out["backend_options"] = dict(backend_options)
+    return out
+
+
+def punch_spec(backend: str = "dart", backend_options: dict | None = None,
+               init_spread: float = 0.0) -> EnvSpec:
+    """The training environment: the task on ``backend`` with ``backend_options`` (its
+    ``model_error`` the task's, "nominal" when absent), starts spread by ``init_spread`` [m].
+
+    The options are checked here, before any worker starts.
+    """
+    options = dict(backend_options or {})
+    make_config(backend, **options)
+    model_error = options.pop("model_error", "nominal")
+    env = {"model_error": model_error, "task": TaskConfig(init_spread=init_spread)}
+    if options:
+        env["backend_options"] = options
+    return EnvSpec.for_backend("punch", env, backend)
+
+
+def fall_criteria(task: TaskConfig) -> FallCriteria:
+    """The task's falls: every sole sensor below 0.5 N for 5 ticks, the true CoM outside the
+    support polygon, the torso below ``min_torso_height`` or tilted beyond ``max_tilt``;
+    the capture point over the last 10 ms at the end."""
+    return FallCriteria(unloaded_ticks=5, min_each_sole_force=0.5, com_in_polygon=True,
+                        min_torso_height=task.min_torso_height, max_tilt=task.max_tilt,
+                        history=11)
 
 
 class PunchEnv(gym.Env):
     """The punching task (see the module docstring).
 
     Args:
-        model_error: a :mod:`hoapstack.hal.dart.plant_errors` preset name (or perturbations).
+        model_error: the backend's ``model_error`` option (for DART a
+            :mod:`hoapstack.hal.dart.plant_errors` preset name or perturbations);
+            "nominal": none.
         task: the task's numbers.
         punch: the fist trajectory (default :data:`TASK_PUNCH`).
         controller: controller options (its ``punch`` is replaced by ``punch``).
+        backend: a registered backend name that can hold a ball (:class:`HasBall`).
+        backend_options: its config fields (checked here, before any episode).
+
+    Raises:
+        MissingCapability: the backend cannot hold a ball.
+        HalError: an option the backend does not have, or a value it refuses.
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, model_error="nominal", task: TaskConfig | None = None,
-                 punch: PunchParams | None = None, controller: ControllerConfig | None = None):
+    def __init__(self, model_error: object = "nominal", task: TaskConfig | None = None,
+                 punch: PunchParams | None = None, controller: ControllerConfig | None = None,
+                 backend: str = "dart", backend_options: dict | None = None):
         self.task = task or TaskConfig()
         self.punch = punch or TASK_PUNCH
         self.model_error = model_error
-        resolve(() if model_error == "nominal" else model_error)
         base = controller or ControllerConfig()
         self.controller_config = ControllerConfig(**{
             f: getattr(base, f) for f in base.__dataclass_fields__} | {"punch": self.punch})
         self.model = Hoap2Model()
-        self.ball = self._place_ball()
+        self.ball_position = self._place_ball()
+        self.backend_name = backend
+        ball = require_class(backend_class(backend), HasBall, backend, "hold a ball")
+        fields = dict(backend_options or {})
+        if model_error != "nominal":
+            fields["model_error"] = model_error
+        self.backend_fields = fields | ball.ball_fields(self.ball_position, self.task.ball_radius)
+        make_config(backend, **self.backend_fields)  # a bad option fails now, not per episode
+        self.ball_mass = math.nan
         T = self.task
         self.t_b = self._impact_time()
         P, m = self.punch, self.task.window_margin
@@ -154,12 +203,12 @@ class PunchEnv(gym.Env):
         self.observation_space = gym.spaces.Box(np.array([-0.2, 0.0]),
                                                 np.array([0.2, T.t_end + 1.0]), dtype=np.float64)
         self.action_space = gym.spaces.Box(-T.v_max, T.v_max, shape=(1,), dtype=np.float64)
-        self.backend: DartBackend | None = None
+        self.backend: Backend | None = None
 
     # -- setup ----------------------------------------------------------------------
-    def _place_ball(self) -> BallConfig:
-        """Ball centre: the fist's planned contact point (torso frame, crouched start) plus
-        one radius along torso x, in the world."""
+    def _place_ball(self) -> tuple[float, float, float]:
+        """Ball centre [m], world: the fist's planned contact point (torso frame, crouched
+        start) plus one radius along torso x."""
         from hoapstack.calibration import load_calibration
         q0 = load_calibration(self.model.joint_names).posture("crouched")
         base = self.model.standing_base(q0)
@@ -168,7 +217,7 @@ class PunchEnv(gym.Env):
         y, z = self.punch.pre_punch[1], self.punch.pre_punch[2]
         contact = np.array([self.punch.contact_x(self.task.contact_fraction) + r, y, z])
         centre = base.rotation @ contact + base.translation
-        return BallConfig(position=tuple(float(v) for v in centre), radius=r)
+        return (float(centre[0]), float(centre[1]), float(centre[2]))
 
     def _impact_time(self) -> float:
         """Planned impact t_b [s]: when the fist target reaches the contact point."""
@@ -181,7 +230,7 @@ class PunchEnv(gym.Env):
         me = self.model_error if isinstance(self.model_error, str) else repr(self.model_error)
         return {"task": asdict(self.task), "punch": asdict(self.punch), "t_b": self.t_b,
                 "reward_window": list(self._window),
-                "ball_position": list(self.ball.position), "psi_dir": PSI_DIR.tolist(),
+                "ball_position": list(self.ball_position), "psi_dir": PSI_DIR.tolist(),
                 "model_error": me, "tick": TICK, "physics_dt": PHYSICS_DT}
 
     # -- gymnasium --------------------------------------------------------------------
@@ -193,16 +242,16 @@ class PunchEnv(gym.Env):
         if offset is None:
             offset = self.np_random.uniform(-T.init_spread, T.init_spread) if T.init_spread else 0.0
         self.close()
-        me = () if self.model_error == "nominal" else self.model_error
-        self.backend = DartBackend(self.model, ball=self.ball, model_error=me)
+        self.backend = make_backend(self.backend_name, self.model, **self.backend_fields)
         self.backend.configure()
         self.backend.activate()
+        self.ball_mass = require(self.backend, HasBall, "hold a ball").ball_mass()
         self.controller = Controller(self.model, self.controller_config)
         self._record = bool(options.get("record", False))
         self._trace = {"t": [], "com": [], "q": [], "q_target": [], "com_x": []}
-        self._s_max, self._airborne, self._k = 0.0, 0, 0
+        self._s_max, self._k = 0.0, 0
         self._touching = False
-        self._coms: list[np.ndarray] = []
+        self._falls = FallDetector(fall_criteria(T), self.model, polygon=self.polygon)
         self._ended: str | None = None
         self._offset = float(offset)
         self._tick(None)  # the first tick fixes the controller's origin
@@ -257,6 +306,9 @@ class PunchEnv(gym.Env):
         t = self._k * TICK
         self._k += 1
         truth = frame.truth
+        if truth is None:
+            raise MissingCapability(f"backend {self.backend_name!r} reports no ground truth "
+                                    "(SensorFrame.truth), which the punching task needs")
         if self._record:
             self._trace["t"].append(t)
             self._trace["com"].append(truth.com)
@@ -277,39 +329,18 @@ class PunchEnv(gym.Env):
         return T.reward_scale * weight * gain
 
     def _check_fall(self, frame) -> None:
-        T = self.task
-        if self._ended is not None:
-            return
-        feet_off = frame.sole_forces.max() < 0.5
-        self._airborne = self._airborne + 1 if feet_off else 0
-        com = frame.truth.com
-        self._coms.append(com)
-        if len(self._coms) > 11:
-            del self._coms[0]
-        pose = frame.truth.base_pose
-        qx, qy = pose[3], pose[4]
-        tilt = 2.0 * math.asin(min(1.0, math.hypot(qx, qy)))
-        if self._airborne >= 5:
-            self._ended = "both feet off the ground"
-        elif polygon_margin(com[:2], self.polygon) < 0.0:
-            self._ended = "fell (CoM outside the support polygon)"
-        elif pose[2] < T.min_torso_height or tilt > T.max_tilt:
-            self._ended = f"fell (torso at {pose[2]:.3f} m, tilt {tilt:.2f} rad)"
-        elif self.controller.tripped:
-            self._ended = f"controller safety: {self.controller.tripped}"
+        if self._ended is None:
+            self._ended = self._falls.see(frame, self.controller.tripped)
 
     def capture_point(self) -> np.ndarray:
         """xi = c + c' / omega [m] (x, y) of the true CoM, c' over the last 10 ms."""
-        c = self._coms[-1]
-        v = (c - self._coms[0]) / (TICK * (len(self._coms) - 1))
-        return c[:2] + v[:2] / math.sqrt(GRAVITY / c[2])
+        return self._falls.capture_point()
 
     def _check_capture_point(self) -> None:
-        if len(self._coms) > 1 and polygon_margin(self.capture_point(), self.polygon) < 0.0:
-            self._ended = "cannot stop (capture point outside the support polygon)"
+        self._ended = self._falls.cannot_stop()
 
     def _final_info(self) -> dict:
-        info = {"momentum": self.ball.mass * math.sqrt(self._s_max),
+        info = {"momentum": self.ball_mass * math.sqrt(self._s_max),
                 "ball_speed": math.sqrt(self._s_max), "fell": self._ended is not None,
                 "end_reason": self._ended or "time", "com_offset": self._offset,
                 "task": self.task_dict()}

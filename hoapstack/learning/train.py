@@ -33,7 +33,10 @@ from hoapstack.learning.policy import GaussianPolicy
 from hoapstack.learning.rollout import EnvSpec, Episode, Job, RolloutPool
 
 CHECKPOINT = "checkpoint.pkl"
-ALGOS = ("ac", "cmaes")
+DEFAULT_EPISODES: dict[str, int] = {"ac": 2000, "cmaes": 500}
+"""The learners by name ("ac": the paper's actor-critic, "cmaes": CMA-ES), with the
+episodes a run takes when not told."""
+ALGOS = tuple(DEFAULT_EPISODES)
 
 
 class TrainError(HoapError):

@@ -19,24 +19,30 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from hoapstack.constants import GRAVITY, TICK
+from hoapstack.constants import TICK
+from hoapstack.hal.backend import Backend
+from hoapstack.hal.capabilities import Paced, ServoStatistics, StartPosture
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.types import JointCommand, SensorFrame
+from hoapstack.model import Hoap2Model
+from hoapstack.runtime.falls import FallDetector, run_criteria
 
 ControlLaw = Callable[[SensorFrame], JointCommand]
 """What the loop calls once per tick: a sensor frame in, a joint command out."""
 
-FALL_HEIGHT_RATIO = 0.7  # fallen: torso below 70 % of its start height (or no load on the soles)
 
-
-def joint_hold(backend, args=None) -> ControlLaw:
-    """Hold the start posture: the backend's ``q_start`` (the posture a simulated robot was
-    built in, so the servos keep the targets they settled under), else the measured angles."""
-    q_start = getattr(backend, "q_start", None)
-    q_hold = np.array(q_start if q_start is not None else backend.hold_command().q_target)
+def joint_hold(backend: Backend, options: object = None) -> ControlLaw:
+    """Hold the start posture: the backend's :class:`StartPosture` (the posture a simulated
+    robot was built in, so the servos keep the targets they settled under), else the
+    measured angles. ``options`` (the run's settings) are not used."""
+    if isinstance(backend, StartPosture):
+        q_hold = np.array(backend.start_posture())
+    else:
+        q_hold = np.array(backend.hold_command().q_target)
     command = JointCommand(q_hold)
 
     def hold(frame: SensorFrame) -> JointCommand:
@@ -80,7 +86,8 @@ class RunResult:
         return self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else math.inf
 
 
-def run_loop(backend, controller: ControlLaw, duration: float, progress=None) -> RunResult:
+def run_loop(backend: Backend, controller: ControlLaw, duration: float,
+             progress: Any = None) -> RunResult:
     """Run an ACTIVE backend for ``duration`` [s]: read, control, write, step, each tick.
 
     Args:
@@ -90,12 +97,11 @@ def run_loop(backend, controller: ControlLaw, duration: float, progress=None) ->
         progress: optional tqdm-like object, updated in ticks.
     """
     model = backend.model
-    weight = model.total_mass * GRAVITY
     first = backend.read()
     com0 = _com(model, first)
-    height0 = _torso_height(model, first)
+    falls = FallDetector(run_criteria(model), model, first)
     n = int(round(duration / TICK))
-    drift, both_feet, unloaded, min_force, fell = 0.0, 0, 0, math.inf, False
+    drift, both_feet, min_force, fell = 0.0, 0, math.inf, False
     t_start = time.perf_counter()
     frame = first
     error = None
@@ -105,12 +111,10 @@ def run_loop(backend, controller: ControlLaw, duration: float, progress=None) ->
             backend.step()
             frame = backend.read()
             drift = max(drift, float(np.linalg.norm(_com(model, frame) - com0)))
-            load = float(frame.sole_forces.sum())
-            min_force = min(min_force, load)
-            unloaded = unloaded + 1 if load < 0.1 * weight else 0
+            min_force = min(min_force, float(frame.sole_forces.sum()))
             if frame.truth is not None:
                 both_feet += {"l_foot", "r_foot"} <= frame.truth.contacts
-            if unloaded >= 50 or _torso_height(model, frame) < FALL_HEIGHT_RATIO * height0:
+            if falls.see(frame) is not None:
                 fell = True
             if progress is not None and (k + 1) % 100 == 0:
                 progress.update(100)
@@ -126,15 +130,15 @@ def run_loop(backend, controller: ControlLaw, duration: float, progress=None) ->
                      fraction, min_force, error)
 
 
-def _com(model, frame: SensorFrame) -> np.ndarray:
+def backend_counts(backend: Backend) -> dict[str, int | None]:
+    """Servo torque saturations and late real-time ticks; None where a backend cannot know
+    (the serial robot reports no torques), so that every backend prints the same keys."""
+    return {"torque_saturations": backend.torque_saturations()
+            if isinstance(backend, ServoStatistics) else None,
+            "late_ticks": backend.late_tick_count() if isinstance(backend, Paced) else None}
+
+
+def _com(model: Hoap2Model, frame: SensorFrame) -> np.ndarray:
     if frame.truth is not None:
         return np.asarray(frame.truth.com)
     return model.com(frame.q, model.standing_base(frame.q))
-
-
-def _torso_height(model, frame: SensorFrame) -> float:
-    if frame.truth is not None:
-        return float(frame.truth.base_pose[2])
-    return float(model.standing_base(frame.q).translation[2])
-
-

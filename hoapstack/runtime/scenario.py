@@ -26,8 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
+from hoapstack.constants import TICK
 from hoapstack.exceptions import HoapError
+from hoapstack.hal.backend import Backend
+from hoapstack.hal.capabilities import HasBall, Pushable, require
 from hoapstack.hal.types import JointCommand, SensorFrame
+from hoapstack.runtime.controllers import ControllerOptions
 from hoapstack.wholebody.controller import Controller
 from hoapstack.wholebody.references import Hold
 
@@ -69,19 +73,17 @@ class WholeBodyRun:
         capacity: ticks to preallocate the log for (grows if exceeded).
     """
 
-    def __init__(self, backend, controller: Controller, schedule=None, push: Push | None = None,
-                 capacity: int = 10_000):
+    def __init__(self, backend: Backend, controller: Controller, schedule=None,
+                 push: Push | None = None, capacity: int = 10_000):
         self.backend, self.controller = backend, controller
         self.schedule = schedule if schedule is not None else Hold()
         self.push = push
-        if push is not None and not hasattr(backend, "push"):
-            raise HoapError(f"--push needs a simulated robot (backend {backend.name!r} "
-                            "cannot be pushed)")
+        if push is not None:
+            require(backend, Pushable, "be pushed")
         self._pushed = False
         self.n = 0
         self._alloc(capacity)
-        ball = getattr(getattr(backend, "config", None), "ball", None)
-        self.ball_mass = float(ball.mass) if ball is not None else math.nan
+        self.ball_mass = backend.ball_mass() if isinstance(backend, HasBall) else math.nan
 
     def __call__(self, frame: SensorFrame) -> JointCommand:
         c = self.controller
@@ -90,7 +92,8 @@ class WholeBodyRun:
         ref = self.schedule.at(t, origin) if origin is not None else None
         command = c.tick(frame, ref)
         if self.push is not None and not self._pushed and c.state.t >= self.push.t:
-            self.backend.push(self.push.force(), self.push.duration)
+            require(self.backend, Pushable, "be pushed").push(self.push.force(),
+                                                              self.push.duration)
             self._pushed = True
         self._record(frame)
         return command
@@ -194,18 +197,17 @@ def _jsonable(value):
     return value
 
 
-def make_sim_controller(backend, args) -> WholeBodyRun:
-    """Factory for ``hoapstack sim --controller wholebody``."""
+def make_sim_controller(backend: Backend, options: ControllerOptions | None = None
+                        ) -> WholeBodyRun:
+    """Factory for ``hoapstack sim --controller wholebody``: the controller (with the punch
+    when asked), the CoM reference schedule and the push of ``options``."""
     from hoapstack.wholebody import references
     from hoapstack.wholebody.controller import ControllerConfig
     from hoapstack.wholebody.punch import PunchParams
 
-    config = ControllerConfig(punch=PunchParams() if getattr(args, "punch", False) else None)
-    schedule = references.parse(getattr(args, "com_ref", None) or "hold")
-    push = None
-    if getattr(args, "push", None):
-        push = Push(args.push, getattr(args, "push_dir", "x") or "x",
-                    t=getattr(args, "push_at", 1.0) or 1.0)
-    duration = getattr(args, "duration", 10.0) or 10.0
+    o = options if options is not None else ControllerOptions()
+    config = ControllerConfig(punch=PunchParams() if o.punch else None)
+    schedule = references.parse(o.com_ref)
+    push = Push(o.push, o.push_dir, t=o.push_at) if o.push else None
     return WholeBodyRun(backend, Controller(backend.model, config), schedule, push,
-                        capacity=int(duration * 1000) + 10)
+                        capacity=int(round(o.duration / TICK)) + 10)

@@ -63,7 +63,14 @@ import pinocchio as pin
 from hoapstack.calibration import load_calibration
 from hoapstack.constants import GRAVITY_VECTOR, TICK
 from hoapstack.hal.backend import Backend
-from hoapstack.hal.dart.ball import FistBallContact, ball_state_from, make_ball, make_stand
+from hoapstack.hal.capabilities import HasBall, Paced, Pushable, ServoStatistics, StartPosture
+from hoapstack.hal.dart.ball import (
+    BallConfig,
+    FistBallContact,
+    ball_state_from,
+    make_ball,
+    make_stand,
+)
 from hoapstack.hal.dart.sensors import WORLD, Imu, SoleSensors, frame_offset
 from hoapstack.hal.dart.servo import ServoLaw
 from hoapstack.hal.dart.world import DartConfig, body_names, build_robot, make_floor
@@ -84,7 +91,7 @@ _NO_BALL.setflags(write=False)
 __all__ = ["DartBackend", "DartConfig"]
 
 
-class DartBackend(Backend):
+class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Paced):
     """The simulated HOAP-2 (see the module docstring).
 
     Args:
@@ -334,6 +341,24 @@ class DartBackend(Backend):
             raise HalError(f"no body {body!r} to push")
         self._push_body, self._push_force = node, f
         self._push_ticks = int(round(duration / TICK))
+
+    # -- capabilities (hoapstack.hal.capabilities) ------------------------------------
+    def start_posture(self) -> np.ndarray:
+        return self.q_start
+
+    @classmethod
+    def ball_fields(cls, position, radius: float) -> dict:
+        x, y, z = (float(v) for v in position)
+        return {"ball": BallConfig(position=(x, y, z), radius=radius)}
+
+    def ball_mass(self) -> float:
+        return float(self.config.ball.mass)
+
+    def torque_saturations(self) -> int:
+        return int(self.servo.saturated.sum()) if self.servo is not None else 0
+
+    def late_tick_count(self) -> int:
+        return int(self.late_ticks)
 
     def sole_corner_positions(self) -> np.ndarray:
         """World positions (8, 3) of the eight sole sensors (ground truth)."""

@@ -14,7 +14,7 @@ import dartpy as dart
 import numpy as np
 
 from hoapstack.constants import PHYSICS_DT, SUBSTEPS, TICK
-from hoapstack.hal.config import BackendConfig
+from hoapstack.hal.config import BackendConfig, option
 from hoapstack.hal.dart.ball import BallConfig
 from hoapstack.hal.dart.loader import load_skeleton
 from hoapstack.hal.dart.plant_errors import LinkPerturbation, apply_to_skeleton, resolve
@@ -48,9 +48,11 @@ class DartConfig(BackendConfig):
     initial_q: tuple[float, ...] | None = None
     servo: ServoModel = field(default_factory=ServoModel)
     ball: BallConfig = field(default_factory=BallConfig)
-    model_error: str | tuple[LinkPerturbation, ...] = ()
+    model_error: str | tuple[LinkPerturbation, ...] = option(
+        (), help="perturb the simulated robot: right_hand_mass_x2, body_com_x_plus_1cm",
+        metavar="PRESET")
     floor_friction: float = 1.0
-    realtime: bool = False
+    realtime: bool = option(False, help="pace to the wall clock")
     max_joint_speed: float = 100.0
     max_body_speed: float = 20.0
     calibration: str | None = None

@@ -34,6 +34,7 @@ import numpy as np
 
 from hoapstack.calibration import load_calibration
 from hoapstack.hal.backend import Backend
+from hoapstack.hal.capabilities import Paced
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.serial.config import SerialConfig
@@ -53,7 +54,7 @@ class DeviceFault(HalError):
     """The device reported a fault or a state that stops control (e-stop, its watchdog)."""
 
 
-class SerialBackend(Backend):
+class SerialBackend(Backend, Paced):
     """HOAP-2 over a serial link (settings: :class:`~hoapstack.hal.serial.config.SerialConfig`).
 
     Args:
@@ -159,6 +160,9 @@ class SerialBackend(Backend):
                     raise
                 self.reset()
                 time.sleep(wait)
+
+    def late_tick_count(self) -> int:
+        return int(self.late_ticks)
 
     @property
     def device_status(self) -> P.Status:

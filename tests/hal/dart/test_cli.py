@@ -42,7 +42,7 @@ def test_sim_with_model_error_stands_and_says_so(capsys):
     (["sim", "--backend", "toaster"], "invalid choice: 'toaster'"),
     (["sim", "--duration", "0.1", "--model-error", "heavy"], "unknown model-error preset"),
     (["sim", "--duration", "0.1", "--backend", "mock", "--model-error", "right_hand_mass_x2"],
-     "needs a simulated robot with dynamics"),
+     "--model-error is not an option of backend 'mock'"),
     (["bench", "sim", "--seconds", "0"], "--seconds: must be a finite number > 0"),
 ])
 def test_bad_values_give_one_line_errors(capsys, argv, needle):
