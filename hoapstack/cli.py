@@ -16,14 +16,11 @@ import argparse
 import importlib
 import sys
 
+from hoapstack.commands.common import UsageError
 from hoapstack.exceptions import HoapError
 
 SUBCOMMANDS = ("info", "sim", "bench", "plot", "emulate", "train", "eval", "deploy", "replay")
 EXIT_USAGE, EXIT_ERROR = 2, 1
-
-
-class UsageError(HoapError):
-    """Bad command-line usage."""
 
 
 class _Parser(argparse.ArgumentParser):

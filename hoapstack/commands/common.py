@@ -18,11 +18,16 @@ from typing import Any
 
 import numpy as np
 
+from hoapstack.exceptions import HoapError
 from hoapstack.hal.config import CLI, cli_fields
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.registry import config_class, make_config, names
 
 BACKEND_FLAGS = "backend_flags"  # the parsed args' attribute: dest -> (flag, backends)
+
+
+class UsageError(HoapError):
+    """Bad command-line usage (exit code 2)."""
 
 
 def positive_float(text: str) -> float:
@@ -137,8 +142,6 @@ def backend_options(args: argparse.Namespace) -> dict[str, Any]:
         UsageError: an option given that ``args.backend`` does not have (named, exit 2).
         HalError: a value the backend's config refuses (exit 1).
     """
-    from hoapstack.cli import UsageError
-
     known = {f.name for f in dataclasses.fields(config_class(args.backend))}
     out = {}
     for dest, flag in getattr(args, BACKEND_FLAGS).items():
