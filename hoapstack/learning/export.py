@@ -115,7 +115,7 @@ def feedback_table(policy: GaussianPolicy, n_com: int = 41, n_t: int = 71,
     com = np.linspace(lo - margin * (hi - lo), hi + margin * (hi - lo), n_com)
     t = np.linspace(0.0, f.t_range[1] + margin * (f.t_range[1] - f.t_range[0]), n_t)
     grid = np.stack(np.meshgrid(com, t, indexing="ij"), axis=-1).reshape(-1, 2)
-    return com, t, policy.mean(grid).reshape(n_com, n_t)
+    return com, t, np.asarray(policy.mean(grid)).reshape(n_com, n_t)
 
 
 def save_learned(path, policy: GaussianPolicy, *, nominal_t, nominal_com, nominal_q,
@@ -142,7 +142,7 @@ def save_learned(path, policy: GaussianPolicy, *, nominal_t, nominal_com, nomina
     }
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
+        np.savez(fh, **arrays)  # type: ignore[arg-type]  # numpy's stub: allow_pickle
     os.replace(tmp, path)
     load_learned(path, expected_hash=str(arrays["description_hash"]))  # never write garbage
     return path
@@ -189,8 +189,9 @@ def _check_shapes(path: Path, data: dict[str, np.ndarray]) -> None:
         for dim, want in zip(a.shape, shape, strict=True):
             want = sizes.setdefault(want, dim) if isinstance(want, str) else want
             if dim != want:
+                want_shape = tuple(sizes.get(s, s) if isinstance(s, str) else s for s in shape)
                 raise MalformedLearnedFile(path, f"{key} has shape {a.shape}, expected "
-                                                 f"{tuple(sizes.get(s, s) for s in shape)}")
+                                                 f"{want_shape}")
         if kind == "f" and not np.all(np.isfinite(a)):
             raise MalformedLearnedFile(path, f"{key} has non-finite values")
 
@@ -231,8 +232,8 @@ def load_learned(path, *, expected_hash: str | None = None, check_hash: bool = T
             raise MalformedLearnedFile(path, f"{key} must be increasing with >= 2 entries")
     policy = GaussianPolicy(features, float(data["sigma"]), theta=data["theta"])
     grid = np.stack(np.meshgrid(data["table_com_x"], data["table_t"], indexing="ij"), axis=-1)
-    if not np.allclose(policy.mean(grid.reshape(-1, 2)).reshape(data["table_mean"].shape),
-                       data["table_mean"], rtol=0, atol=1e-9):
+    table = np.asarray(policy.mean(grid.reshape(-1, 2))).reshape(data["table_mean"].shape)
+    if not np.allclose(table, data["table_mean"], rtol=0, atol=1e-9):
         raise MalformedLearnedFile(path, "table_mean is not the policy mean on its axes")
     nt = data["nominal_t"]
     if nt.size and (abs(nt[0]) > 1e-9 or not np.allclose(np.diff(nt), TICK, atol=1e-9)):

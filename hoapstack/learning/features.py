@@ -104,6 +104,7 @@ class RbfFeatures:
     def from_params(cls, p: dict[str, np.ndarray]) -> RbfFeatures:
         """Inverse of :meth:`params`."""
         n_com, n_t = (int(v) for v in p["rbf_shape"])
-        return cls(tuple(float(v) for v in p["rbf_com_range"]),
-                   tuple(float(v) for v in p["rbf_t_range"]), n_com, n_t,
+        c0, c1 = (float(v) for v in p["rbf_com_range"])
+        t0, t1 = (float(v) for v in p["rbf_t_range"])
+        return cls((c0, c1), (t0, t1), n_com, n_t,
                    float(p["rbf_width_scale"]))

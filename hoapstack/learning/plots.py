@@ -46,7 +46,7 @@ def policy_heat_map(path, policy: GaussianPolicy, com_axis, t_axis, *,
     """Fig. 6: mu(CoM x, t) [m/s] on a grid, with the RBF centres marked."""
     com_axis, t_axis = np.asarray(com_axis), np.asarray(t_axis)
     grid = np.stack(np.meshgrid(com_axis, t_axis, indexing="ij"), axis=-1).reshape(-1, 2)
-    mu = policy.mean(grid).reshape(len(com_axis), len(t_axis))
+    mu = np.asarray(policy.mean(grid)).reshape(len(com_axis), len(t_axis))
     lim = max(float(np.abs(mu).max()), 1e-6)
     fig, ax = plt.subplots(figsize=(6, 4))
     im = ax.pcolormesh(t_axis, com_axis * 1000, mu, cmap="RdBu_r", vmin=-lim, vmax=lim,

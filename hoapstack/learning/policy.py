@@ -100,11 +100,11 @@ class GaussianPolicy:
 
     def sample(self, x, rng: np.random.Generator) -> float:
         """a ~ N(mu(x), sigma^2) [m/s]."""
-        return self.mean(x) + self.sigma * float(rng.standard_normal())
+        return float(self.mean(x)) + self.sigma * float(rng.standard_normal())
 
     def log_prob(self, x, a: float) -> float:
         """log pi(a | x)."""
-        z = (a - self.mean(x)) / self.sigma
+        z = (a - float(self.mean(x))) / self.sigma
         return -0.5 * z * z - math.log(self.sigma) - _LOG_SQRT_2PI
 
     def grad_log_prob(self, x, a: float) -> np.ndarray:

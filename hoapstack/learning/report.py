@@ -51,19 +51,18 @@ def finish(out, run_dir, policy: GaussianPolicy, spec: EnvSpec, runs_returns: li
                          title=f"{meta.get('algo', '')}: ball momentum per episode")
     com, t, _ = feedback_table(policy)
     plots.policy_heat_map(run_dir / "policy.png", policy, com, t)
-    starts = [0.0, *others_at]
+    start_offsets = [0.0, *others_at]
+    from_starts = list(zip(start_offsets, [nominal, *others], strict=True))
     lines = [(base.info["trace"]["t"], base.info["trace"]["com_x"], "initial policy")]
-    for d, ep in zip(starts, [nominal, *others], strict=True):
+    for d, ep in zip(start_offsets, [nominal, *others], strict=True):
         lines.append((ep.info["trace"]["t"], ep.info["trace"]["com_x"],
                       f"learned, start {d * 1000:+.0f} mm: {ep.momentum:.4f} kg m/s"))
     plots.com_trajectories(run_dir / "com_trajectories.png", lines, t_hit=task.get("t_b"))
     return {"out": str(path), "run_dir": str(run_dir),
             "momentum_initial": base.momentum, "momentum_learned": nominal.momentum,
             "fell_learned": nominal.fell,
-            "momentum_from_starts": {f"{d:+.3f}": ep.momentum
-                                     for d, ep in zip(starts, [nominal, *others], strict=True)},
-            "fell_from_starts": {f"{d:+.3f}": ep.fell
-                                 for d, ep in zip(starts, [nominal, *others], strict=True)}}
+            "momentum_from_starts": {f"{d:+.3f}": ep.momentum for d, ep in from_starts},
+            "fell_from_starts": {f"{d:+.3f}": ep.fell for d, ep in from_starts}}
 
 
 def mean_recent(values, n: int = 50) -> float:

@@ -216,7 +216,7 @@ class RolloutPool:
                 print(f"rollout worker crashed; restarting the pool and re-running "
                       f"{sum(r is None for r in results)} episode(s)", file=sys.stderr)
                 self.restarts += 1
-                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._executor().shutdown(wait=False, cancel_futures=True)
                 self._pool = None
         return results  # type: ignore[return-value]
 

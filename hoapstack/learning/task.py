@@ -248,7 +248,8 @@ class PunchEnv(gym.Env):
         self.ball_mass = require(self.backend, HasBall, "hold a ball").ball_mass()
         self.controller = Controller(self.model, self.controller_config)
         self._record = bool(options.get("record", False))
-        self._trace = {"t": [], "com": [], "q": [], "q_target": [], "com_x": []}
+        self._trace: dict[str, list] = {"t": [], "com": [], "q": [], "q_target": [],
+                                         "com_x": []}
         self._s_max, self._k = 0.0, 0
         self._touching = False
         self._falls = FallDetector(fall_criteria(T), self.model, polygon=self.polygon)
@@ -295,6 +296,8 @@ class PunchEnv(gym.Env):
     def _tick(self, ref: ComReference | None) -> float:
         """One 1 ms tick; returns its reward share (before k)."""
         b, T = self.backend, self.task
+        if b is None:
+            raise HalError("PunchEnv.step before reset: no backend")
         try:
             frame = b.read()
             applied = b.write(self.controller.tick(frame, ref))

@@ -21,6 +21,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -88,7 +89,8 @@ class TrainConfig:
                              f"{self.workers}")
 
     def features(self) -> RbfFeatures:
-        return RbfFeatures(com_range=tuple(self.com_range), t_range=tuple(self.t_range))
+        (c0, c1), (t0, t1) = self.com_range, self.t_range
+        return RbfFeatures(com_range=(c0, c1), t_range=(t0, t1))
 
 
 @dataclass
@@ -152,6 +154,7 @@ class Trainer:
             self.history, state = saved["history"], saved["learner"]
         self.config = config
         self.policy = GaussianPolicy(config.features(), config.sigma)
+        self.learner: Any
         if config.algo == "ac":
             self.learner = ActorCritic(self.policy, config.alpha_actor, config.alpha_critic,
                                        config.beta, config.action_bound, config.alpha_bound)

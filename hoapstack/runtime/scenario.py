@@ -138,7 +138,8 @@ class WholeBodyRun:
         arrays["polygon"] = self.controller.polygon.vertices
         meta = {"version": LOG_VERSION, "config": _jsonable(asdict(self.controller.config)),
                 "summary": self.summary()}
-        np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
+        np.savez_compressed(path, meta=np.array(json.dumps(meta)),
+                            **arrays)  # type: ignore[arg-type]
 
     def _alloc(self, capacity: int) -> None:
         shapes = {"t": (), "com": (3,), "com_true": (3,), "com_ref": (2,), "zmp": (2,),
