@@ -22,7 +22,7 @@ import sys
 from hoapstack.calibration import load_calibration
 from hoapstack.commands.common import positive_float, positive_int, print_json
 from hoapstack.exceptions import HoapError
-from hoapstack.hal.emulator.firmware import Device
+from hoapstack.hal.emulator.firmware import Firmware
 from hoapstack.hal.emulator.plants import DartPlant, KinematicPlant
 from hoapstack.hal.emulator.runner import FAULTS, Emulator, FaultSpec
 from hoapstack.hal.wire.protocol import PROTOCOL_VERSION
@@ -71,7 +71,7 @@ def build(args) -> Emulator:
     fault = FaultSpec(args.fault, args.fault_rate, args.fault_after, args.fault_duration,
                       args.fault_delay, args.seed)
     try:
-        return Emulator(args.link, Device(plant, model, calibration), fault,
+        return Emulator(args.link, Firmware(plant, model, calibration), fault,
                         args.protocol_version)
     except OSError as err:
         reason = err.strerror if err.filename else str(err)

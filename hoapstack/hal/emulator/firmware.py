@@ -1,6 +1,6 @@
 """The robot side of the protocol: what an emulated HOAP-2 does with each message.
 
-:class:`Device` is the device firmware's state machine, free of any I/O: it
+:class:`Firmware` is the device firmware's state machine, free of any I/O: it
 takes a received ``(seq, message)`` and returns the messages to answer with.
 
 - HELLO starts a session and is answered with VERSION; the servos keep their
@@ -28,7 +28,7 @@ from hoapstack.hal.wire import protocol as P
 from hoapstack.model import Hoap2Model
 
 
-class Device:
+class Firmware:
     """Firmware of an emulated HOAP-2 around a plant (kinematic or DART).
 
     Args:
@@ -141,13 +141,13 @@ class Device:
     def holding(self) -> bool:
         return bool(self.servo_on and self.status & P.Status.HOLDING)
 
-    def state(self, ack: int) -> P.State:
+    def state(self, ack: int) -> P.StateReport:
         r = self.reading
         counts = self.calibration.to_counts(r.q)
         status = self.status | (P.Status.SERVO_ON if self.servo_on else 0)
         self.status &= ~P.Status.LIMIT  # reported once
         t_us = int(round(r.t * 1e6)) & 0xFFFFFFFF
-        return P.State(t_us, int(status), ack, tuple(counts.tolist()),
+        return P.StateReport(t_us, int(status), ack, tuple(counts.tolist()),
                        tuple(P.clip_uint16(r.forces / P.FORCE_LSB).tolist()),
                        tuple(P.clip_int16(r.gyro / P.GYRO_LSB).tolist()),
                        tuple(P.clip_int16(r.accel / P.ACCEL_LSB).tolist()))

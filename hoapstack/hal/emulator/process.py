@@ -22,7 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from hoapstack.exceptions import HoapError
+from hoapstack.hal.emulator.exceptions import EmulatorStartError
 
 
 def _die_with_parent() -> None:
@@ -32,10 +32,6 @@ def _die_with_parent() -> None:
         ctypes.CDLL(None, use_errno=True).prctl(1, _signal.SIGTERM)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
-
-
-class EmulatorStartError(HoapError):
-    """The emulator child process did not come up."""
 
 
 class EmulatorProcess:

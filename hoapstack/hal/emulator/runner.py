@@ -7,7 +7,7 @@ Example::
 
 :class:`Emulator` opens a pty (``os.openpty``, raw mode: no echo, no line
 editing), points a symlink at its slave side, and serves the protocol on the
-master side with a :class:`~hoapstack.hal.emulator.firmware.Device` in front of a plant.
+master side with a :class:`~hoapstack.hal.emulator.firmware.Firmware` in front of a plant.
 One received command is one plant tick (lock-step), so the host's loop sets
 the pace. While the host is away (its commands stop, or the cable fault below)
 the device runs its plant on its own 1 ms clock, holding.
@@ -33,7 +33,8 @@ import tty
 from dataclasses import dataclass
 from pathlib import Path
 
-from hoapstack.hal.emulator.firmware import Device
+from hoapstack.hal.emulator.exceptions import EmulatorError
+from hoapstack.hal.emulator.firmware import Firmware
 from hoapstack.hal.wire import protocol as P
 from hoapstack.hal.wire.link import FdPort, Link
 
@@ -54,7 +55,7 @@ class FaultSpec:
 
     def __post_init__(self):
         if self.kind not in FAULTS:
-            raise ValueError(f"unknown fault {self.kind!r}; valid: {', '.join(FAULTS)}")
+            raise EmulatorError(f"unknown fault {self.kind!r}; valid: {', '.join(FAULTS)}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,15 +80,15 @@ class Emulator:
 
     Args:
         link: path of the symlink to create (replaced if it is a stale symlink).
-        device: the device state machine and its plant.
+        firmware: the device state machine and its plant.
         fault: a link fault to inject.
         version: protocol version the device speaks (another one plays an old firmware).
     """
 
-    def __init__(self, link: str | Path, device: Device, fault: FaultSpec = FaultSpec(),
+    def __init__(self, link: str | Path, firmware: Firmware, fault: FaultSpec = FaultSpec(),
                  version: int = P.PROTOCOL_VERSION):
         self.link_path = Path(link)
-        self.device, self.fault, self.version = device, fault, version
+        self.firmware, self.fault, self.version = firmware, fault, version
         self._rng = random.Random(fault.seed)
         self._stop = False
         self._master = self._slave = -1
@@ -95,7 +96,7 @@ class Emulator:
         self._counts = dict(commands=0, replies=0, dropped=0, corrupted=0, delayed=0,
                             disconnects=0)
         self._silent_until: float | None = None
-        self._start_truth = device.plant.truth()
+        self._start_truth = firmware.plant.truth()
         if self.link_path.exists() and not self.link_path.is_symlink():
             raise FileExistsError(f"{self.link_path} exists and is not a symlink")
         if not self.link_path.parent.is_dir():
@@ -159,24 +160,24 @@ class Emulator:
         if self._silent_until is not None:
             self._silence(now)
             return
-        free = self.device.servo_on and self.device.status & (P.Status.HOLDING |
+        free = self.firmware.servo_on and self.firmware.status & (P.Status.HOLDING |
                                                                P.Status.POWERED_DOWN)
         errors = self.link.counters.version_errors
-        messages = self.link.poll(0.001 if free or self.device.servo_on else 0.05)
+        messages = self.link.poll(0.001 if free or self.firmware.servo_on else 0.05)
         now = time.monotonic()
         if self.link.counters.version_errors != errors:  # tell the host what we speak
-            self._send([self.device.version(self.version)])
+            self._send([self.firmware.version(self.version)])
         for seq, msg in messages:
             self._counts["commands"] += 1
-            self._send(self.device.handle(seq, msg, now))
+            self._send(self.firmware.handle(seq, msg, now))
             if (self.fault.kind == "disconnect" and self._counts["commands"] == self.fault.after):
                 self._counts["disconnects"] += 1
                 self._silent_until = time.monotonic() + self.fault.duration
                 log.info("emulator: cable pulled for %.3f s", self.fault.duration)
                 return
-        self._send(self.device.check_watchdog(now))
+        self._send(self.firmware.check_watchdog(now))
         if not messages and free:
-            self.device.free_tick()
+            self.firmware.free_tick()
 
     def _silence(self, now: float) -> None:
         """Cable pulled: the device runs on its own clock; nothing crosses the wire."""
@@ -184,8 +185,8 @@ class Emulator:
             os.read(self._master, 4096)
         except OSError:
             pass
-        self.device.check_watchdog(now)
-        self.device.free_tick()
+        self.firmware.check_watchdog(now)
+        self.firmware.free_tick()
         time.sleep(0.001)
         if now >= self._silent_until:
             self._silent_until = None
@@ -226,10 +227,10 @@ class Emulator:
 
     def stats(self) -> EmulatorStats:
         c = self._counts
-        return EmulatorStats(c["commands"], c["replies"], self.device.ticks, c["dropped"],
+        return EmulatorStats(c["commands"], c["replies"], self.firmware.ticks, c["dropped"],
                              c["corrupted"], c["delayed"], c["disconnects"],
-                             self.device.limit_faults, self.link.counters.as_dict(),
-                             self._start_truth, self.device.plant.truth())
+                             self.firmware.limit_faults, self.link.counters.as_dict(),
+                             self._start_truth, self.firmware.plant.truth())
 
     def close(self) -> None:
         """Remove the link (if it is still ours) and close the pty."""

@@ -271,7 +271,7 @@ class SerialBackend(Backend):
             if now >= until:
                 return False
             for _, msg in link.poll(min(until, watchdog) - now):
-                if isinstance(msg, P.State):
+                if isinstance(msg, P.StateReport):
                     self._take_state(msg)
                     if msg.ack == seq:
                         return True
@@ -285,7 +285,7 @@ class SerialBackend(Backend):
         raise LinkLost(f"{self.port}: no valid STATE for {(deadline + late) * 1e3:.1f} ms "
                        f"(watchdog deadline {deadline * 1e3:.1f} ms)")
 
-    def _take_state(self, s: P.State) -> None:
+    def _take_state(self, s: P.StateReport) -> None:
         if not self._dev.take(s):
             self.counters.duplicates += 1
             return

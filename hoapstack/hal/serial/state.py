@@ -34,7 +34,7 @@ class DeviceState:
 
     def reset(self) -> None:
         n = len(self.calibration.joint_names)
-        self.report: P.State | None = None
+        self.report: P.StateReport | None = None
         self.fresh = False
         self.t, self._wraps = 0.0, 0
         self.q, self.dq = np.zeros(n), np.zeros(n)
@@ -43,7 +43,7 @@ class DeviceState:
     def status(self) -> P.Status:
         return P.Status(self.report.status if self.report is not None else 0)
 
-    def take(self, s: P.State) -> bool:
+    def take(self, s: P.StateReport) -> bool:
         """Take a report; False (and nothing changes) for a duplicate."""
         last = self.report
         if last is not None and s.ack == last.ack:

@@ -19,13 +19,15 @@ import struct
 import zlib
 from dataclasses import dataclass
 
+from hoapstack.hal.exceptions import HalError
+
 DELIMITER = b"\x00"
 CRC = struct.Struct("<I")
 MAX_BODY = 250  # the largest message body of the protocol, with room to spare [bytes]
 MAX_ENCODED = MAX_BODY + CRC.size + (MAX_BODY + CRC.size) // 254 + 2
 
 
-class FramingError(ValueError):
+class FramingError(HalError):
     """A chunk between delimiters that is not a valid COBS frame."""
 
 

@@ -157,7 +157,7 @@ class Version:
 
 
 @dataclass(frozen=True, slots=True)
-class State:
+class StateReport:
     """Device -> host: one report.
 
     Attributes:
@@ -187,7 +187,7 @@ class Fault:
     value: int = 0
 
 
-Message = Hello | Servo | Target | Heartbeat | Estop | Version | State | Fault
+Message = Hello | Servo | Target | Heartbeat | Estop | Version | StateReport | Fault
 
 _LAYOUT = {
     MsgType.HELLO: struct.Struct("<HBx"),
@@ -201,7 +201,7 @@ _LAYOUT = {
 }
 _TYPE_OF = {Hello: MsgType.HELLO, Servo: MsgType.SERVO, Target: MsgType.TARGET,
             Heartbeat: MsgType.HEARTBEAT, Estop: MsgType.ESTOP, Version: MsgType.VERSION,
-            State: MsgType.STATE, Fault: MsgType.FAULT}
+            StateReport: MsgType.STATE, Fault: MsgType.FAULT}
 PAYLOAD_SIZE = {t: s.size for t, s in _LAYOUT.items()}
 
 
@@ -219,7 +219,7 @@ def _fields(msg: Message) -> tuple:
     if isinstance(msg, Version):
         return (msg.version, msg.n_joints, msg.joint_set, msg.calibration,
                 msg.device.encode("ascii"))
-    if isinstance(msg, State):
+    if isinstance(msg, StateReport):
         return (msg.t_us, msg.status, msg.ack, *msg.counts, *msg.forces, *msg.gyro, *msg.accel)
     return msg.code, msg.slot, msg.value
 
@@ -266,7 +266,7 @@ def decode_body(body: bytes) -> tuple[int, Message]:
 def _build(kind: MsgType, v: tuple) -> Message:
     if kind is MsgType.STATE:
         n, m = 3 + N_JOINTS, 3 + N_JOINTS + N_SOLE
-        return State(v[0], v[1], v[2], v[3:n], v[n:m], v[m:m + 3], v[m + 3:m + 6])
+        return StateReport(v[0], v[1], v[2], v[3:n], v[n:m], v[m:m + 3], v[m + 3:m + 6])
     if kind is MsgType.TARGET:
         return Target(v)
     if kind is MsgType.HELLO:

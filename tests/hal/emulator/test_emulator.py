@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from hoapstack.hal.emulator.firmware import Device
+from hoapstack.hal.emulator.firmware import Firmware
 from hoapstack.hal.emulator.plants import KinematicPlant
 from hoapstack.hal.emulator.process import EmulatorProcess
 from hoapstack.hal.wire import protocol as P
@@ -21,13 +21,13 @@ pytestmark = pytest.mark.timeout(60)
 
 @pytest.fixture
 def device(model, calibration, crouched):
-    d = Device(KinematicPlant(model, crouched), model, calibration)
+    d = Firmware(KinematicPlant(model, crouched), model, calibration)
     assert isinstance(d.handle(0, P.Hello(), 0.0)[0], P.Version)
     return d
 
 
-def _state(replies) -> P.State:
-    return next(r for r in replies if isinstance(r, P.State))
+def _state(replies) -> P.StateReport:
+    return next(r for r in replies if isinstance(r, P.StateReport))
 
 
 def test_target_before_servo_on_is_refused(device, calibration):

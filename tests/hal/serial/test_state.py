@@ -11,9 +11,9 @@ from hoapstack.hal.serial.state import DeviceState
 from hoapstack.hal.wire import protocol as P
 
 
-def _report(calibration, t_us: int, ack: int, q: np.ndarray) -> P.State:
+def _report(calibration, t_us: int, ack: int, q: np.ndarray) -> P.StateReport:
     counts = tuple(int(c) for c in calibration.to_counts(q))
-    return P.State(t_us & 0xFFFFFFFF, 1, ack, counts, (981,) * 8, (10, -20, 0), (0, 0, 9810))
+    return P.StateReport(t_us & 0xFFFFFFFF, 1, ack, counts, (981,) * 8, (10, -20, 0), (0, 0, 9810))
 
 
 def test_clock_unwraps_and_velocity_uses_device_stamps(calibration):

@@ -36,7 +36,7 @@ messages = st.one_of(
     st.builds(P.Version, u16, st.integers(0, 255), st.binary(min_size=8, max_size=8),
               st.binary(min_size=8, max_size=8),
               st.text(st.characters(min_codepoint=33, max_codepoint=126), max_size=16)),
-    st.builds(P.State, st.integers(0, 2**32 - 1), u16, u16, st.tuples(*[i32] * P.N_JOINTS),
+    st.builds(P.StateReport, st.integers(0, 2**32 - 1), u16, u16, st.tuples(*[i32] * P.N_JOINTS),
               st.tuples(*[u16] * P.N_SOLE), st.tuples(i16, i16, i16), st.tuples(i16, i16, i16)),
     st.builds(P.Fault, u16, u16, i32),
 )
@@ -78,7 +78,7 @@ def test_stream_split_anywhere(pairs, data):
 
 def test_state_layout_is_little_endian_fixed():
     """A STATE body is header + 120 bytes, fields little-endian at fixed offsets."""
-    s = P.State(0x01020304, 1, 7, tuple(range(21)), (5,) * 8, (1, -1, 2), (0, 0, 9810))
+    s = P.StateReport(0x01020304, 1, 7, tuple(range(21)), (5,) * 8, (1, -1, 2), (0, 0, 9810))
     body = P.encode_body(s, 0x0A0B)
     assert body[:4] == bytes([P.PROTOCOL_VERSION, P.MsgType.STATE, 0x0B, 0x0A])
     assert len(body) == 4 + 120

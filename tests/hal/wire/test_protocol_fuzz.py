@@ -23,7 +23,7 @@ class _NullPort:
 
 def _good(rng: random.Random, seq: int) -> bytes:
     counts = tuple(rng.randrange(-300_000, 300_000) for _ in range(P.N_JOINTS))
-    msg = P.State(seq * 1000, 1, seq, counts, (900,) * 8, (0, 0, 0), (0, 0, 9810))
+    msg = P.StateReport(seq * 1000, 1, seq, counts, (900,) * 8, (0, 0, 0), (0, 0, 9810))
     return P.encode(msg, seq)
 
 
