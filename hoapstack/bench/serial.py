@@ -54,14 +54,14 @@ def bench_serial(ticks: int = 5000, plant: str = "kinematic", progress=None) -> 
             with backend:
                 backend.activate()
                 q0 = np.array(backend.read().q)
-                backend.n_round_trips = 0  # count the active ticks only
+                backend.timing.clear()  # time the active ticks only
                 for k in range(ticks):
                     backend.read()
                     backend.write(JointCommand(q0 + 0.05 * np.sin(k * 0.002)))
                     backend.step()
                     if progress is not None and (k + 1) % 100 == 0:
                         progress.update(100)
-                rtt = backend.round_trip_samples() * 1e6
+                rtt = backend.timing.samples() * 1e6
                 loop = backend.loop.summary().as_dict()
                 link = backend.counters.as_dict()
     p50, p99 = float(np.percentile(rtt, 50)), float(np.percentile(rtt, 99))

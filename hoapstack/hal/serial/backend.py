@@ -11,24 +11,26 @@ Example::
             backend.step()           # one TARGET out, one STATE in
 
 Each tick sends one command (TARGET when active, HEARTBEAT otherwise) and waits
-for the STATE that answers it (its ``ack`` equals the command's seq). An answer
-that does not come within ``timeout`` is asked for again with the same seq (the
-device answers a repeat without acting twice), at most ``retries`` times; then
-the tick ends with stale data. The watchdog: when a command has gone
-``deadline`` seconds without any valid STATE arriving, the backend enters
-ERROR and holds (or powers down) the servos as configured, and the device's
-own watchdog does the same on its side. (The clock starts at the oldest
-unanswered command, so a stall of the host's own loop is not taken for a dead
-link; the device's watchdog covers that one.) Joint values cross the wire as
+for the STATE that answers it, with retries and a watchdog
+(:mod:`hoapstack.hal.serial.session`). When the watchdog trips, the backend
+enters ERROR and holds (or powers down) the servos as configured, and the
+device's own watchdog does the same on its side. Joint values cross the wire as
 counts (:mod:`hoapstack.calibration`): a target is clamped by the base class
 and checked again in counts here, so no count outside the joint limits is
 ever sent.
+
+What a session creates (the link, the checked device, the latest report, the
+pending target) lives in its :class:`~hoapstack.hal.serial.session.Session`;
+the backend keeps what outlives one: the link ``counters``, the ``loop``
+statistics, the link ``timing`` (round trips, ``watchdog_late``), the
+``late_ticks`` and ``count_clips`` tallies and the ``rt_report``.
 """
 
 from __future__ import annotations
 
 import logging
 import time
+from typing import Any
 
 import numpy as np
 
@@ -37,20 +39,16 @@ from hoapstack.hal.backend import Backend
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.serial.config import SerialConfig
-from hoapstack.hal.serial.rt import LoopStats, RtReport, apply_rt
-from hoapstack.hal.serial.session import DeviceMismatch, check_device, handshake
-from hoapstack.hal.serial.state import DeviceState
+from hoapstack.hal.serial.rt import RtReport, apply_rt
+from hoapstack.hal.serial.session import Session
+from hoapstack.hal.serial.timing import LinkTiming, LoopStats
 from hoapstack.hal.types import Health, JointCommand, SensorFrame
 from hoapstack.hal.wire import protocol as P
-from hoapstack.hal.wire.link import Link, LinkCounters, LinkLost, SerialPort
+from hoapstack.hal.wire.link import LinkCounters, LinkLost
 from hoapstack.model import Hoap2Model
 
 log = logging.getLogger(__name__)
 ON_LOSS = {"hold": P.OnLoss.HOLD, "power_down": P.OnLoss.POWER_DOWN}
-
-
-class DeviceFault(HalError):
-    """The device reported a fault or a state that stops control (e-stop, its watchdog)."""
 
 
 class SerialBackend(Backend):
@@ -60,6 +58,16 @@ class SerialBackend(Backend):
         model: the nominal model (names, limits); loaded when None.
         config: the serial settings (``port`` is required).
         **fields: SerialConfig fields overriding ``config`` (e.g. ``port="/dev/ttyUSB0"``).
+
+    Attributes:
+        calibration: maps angles to the counts on the wire.
+        session: the current (or last, once closed) session; None before the first.
+        counters: link health over the backend's life (kept across reconnects).
+        loop: period and execution time of the ticks.
+        timing: round trips of the answered commands and the watchdog's reaction.
+        rt_report: what the real-time options got, once configured with some.
+        count_clips: targets clipped in counts (the base clamp should leave none).
+        late_ticks: paced ticks whose work overran the 1 ms period.
     """
 
     name = "hoap2"
@@ -67,84 +75,101 @@ class SerialBackend(Backend):
     config: SerialConfig
 
     def __init__(self, model: Hoap2Model | None = None, config: SerialConfig | None = None,
-                 **fields):
+                 **fields: Any):
         if config is None:
             config = SerialConfig(**fields)  # validates the port before anything else
             fields = {}
         super().__init__(model, config, **fields)
-        cfg, model = self.config, self.model
-        self.port, self.baud = cfg.port, cfg.baud
-        self.calibration = cfg.calibration or load_calibration(model.joint_names)
-        self.deadline, self.timeout, self.retries = cfg.deadline, cfg.timeout, cfg.retries
-        self.on_loss = ON_LOSS[cfg.on_loss]
-        self.device_deadline_ms = int(round(cfg.device_watchdog * 1000))
-        self.handshake_timeout, self.pace, self.rt = cfg.handshake_timeout, cfg.realtime, cfg.rt
-        self.counters = LinkCounters()
-        self._logged: dict[str, int] = {}
-        self.loop = LoopStats(self.dt)
-        self.rt_report: RtReport | None = None
-        self.device: P.Version | None = None
-        self.watchdog_late: float | None = None  # detection time past the deadline [s]
-        self.count_clips = 0
-        self.late_ticks = 0  # paced ticks whose work overran the 1 ms period
-        self.round_trips = np.zeros(65536)  # ring of send -> answer times [s]
-        self.n_round_trips = 0
-        self._link: Link | None = None
-        self._sessions = 0
-        lo = self.calibration.to_counts(model.lower)
-        hi = self.calibration.to_counts(model.upper)
+        self.calibration = self.config.calibration or load_calibration(self.model.joint_names)
+        lo = self.calibration.to_counts(self.model.lower)
+        hi = self.calibration.to_counts(self.model.upper)
         self._count_lo, self._count_hi = np.minimum(lo, hi), np.maximum(lo, hi)
-        self._dev = DeviceState(self.calibration)
-        self._forget_state()
+        self.session: Session | None = None
+        self.counters = LinkCounters()
+        self.loop = LoopStats(self.dt)
+        self.timing = LinkTiming()
+        self.rt_report: RtReport | None = None
+        self.count_clips = 0
+        self.late_ticks = 0
+        self._sessions = 0
+        self._logged: dict[str, int] = {}  # the counters at the last link log
+
+    # -- what the last session saw ---------------------------------------------------
+    @property
+    def device(self) -> P.Version | None:
+        """What the device said it is in the last session (None before one)."""
+        return self.session.device if self.session is not None else None
+
+    @property
+    def device_status(self) -> P.Status:
+        """Status bits of the latest STATE (servo on, holding, e-stop, ...)."""
+        return self.session.robot.status if self.session is not None else P.Status(0)
+
+    @property
+    def device_faults(self) -> list[P.Fault]:
+        """FAULT messages the device sent in the last session."""
+        return self.session.faults if self.session is not None else []
+
+    @property
+    def watchdog_late(self) -> float | None:
+        """How long past its deadline the watchdog noticed the last dead link [s]."""
+        return self.timing.watchdog_late
+
+    @property
+    def on_loss(self) -> P.OnLoss:
+        """What the servos do on a fault, as the device is told."""
+        return ON_LOSS[self.config.on_loss]
 
     # -- lifecycle hooks -----------------------------------------------------------
     def _on_configure(self) -> None:
-        if self.rt is not None and self.rt_report is None:
-            self.rt_report = apply_rt(self.rt)
-        self._forget_state()
-        self._link = Link(SerialPort(self.port, self.baud), counters=self.counters)
-        self._link.port.flush_input()
-        self.device = handshake(self._link, self.port, self.retries + 1, self.handshake_timeout)
-        check_device(self.device, self.calibration, self.port)
-        self._exchange(P.Heartbeat(), slow=True)
-        if self._dev.report is None:
-            raise LinkLost(f"{self.port}: no STATE after the handshake")
+        rt = self.config.rt
+        if rt is not None and self.rt_report is None:
+            self.rt_report = apply_rt(rt)
+        self.session = None
+        self.session = s = Session.open(self.config, self.calibration, self.counters,
+                                        self.timing)
+        s.exchange(P.Heartbeat(), slow=True)
+        if s.robot.report is None:
+            raise LinkLost(f"{self.config.port}: no STATE after the handshake")
         if self._sessions:
             self.counters.reconnects += 1
         self._sessions += 1
-        self._tick_start = time.monotonic()
+        s.tick_start = time.monotonic()
 
     def _on_activate(self) -> None:
-        if self.device is None:
-            raise DeviceMismatch("activate without a checked device")
-        self._pending = self._dev.report.counts
-        self._command(P.Servo(True, self.device_deadline_ms, self.on_loss), P.Status.SERVO_ON)
-        self._supervise = True  # from now on a report of servos off or holding is a fault
+        s = self._open_session("activate")
+        report = s.robot.report
+        s.pending = report.counts if report is not None else None
+        s.command(P.Servo(True, s.device_deadline_ms, self.on_loss), P.Status.SERVO_ON)
+        s.supervise = True  # from now on a report of servos off or holding is a fault
 
     def _on_deactivate(self) -> None:
-        self._supervise = False
-        self._command(P.Servo(False, self.device_deadline_ms, self.on_loss), None)
-        self._pending = None
+        s = self._open_session("deactivate")
+        s.supervise = False
+        s.command(P.Servo(False, s.device_deadline_ms, self.on_loss), None)
+        s.pending = None
 
     def _on_error(self, reason: str) -> None:
-        controlling, self._supervise = self._supervise, False
-        if not controlling or self._link is None:  # servos were never ours: nothing to make safe
+        s = self.session
+        controlling = s is not None and s.supervise and not s.closed
+        if s is None or not controlling:  # servos were never ours: nothing to make safe
             log.error("hoap2: %s", reason)
             return
-        log.error("hoap2: %s; servos %s", reason,
-                  "held" if self.on_loss is P.OnLoss.HOLD else "powered down")
-        msg = P.Heartbeat() if self.on_loss is P.OnLoss.HOLD else P.Servo(False, 0, self.on_loss)
+        s.supervise = False
+        hold = self.on_loss is P.OnLoss.HOLD
+        log.error("hoap2: %s; servos %s", reason, "held" if hold else "powered down")
+        msg = P.Heartbeat() if hold else P.Servo(False, 0, self.on_loss)
         try:  # best effort: the device's own watchdog does the same if this is lost
-            self._link.send(msg)
+            s.link.send(msg)
         except LinkLost:
             pass
 
     def _on_reset(self) -> None:
-        self._close_link()
+        self._close_session()
 
     def _on_close(self) -> None:
         log.info("hoap2: closing; link %s", self.counters.as_dict())
-        self._close_link()
+        self._close_session()
 
     def reconnect(self, attempts: int = 20, wait: float = 0.05) -> None:
         """Leave ERROR and configure again, retrying while the device comes back [s]."""
@@ -160,17 +185,13 @@ class SerialBackend(Backend):
                 self.reset()
                 time.sleep(wait)
 
-    @property
-    def device_status(self) -> P.Status:
-        """Status bits of the latest STATE (servo on, holding, e-stop, ...)."""
-        return self._dev.status
-
     def estop(self) -> None:
         """Engage the device's emergency stop (servos off) and enter ERROR."""
-        self._supervise = False
-        if self._link is not None:
+        s = self.session
+        if s is not None and not s.closed:
+            s.supervise = False
             try:
-                self._exchange(P.Estop(True), slow=True)
+                s.exchange(P.Estop(True), slow=True)
             except LinkLost:  # the device's own watchdog stops it anyway
                 pass
         self.fault("e-stop engaged by the host")
@@ -178,29 +199,30 @@ class SerialBackend(Backend):
     def release_estop(self) -> None:
         """Release the device's emergency stop (configured, not active)."""
         self._require("release the e-stop", (State.INACTIVE,))
-        self._command(P.Estop(False), None)
+        self._open_session("release the e-stop").command(P.Estop(False), None)
 
     # -- the loop ------------------------------------------------------------------
     def _read(self) -> SensorFrame:
-        dev = self._dev
+        s = self._open_session("read")
+        robot, counters = s.robot, self.counters
         health = Health.OK
-        if not dev.fresh:
+        if not robot.fresh:
             health |= Health.STALE
-        if self.counters.seq_gaps != self._seen_gaps:
+        if counters.seq_gaps != s.seen_gaps:
             health |= Health.DROPPED
-        if self.counters.errors != self._seen_errors:
+        if counters.errors != s.seen_errors:
             health |= Health.LINK_ERROR
-        if self._late:
+        if s.late:
             health |= Health.LATE
-        if dev.status & P.Status.ESTOP:
+        if robot.status & P.Status.ESTOP:
             health |= Health.ESTOP
         if self.state is State.ERROR:
             health |= Health.FAULT
-        dev.fresh = False
-        self._seen_gaps, self._seen_errors = self.counters.seq_gaps, self.counters.errors
-        forces, gyro, accel = dev.sensors()
-        return SensorFrame(dev.t, dev.q, dev.dq, forces, gyro, accel, health,
-                           link=self.counters.as_dict())
+        robot.fresh = False
+        s.seen_gaps, s.seen_errors = counters.seq_gaps, counters.errors
+        forces, gyro, accel = robot.sensors()
+        return SensorFrame(robot.t, robot.q, robot.dq, forces, gyro, accel, health,
+                           link=counters.as_dict())
 
     def _write(self, command: JointCommand) -> None:
         counts = self.calibration.to_counts(command.q_target)
@@ -209,119 +231,40 @@ class SerialBackend(Backend):
         if clipped:  # the base clamp should make this impossible: count it, never send it
             self.count_clips += clipped
             log.warning("hoap2: %d targets outside the limits in counts, clipped", clipped)
-        self._pending = tuple(safe.tolist())
+        self._open_session("write").pending = tuple(safe.tolist())
 
     def _step(self) -> None:
-        if self.state is State.ERROR or self._link is None:
+        s = self.session
+        if self.state is State.ERROR or s is None or s.closed:
             return
-        active = self.state is State.ACTIVE and self._pending is not None
-        self._exchange(P.Target(self._pending) if active else P.Heartbeat())
+        pending = s.pending if self.state is State.ACTIVE else None
+        s.exchange(P.Target(pending) if pending is not None else P.Heartbeat())
         done = time.monotonic()
-        self.loop.record(self._tick_start, done)
-        self._late = self.pace and done - self._tick_start > self.dt
-        self.late_ticks += self._late
+        self.loop.record(s.tick_start, done)
+        pace = self.config.realtime
+        s.late = pace and done - s.tick_start > self.dt
+        self.late_ticks += s.late
         if self.loop.ticks % 1000 == 0:
             self._log_link()
-        if self.pace:
-            nxt = self._tick_start + self.dt
+        if pace:
+            nxt = s.tick_start + self.dt
             _sleep_until(nxt)
             # keep the 1 ms grid; an overrun by more than half a period restarts it now
             # rather than running short ticks to catch up
             now = time.monotonic()
-            self._tick_start = now if now - nxt > 0.5 * self.dt else nxt
+            s.tick_start = now if now - nxt > 0.5 * self.dt else nxt
         else:
-            self._tick_start = done
-
-    # -- the exchange --------------------------------------------------------------
-    def _exchange(self, msg: P.Message, slow: bool = False) -> None:
-        """Send ``msg`` and wait for the STATE answering it (retries, watchdog).
-
-        ``slow``: a session command (SERVO, the first HEARTBEAT), which the device
-        may take longer to act on than a tick; it waits ``handshake_timeout`` per
-        try and is judged by that rather than the tick's watchdog deadline.
-        """
-        timeout = self.handshake_timeout if slow else self.timeout
-        self._deadline_now = max(self.deadline, timeout * (self.retries + 1)) if slow \
-            else self.deadline
-        link = self._link
-        seq = None
-        for attempt in range(self.retries + 1):
-            seq = link.send(msg, seq)
-            if attempt:
-                self.counters.retries += 1
-            sent = time.monotonic()
-            if self._waiting_since is None:
-                self._waiting_since = sent  # the watchdog runs from the oldest unanswered command
-            if self._await(seq, sent + timeout):
-                self._record_round_trip(time.monotonic() - sent)
-                return
-            self.counters.timeouts += 1
-        log.debug("hoap2: no answer to seq %d after %d tries", seq, self.retries + 1)
-
-    def _await(self, seq: int, until: float) -> bool:
-        """Receive until the STATE acking ``seq`` arrives (True) or ``until`` passes."""
-        link = self._link
-        while True:
-            now = time.monotonic()
-            if self._waiting_since is None:  # an older report came in: ``seq`` still waits
-                self._waiting_since = now
-            watchdog = self._waiting_since + self._deadline_now
-            if now >= watchdog:
-                self._trip(now - watchdog)
-            if now >= until:
-                return False
-            for _, msg in link.poll(min(until, watchdog) - now):
-                if isinstance(msg, P.StateReport):
-                    self._take_state(msg)
-                    if msg.ack == seq:
-                        return True
-                elif isinstance(msg, P.Fault):
-                    self._take_fault(msg)
-
-    def _trip(self, late: float) -> None:
-        self.watchdog_late = late
-        self.counters.watchdog_trips += 1
-        deadline = self._deadline_now
-        raise LinkLost(f"{self.port}: no valid STATE for {(deadline + late) * 1e3:.1f} ms "
-                       f"(watchdog deadline {deadline * 1e3:.1f} ms)")
-
-    def _take_state(self, s: P.StateReport) -> None:
-        if not self._dev.take(s):
-            self.counters.duplicates += 1
-            return
-        self._waiting_since = None
-        if self._supervise:
-            self._check_status(s.status)
-
-    def _check_status(self, status: int) -> None:
-        if status & P.Status.ESTOP:
-            raise DeviceFault("device e-stop engaged")
-        if status & (P.Status.HOLDING | P.Status.POWERED_DOWN):
-            what = "holding" if status & P.Status.HOLDING else "powered down"
-            raise DeviceFault(f"device watchdog fired (no command for "
-                              f"{self.device_deadline_ms} ms): servos {what}")
-        if not status & P.Status.SERVO_ON:
-            raise DeviceFault("device reports servos off while active")
-
-    def _take_fault(self, f: P.Fault) -> None:
-        try:
-            code = P.FaultCode(f.code).name
-        except ValueError:
-            code = f"code {f.code}"
-        joint = self.calibration.wire_order[f.slot] if f.slot < len(
-            self.calibration.wire_order) else f"slot {f.slot}"
-        log.warning("hoap2: device fault %s (joint %s, value %d)", code, joint, f.value)
-        self.device_faults.append(f)
-
-    def _command(self, msg: P.Message, expect: P.Status | None) -> None:
-        self._exchange(msg, slow=True)
-        if expect is not None and not self._dev.status & expect:
-            if self._dev.status & P.Status.ESTOP:
-                raise DeviceFault("device e-stop engaged: release it (release_estop) first")
-            raise DeviceFault(f"device did not confirm {type(msg).__name__} "
-                              f"(status 0x{int(self._dev.status):02x})")
+            s.tick_start = done
 
     # -- helpers -------------------------------------------------------------------
+    def _open_session(self, operation: str) -> Session:
+        """The session a configured backend has; a clear error when there is none."""
+        s = self.session
+        if s is None or s.closed:
+            raise HalError(f"cannot {operation}: no session with a checked device "
+                           "(configure first)")
+        return s
+
     def _log_link(self) -> None:
         """Once a second: log what went wrong on the link since the last time, if anything."""
         now = self.counters.as_dict()
@@ -332,29 +275,9 @@ class SerialBackend(Backend):
                         ", ".join(f"+{v} {k}" for k, v in grew.items()))
         self._logged = now
 
-    def _record_round_trip(self, rtt: float) -> None:
-        self.round_trips[self.n_round_trips % len(self.round_trips)] = rtt
-        self.n_round_trips += 1
-
-    def round_trip_samples(self) -> np.ndarray:
-        """The kept send -> answer times [s]."""
-        return self.round_trips[:min(self.n_round_trips, len(self.round_trips))].copy()
-
-    def _forget_state(self) -> None:
-        self._dev.reset()
-        self._pending: tuple[int, ...] | None = None
-        self._seen_gaps = self._seen_errors = 0
-        self._supervise = False
-        self._late = False
-        self._waiting_since: float | None = None
-        self._deadline_now = self.deadline
-        self._tick_start = time.monotonic()
-        self.device_faults: list[P.Fault] = []
-
-    def _close_link(self) -> None:
-        if self._link is not None:
-            self._link.close()
-            self._link = None
+    def _close_session(self) -> None:
+        if self.session is not None:
+            self.session.close()
 
 
 def _sleep_until(t: float) -> None:

@@ -1,20 +1,10 @@
-"""Real-time options for the host loop, and loop statistics kept as data.
+"""Real-time options for the host loop.
 
 :func:`apply_rt` asks the kernel for what :class:`RtOptions` names: a
 SCHED_FIFO priority, locked memory (``mlockall``, so that a page fault never
 stalls a tick) and a CPU set. Each request the system refuses becomes a clear
 warning, logged and returned, and the loop runs on without it: a laptop
 without ``CAP_SYS_NICE`` can still drive the emulator.
-
-:class:`LoopStats` records, per tick k with start time t_k,
-
-.. math::
-
-    T_k = t_k - t_{k-1} \\quad (\\text{period}), \\qquad
-    E_k = t^{done}_k - t_k \\quad (\\text{execution time}),
-
-and counts an overrun whenever E_k > dt (the tick's work missed its period).
-The last ``capacity`` samples are kept for percentiles.
 """
 
 from __future__ import annotations
@@ -24,8 +14,6 @@ import ctypes.util
 import logging
 import os
 from dataclasses import dataclass
-
-import numpy as np
 
 log = logging.getLogger(__name__)
 
@@ -90,70 +78,3 @@ def _mlockall() -> None:
     if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
         errno = ctypes.get_errno()
         raise OSError(errno, os.strerror(errno))
-
-
-@dataclass(frozen=True, slots=True)
-class LoopSummary:
-    """Loop statistics over the kept samples; times in [us].
-
-    Attributes:
-        ticks: ticks recorded in all.
-        overruns: ticks whose execution time exceeded the period budget.
-        period_p50_us, period_p99_us, period_max_us: tick period T_k.
-        exec_p50_us, exec_p99_us, exec_max_us: execution time E_k.
-        budget_us: the period budget dt.
-    """
-
-    ticks: int
-    overruns: int
-    period_p50_us: float
-    period_p99_us: float
-    period_max_us: float
-    exec_p50_us: float
-    exec_p99_us: float
-    exec_max_us: float
-    budget_us: float
-
-    def as_dict(self) -> dict[str, float]:
-        return {name: getattr(self, name) for name in self.__slots__}
-
-
-class LoopStats:
-    """Period, execution time and overruns of a fixed-rate loop.
-
-    Args:
-        dt: the period budget [s].
-        capacity: samples kept for percentiles (a ring).
-    """
-
-    def __init__(self, dt: float, capacity: int = 65536):
-        self.dt = dt
-        self.ticks = 0
-        self.overruns = 0
-        self._period = np.zeros(capacity)
-        self._exec = np.zeros(capacity)
-        self._last_start: float | None = None
-
-    def record(self, start: float, done: float) -> None:
-        """One tick that started at ``start`` and finished its work at ``done`` [s]."""
-        i = self.ticks % len(self._exec)
-        self._exec[i] = done - start
-        self._period[i] = start - self._last_start if self._last_start is not None else np.nan
-        self._last_start = start
-        self.ticks += 1
-        if done - start > self.dt:
-            self.overruns += 1
-
-    def summary(self) -> LoopSummary:
-        n = min(self.ticks, len(self._exec))
-        ex = self._exec[:n] * 1e6
-        per = self._period[:n] * 1e6
-        per = per[np.isfinite(per)]
-
-        def pct(a: np.ndarray, p: float) -> float:
-            return float(np.percentile(a, p)) if a.size else float("nan")
-
-        return LoopSummary(self.ticks, self.overruns, pct(per, 50), pct(per, 99),
-                           float(per.max()) if per.size else float("nan"),
-                           pct(ex, 50), pct(ex, 99), float(ex.max()) if ex.size else float("nan"),
-                           self.dt * 1e6)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from hoapstack.calibration import Calibration
+from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.wire import protocol as P
 
 
@@ -33,6 +34,7 @@ class DeviceState:
         self.reset()
 
     def reset(self) -> None:
+        """Forget every report (a new session starts from none)."""
         n = len(self.calibration.joint_names)
         self.report: P.StateReport | None = None
         self.fresh = False
@@ -41,6 +43,7 @@ class DeviceState:
 
     @property
     def status(self) -> P.Status:
+        """Status bits of the latest report (none before the first)."""
         return P.Status(self.report.status if self.report is not None else 0)
 
     def take(self, s: P.StateReport) -> bool:
@@ -61,5 +64,7 @@ class DeviceState:
     def sensors(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sole forces [N], gyro [rad/s], accel [m/s^2] from the raw report."""
         s = self.report
+        if s is None:
+            raise HalError("no STATE report received yet: configure the backend first")
         return (np.asarray(s.forces, float) * P.FORCE_LSB, np.asarray(s.gyro, float) * P.GYRO_LSB,
                 np.asarray(s.accel, float) * P.ACCEL_LSB)

@@ -12,7 +12,7 @@ from hoapstack.hal.emulator.process import EmulatorProcess
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.serial.backend import SerialBackend
-from hoapstack.hal.serial.session import CalibrationMismatch, JointSetMismatch, VersionMismatch
+from hoapstack.hal.serial.handshake import CalibrationMismatch, JointSetMismatch, VersionMismatch
 from hoapstack.hal.types import Health, JointCommand
 from hoapstack.hal.wire.protocol import Status
 from hoapstack.paths import default_calibration

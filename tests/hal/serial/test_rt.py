@@ -12,7 +12,8 @@ import pytest
 
 from hoapstack.hal.emulator.process import EmulatorProcess
 from hoapstack.hal.serial.backend import SerialBackend
-from hoapstack.hal.serial.rt import LoopStats, RtOptions, apply_rt
+from hoapstack.hal.serial.rt import RtOptions, apply_rt
+from hoapstack.hal.serial.timing import LoopStats
 
 pytestmark = pytest.mark.timeout(90)
 
