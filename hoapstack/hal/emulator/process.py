@@ -1,4 +1,4 @@
-"""Run ``hoapstack emulate`` as a child process (for benchmarks and tests).
+"""Run the emulator (``python -m hoapstack.hal.emulator``) as a child process (benchmarks, tests).
 
 Example::
 
@@ -21,6 +21,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import IO
 
 from hoapstack.hal.emulator.exceptions import EmulatorStartError
 
@@ -35,7 +36,7 @@ def _die_with_parent() -> None:
 
 
 class EmulatorProcess:
-    """A ``hoapstack emulate`` child.
+    """An emulator child process (``python -m hoapstack.hal.emulator``).
 
     Args:
         link: the symlink path it creates.
@@ -48,14 +49,14 @@ class EmulatorProcess:
     def __init__(self, link: str | Path, plant: str = "kinematic", fault: str | None = None,
                  extra: list[str] | None = None, start_timeout: float = 60.0):
         self.link = Path(link)
-        self.args = [sys.executable, "-m", "hoapstack.commands.emulate", "--link", str(self.link),
+        self.args = [sys.executable, "-m", "hoapstack.hal.emulator", "--link", str(self.link),
                      "--plant", plant, "--json"]
         if fault:
             self.args += ["--fault", fault]
         self.args += extra or []
         self.start_timeout = start_timeout
         self.proc: subprocess.Popen | None = None
-        self._err = None
+        self._err: IO[str] | None = None
         self.stdout = self.stderr = ""
 
     def __enter__(self) -> EmulatorProcess:

@@ -44,7 +44,16 @@ FAULTS = ("none", "drop", "corrupt", "delay", "disconnect")
 
 @dataclass(frozen=True, slots=True)
 class FaultSpec:
-    """A link fault to inject (see the module docstring); times in [s]."""
+    """A link fault to inject (see the module docstring); times in [s].
+
+    Attributes:
+        kind: one of :data:`FAULTS`.
+        rate: probability per answer of a drop, corruption or delay, in [0, 1].
+        after: disconnect after this many commands.
+        duration: disconnect: time until the cable comes back [s].
+        delay: delay: how long an answer is held back [s].
+        seed: seed of the fault draws.
+    """
 
     kind: str = "none"
     rate: float = 0.05
@@ -53,9 +62,11 @@ class FaultSpec:
     delay: float = 0.005
     seed: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.kind not in FAULTS:
             raise EmulatorError(f"unknown fault {self.kind!r}; valid: {', '.join(FAULTS)}")
+        if not 0.0 <= self.rate <= 1.0:
+            raise EmulatorError(f"fault rate must be within [0, 1], got {self.rate}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -158,7 +169,7 @@ class Emulator:
         """Wait up to 1 ms (50 ms when idle) for commands and answer them."""
         now = time.monotonic()
         if self._silent_until is not None:
-            self._silence(now)
+            self._silence(now, self._silent_until)
             return
         free = self.firmware.servo_on and self.firmware.status & (P.Status.HOLDING |
                                                                P.Status.POWERED_DOWN)
@@ -179,8 +190,9 @@ class Emulator:
         if not messages and free:
             self.firmware.free_tick()
 
-    def _silence(self, now: float) -> None:
-        """Cable pulled: the device runs on its own clock; nothing crosses the wire."""
+    def _silence(self, now: float, until: float) -> None:
+        """Cable pulled until ``until`` [s]: the device runs on its own clock; nothing crosses
+        the wire."""
         try:
             os.read(self._master, 4096)
         except OSError:
@@ -188,7 +200,7 @@ class Emulator:
         self.firmware.check_watchdog(now)
         self.firmware.free_tick()
         time.sleep(0.001)
-        if now >= self._silent_until:
+        if now >= until:
             self._silent_until = None
             self._replug()
             log.info("emulator: cable back, %s -> %s", self.link_path, self.pty_name)

@@ -132,7 +132,7 @@ def test_link_path_that_is_a_file_is_refused(tmp_path):
 
 def test_link_in_a_missing_directory_is_refused(tmp_path, capsys):
     """A --link whose directory does not exist: one line naming the directory, exit 1."""
-    from hoapstack.commands.emulate import main
+    from hoapstack.hal.emulator.__main__ import main
 
     assert main(["--link", str(tmp_path / "no" / "hoap2"), "--max-seconds", "1"]) == 1
     err = capsys.readouterr().err
