@@ -13,6 +13,7 @@ import ctypes
 import ctypes.util
 import logging
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 
 log = logging.getLogger(__name__)
@@ -47,23 +48,25 @@ def apply_rt(options: RtOptions) -> RtReport:
     """Apply ``options`` to the calling process; never raises for a refused request."""
     applied: list[str] = []
     warnings: list[str] = []
-    if options.priority is not None:
-        _try(applied, warnings, f"SCHED_FIFO priority {options.priority}",
-             lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(options.priority)),
+    priority, cpus = options.priority, options.cpus
+    if priority is not None:
+        _try(applied, warnings, f"SCHED_FIFO priority {priority}",
+             lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority)),
              "needs CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf)")
     if options.lock_memory:
         _try(applied, warnings, "mlockall", _mlockall,
              "needs CAP_IPC_LOCK or a memlock limit large enough (ulimit -l)")
-    if options.cpus is not None:
-        _try(applied, warnings, f"CPU affinity {list(options.cpus)}",
-             lambda: os.sched_setaffinity(0, set(options.cpus)),
+    if cpus is not None:
+        _try(applied, warnings, f"CPU affinity {list(cpus)}",
+             lambda: os.sched_setaffinity(0, set(cpus)),
              f"available CPUs: {sorted(os.sched_getaffinity(0))}")
     for w in warnings:
         log.warning(w)
     return RtReport(tuple(applied), tuple(warnings))
 
 
-def _try(applied: list[str], warnings: list[str], what: str, fn, hint: str) -> None:
+def _try(applied: list[str], warnings: list[str], what: str, fn: Callable[[], object],
+         hint: str) -> None:
     try:
         fn()
         applied.append(what)

@@ -91,9 +91,10 @@ class Session:
             DeviceMismatch: the device is not the robot the host describes.
         """
         port = cast(str, config.port)  # SerialConfig refuses a config without one
-        link = Link(SerialPort(port, config.baud), counters=counters)
+        serial_port = SerialPort(port, config.baud)
+        link = Link(serial_port, counters=counters)
         try:
-            link.port.flush_input()
+            serial_port.flush_input()
             device = handshake(link, port, config.retries + 1, config.handshake_timeout)
             check_device(device, calibration, port)
         except BaseException:

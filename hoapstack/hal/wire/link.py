@@ -51,7 +51,8 @@ class LinkCounters(FramingCounters):
     watchdog_trips: int = 0
 
     def as_dict(self) -> dict[str, int]:
-        return dict(self.__dict__)  # a copy; dataclasses.asdict costs ~20 us, this ~0.3 us
+        """The counts by name, a copy (read on every tick: a shallow copy, not a deep asdict)."""
+        return dict(self.__dict__)
 
     @property
     def errors(self) -> int:
@@ -169,7 +170,7 @@ class Link:
         counters: counters to continue (after a reconnect), or new ones.
     """
 
-    def __init__(self, port, version: int = P.PROTOCOL_VERSION,
+    def __init__(self, port: SerialPort | FdPort, version: int = P.PROTOCOL_VERSION,
                  counters: LinkCounters | None = None):
         self.port = port
         self.version = version
