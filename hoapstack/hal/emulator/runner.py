@@ -7,7 +7,7 @@ Example::
 
 :class:`Emulator` opens a pty (``os.openpty``, raw mode: no echo, no line
 editing), points a symlink at its slave side, and serves the protocol on the
-master side with a :class:`~hoapstack.hal.emulator.firmware.Device` in front of a plant.
+master side with a :class:`~hoapstack.hal.emulator.firmware.Firmware` in front of a plant.
 One received command is one plant tick (lock-step), so the host's loop sets
 the pace. While the host is away (its commands stop, or the cable fault below)
 the device runs its plant on its own 1 ms clock, holding.
@@ -33,7 +33,8 @@ import tty
 from dataclasses import dataclass
 from pathlib import Path
 
-from hoapstack.hal.emulator.firmware import Device
+from hoapstack.hal.emulator.exceptions import EmulatorError
+from hoapstack.hal.emulator.firmware import Firmware
 from hoapstack.hal.wire import protocol as P
 from hoapstack.hal.wire.link import FdPort, Link
 
@@ -43,7 +44,16 @@ FAULTS = ("none", "drop", "corrupt", "delay", "disconnect")
 
 @dataclass(frozen=True, slots=True)
 class FaultSpec:
-    """A link fault to inject (see the module docstring); times in [s]."""
+    """A link fault to inject (see the module docstring); times in [s].
+
+    Attributes:
+        kind: one of :data:`FAULTS`.
+        rate: probability per answer of a drop, corruption or delay, in [0, 1].
+        after: disconnect after this many commands.
+        duration: disconnect: time until the cable comes back [s].
+        delay: delay: how long an answer is held back [s].
+        seed: seed of the fault draws.
+    """
 
     kind: str = "none"
     rate: float = 0.05
@@ -52,9 +62,11 @@ class FaultSpec:
     delay: float = 0.005
     seed: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.kind not in FAULTS:
-            raise ValueError(f"unknown fault {self.kind!r}; valid: {', '.join(FAULTS)}")
+            raise EmulatorError(f"unknown fault {self.kind!r}; valid: {', '.join(FAULTS)}")
+        if not 0.0 <= self.rate <= 1.0:
+            raise EmulatorError(f"fault rate must be within [0, 1], got {self.rate}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,15 +91,15 @@ class Emulator:
 
     Args:
         link: path of the symlink to create (replaced if it is a stale symlink).
-        device: the device state machine and its plant.
+        firmware: the device state machine and its plant.
         fault: a link fault to inject.
         version: protocol version the device speaks (another one plays an old firmware).
     """
 
-    def __init__(self, link: str | Path, device: Device, fault: FaultSpec = FaultSpec(),
+    def __init__(self, link: str | Path, firmware: Firmware, fault: FaultSpec = FaultSpec(),
                  version: int = P.PROTOCOL_VERSION):
         self.link_path = Path(link)
-        self.device, self.fault, self.version = device, fault, version
+        self.firmware, self.fault, self.version = firmware, fault, version
         self._rng = random.Random(fault.seed)
         self._stop = False
         self._master = self._slave = -1
@@ -95,7 +107,7 @@ class Emulator:
         self._counts = dict(commands=0, replies=0, dropped=0, corrupted=0, delayed=0,
                             disconnects=0)
         self._silent_until: float | None = None
-        self._start_truth = device.plant.truth()
+        self._start_truth = firmware.plant.truth()
         if self.link_path.exists() and not self.link_path.is_symlink():
             raise FileExistsError(f"{self.link_path} exists and is not a symlink")
         if not self.link_path.parent.is_dir():
@@ -157,37 +169,38 @@ class Emulator:
         """Wait up to 1 ms (50 ms when idle) for commands and answer them."""
         now = time.monotonic()
         if self._silent_until is not None:
-            self._silence(now)
+            self._silence(now, self._silent_until)
             return
-        free = self.device.servo_on and self.device.status & (P.Status.HOLDING |
+        free = self.firmware.servo_on and self.firmware.status & (P.Status.HOLDING |
                                                                P.Status.POWERED_DOWN)
         errors = self.link.counters.version_errors
-        messages = self.link.poll(0.001 if free or self.device.servo_on else 0.05)
+        messages = self.link.poll(0.001 if free or self.firmware.servo_on else 0.05)
         now = time.monotonic()
         if self.link.counters.version_errors != errors:  # tell the host what we speak
-            self._send([self.device.version(self.version)])
+            self._send([self.firmware.version(self.version)])
         for seq, msg in messages:
             self._counts["commands"] += 1
-            self._send(self.device.handle(seq, msg, now))
+            self._send(self.firmware.handle(seq, msg, now))
             if (self.fault.kind == "disconnect" and self._counts["commands"] == self.fault.after):
                 self._counts["disconnects"] += 1
                 self._silent_until = time.monotonic() + self.fault.duration
                 log.info("emulator: cable pulled for %.3f s", self.fault.duration)
                 return
-        self._send(self.device.check_watchdog(now))
+        self._send(self.firmware.check_watchdog(now))
         if not messages and free:
-            self.device.free_tick()
+            self.firmware.free_tick()
 
-    def _silence(self, now: float) -> None:
-        """Cable pulled: the device runs on its own clock; nothing crosses the wire."""
+    def _silence(self, now: float, until: float) -> None:
+        """Cable pulled until ``until`` [s]: the device runs on its own clock; nothing crosses
+        the wire."""
         try:
             os.read(self._master, 4096)
         except OSError:
             pass
-        self.device.check_watchdog(now)
-        self.device.free_tick()
+        self.firmware.check_watchdog(now)
+        self.firmware.free_tick()
         time.sleep(0.001)
-        if now >= self._silent_until:
+        if now >= until:
             self._silent_until = None
             self._replug()
             log.info("emulator: cable back, %s -> %s", self.link_path, self.pty_name)
@@ -226,10 +239,10 @@ class Emulator:
 
     def stats(self) -> EmulatorStats:
         c = self._counts
-        return EmulatorStats(c["commands"], c["replies"], self.device.ticks, c["dropped"],
+        return EmulatorStats(c["commands"], c["replies"], self.firmware.ticks, c["dropped"],
                              c["corrupted"], c["delayed"], c["disconnects"],
-                             self.device.limit_faults, self.link.counters.as_dict(),
-                             self._start_truth, self.device.plant.truth())
+                             self.firmware.limit_faults, self.link.counters.as_dict(),
+                             self._start_truth, self.firmware.plant.truth())
 
     def close(self) -> None:
         """Remove the link (if it is still ours) and close the pty."""
