@@ -2,8 +2,9 @@
 
 Example::
 
-    from hoapstack.hal.mock import MockBackend, MockFaults
-    robot = MockBackend(faults=MockFaults(drop_rate=0.1, seed=1))
+    from hoapstack.hal.mock import MockBackend, MockConfig, MockFaults
+    robot = MockBackend(config=MockConfig(lag=0.01, faults=MockFaults(drop_rate=0.1, seed=1)))
+    robot = MockBackend(lag=0.01)                     # one field over the defaults
 
 Commands become state, optionally through a first-order lag of time constant
 tau (exact discretisation over one tick dt):
@@ -26,12 +27,17 @@ Fault injection (:class:`MockFaults`, seeded): dropped reports (the frame
 repeats the previous state, flagged DROPPED), stale reports (same data,
 STALE), late reports (the frame's stamp lags one tick, LATE), and a hard fault
 at a given tick that sends the backend to ERROR.
+
+What ``configure`` creates (the joint state, the applied target, the last frame,
+the fault draws' generator) lives in one :class:`MockState`, made fresh on each
+configure, so a reset and configure start the robot again.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -66,7 +72,7 @@ class MockFaults:
     fault_at_tick: int | None = None
     seed: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("drop_rate", "stale_rate", "late_rate"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
@@ -89,9 +95,37 @@ class MockConfig(BackendConfig):
     posture: str = "crouched"
     initial_q: tuple[float, ...] | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (self.lag >= 0 and math.isfinite(self.lag)):
             raise HalError(f"lag must be >= 0, got {self.lag}")
+
+
+@dataclass(slots=True)
+class MockState:
+    """What the mock's robot is doing, made fresh on each configure.
+
+    Attributes:
+        q, dq: joint angles [rad] and velocities [rad/s], (21,).
+        q_cmd: the last applied target [rad], (21,).
+        q_start: the posture it was configured in [rad], (21,), read-only.
+        last: the last frame read (a dropped or stale report repeats it), or None.
+        rng: the generator of the per-read fault draws (seeded by ``MockFaults.seed``).
+    """
+
+    q: np.ndarray
+    dq: np.ndarray
+    q_cmd: np.ndarray
+    q_start: np.ndarray
+    rng: np.random.Generator
+    last: SensorFrame | None = None
+
+    @classmethod
+    def at_rest(cls, q: np.ndarray, seed: int) -> MockState:
+        """Standing still at ``q`` [rad], commanded to stay there."""
+        q = np.array(q, dtype=float)
+        start = q.copy()
+        start.setflags(write=False)
+        return cls(q, np.zeros_like(q), q.copy(), start, np.random.default_rng(seed))
 
 
 class MockBackend(Backend):
@@ -101,6 +135,10 @@ class MockBackend(Backend):
         model: the nominal model; loaded when None.
         config: a :class:`MockConfig`; its defaults when None.
         **fields: MockConfig fields overriding ``config`` (e.g. ``lag=0.01``).
+
+    Attributes:
+        sim: the robot's :class:`MockState`, None until configured.
+        injected: how many reports were dropped, stale or late, over the backend's life.
     """
 
     name = "mock"
@@ -108,43 +146,50 @@ class MockBackend(Backend):
     config: MockConfig
 
     def __init__(self, model: Hoap2Model | None = None, config: MockConfig | None = None,
-                 **fields):
+                 **fields: Any):
         super().__init__(model, config, **fields)
         lag = self.config.lag
         self.alpha = 1.0 if lag == 0 else 1.0 - math.exp(-TICK / lag)
         self.faults = self.config.faults
-        self.rng = np.random.default_rng(self.faults.seed)
         self.injected = {"dropped": 0, "stale": 0, "late": 0}
+        self.sim: MockState | None = None
+
+    @property
+    def q_start(self) -> np.ndarray | None:
+        """The posture the robot was configured in [rad], (21,); None before configure."""
+        return None if self.sim is None else self.sim.q_start
 
     def _on_configure(self) -> None:
         if self.config.initial_q is not None:
             q = np.array(self.config.initial_q, dtype=float)
         else:
             q = load_calibration(self.model.joint_names).posture(self.config.posture)
-        self.q, self.dq = q, np.zeros_like(q)
-        self.q_start = q.copy()
-        self.q_start.setflags(write=False)
-        self.q_cmd = q.copy()
-        self._last: SensorFrame | None = None
-        self.rng = np.random.default_rng(self.faults.seed)
+        self.sim = MockState.at_rest(q, self.faults.seed)
+
+    def _live(self) -> MockState:
+        """The robot's state; the lifecycle only calls the hooks below once configured."""
+        if self.sim is None:
+            raise HalError("the mock backend is not configured")
+        return self.sim
 
     def _write(self, command: JointCommand) -> None:
-        self.q_cmd = np.array(command.q_target, dtype=float)
+        self._live().q_cmd = np.array(command.q_target, dtype=float)
 
     def _step(self) -> None:
-        f = self.faults
+        f, s = self.faults, self._live()
         if f.fault_at_tick is not None and self.ticks + 1 >= f.fault_at_tick:
             raise InjectedFault(f"injected fault at tick {self.ticks + 1}")
         if self.state is not State.ACTIVE:
             return  # servos hold: a kinematic robot keeps its posture
-        q_new = self.q + self.alpha * (self.q_cmd - self.q)
-        self.dq = (q_new - self.q) / TICK
-        self.q = q_new
+        q_new = s.q + self.alpha * (s.q_cmd - s.q)
+        s.dq = (q_new - s.q) / TICK
+        s.q = q_new
 
     def _read(self) -> SensorFrame:
-        f, last = self.faults, self._last
+        f, s = self.faults, self._live()
+        last = s.last
         if last is not None and self.state is not State.ERROR:
-            draw = self.rng.random(3)
+            draw = s.rng.random(3)
             if draw[0] < f.drop_rate:
                 self.injected["dropped"] += 1
                 return _flagged(last, Health.DROPPED, last.t)
@@ -153,15 +198,15 @@ class MockBackend(Backend):
                 return _flagged(last, Health.STALE, last.t)
             if draw[2] < f.late_rate:
                 self.injected["late"] += 1
-                fresh = self._fresh()
-                self._last = _flagged(fresh, Health.LATE, fresh.t - TICK)
-                return self._last
-        frame = self._fresh()
-        self._last = frame
-        return frame
+                fresh = self._fresh(s)
+                s.last = _flagged(fresh, Health.LATE, fresh.t - TICK)
+                return s.last
+        s.last = self._fresh(s)
+        return s.last
 
-    def _fresh(self) -> SensorFrame:
-        q, model = self.q, self.model
+    def _fresh(self, s: MockState) -> SensorFrame:
+        """The frame of the current state (see the module docstring)."""
+        q, model = s.q, self.model
         base = model.standing_base(q)
         com = model.com(q, base)
         forces = static_sole_forces(model, q, base, com)
@@ -171,7 +216,7 @@ class MockBackend(Backend):
         truth = GroundTruth(pose, np.zeros(6), com, np.full(3, np.nan), np.zeros(3),
                             frozenset({"l_foot", "r_foot"}))
         health = Health.FAULT if self.error_reason else Health.OK
-        return SensorFrame(self.ticks * TICK, q, self.dq, forces, np.zeros(3), accel, health, truth)
+        return SensorFrame(self.ticks * TICK, q, s.dq, forces, np.zeros(3), accel, health, truth)
 
 
 def _flagged(frame: SensorFrame, flag: Health, t: float) -> SensorFrame:
@@ -180,7 +225,8 @@ def _flagged(frame: SensorFrame, flag: Health, t: float) -> SensorFrame:
                        (frame.health & Health.FAULT) | flag, frame.truth)
 
 
-def static_sole_forces(model: Hoap2Model, q, base, com) -> np.ndarray:
+def static_sole_forces(model: Hoap2Model, q: np.ndarray, base: pin.SE3,
+                       com: np.ndarray) -> np.ndarray:
     """Eight corner forces [N] whose ZMP is the CoM's ground projection (see module docstring)."""
     corners = model.sole_corners(q, base)  # (8, 3): l fl, fr, rl, rr, then r
     left, right = corners[:4], corners[4:]

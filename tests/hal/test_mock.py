@@ -9,7 +9,7 @@ import pytest
 
 from hoapstack.hal.exceptions import BackendFault, HalError, LifecycleError
 from hoapstack.hal.lifecycle import State
-from hoapstack.hal.mock import InjectedFault, MockBackend, MockFaults
+from hoapstack.hal.mock import InjectedFault, MockBackend, MockConfig, MockFaults
 from hoapstack.hal.types import Health, JointCommand
 from hoapstack.model import Hoap2Model
 
@@ -131,7 +131,28 @@ def test_bad_fault_rates_are_rejected():
 def test_subclass_bug_becomes_backend_fault(model):
     """A non-HAL exception inside the backend is reported as BackendFault and ERROR."""
     backend = _active(model)
-    backend.q = None  # corrupt the state: the next step fails inside the backend
+    backend.sim.q = None  # corrupt the state: the next step fails inside the backend
     with pytest.raises(BackendFault, match="TypeError"):
         backend.step()
     assert backend.state is State.ERROR
+
+
+def test_configure_makes_a_fresh_state(model):
+    """The state is made on configure: none before, and a reset + configure starts over."""
+    backend = MockBackend(model, MockConfig(faults=MockFaults(fault_at_tick=2)))
+    assert backend.sim is None and backend.q_start is None
+    backend.configure()
+    backend.activate()
+    q_start = backend.q_start.copy()
+    target = backend.read().q + 0.004
+    backend.write(JointCommand(target))
+    backend.step()
+    assert np.abs(backend.read().q - q_start).max() == pytest.approx(0.004)
+    backend.write(JointCommand(target))
+    with pytest.raises(InjectedFault):
+        backend.step()
+    backend.reset()
+    backend.configure()
+    np.testing.assert_array_equal(backend.read().q, q_start)
+    np.testing.assert_array_equal(backend.sim.q_cmd, q_start)
+    assert backend.state is State.INACTIVE
