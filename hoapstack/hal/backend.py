@@ -20,7 +20,9 @@ subclass while active sends the backend to ERROR with the reason attached, and
 from __future__ import annotations
 
 import abc
-from typing import Any, ClassVar
+from collections.abc import Callable
+from types import TracebackType
+from typing import Any, ClassVar, Self, TypeVar
 
 import numpy as np
 
@@ -31,6 +33,8 @@ from hoapstack.hal.exceptions import BackendFault, HalError, LifecycleError
 from hoapstack.hal.lifecycle import READABLE, State
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
+
+R = TypeVar("R")
 
 
 class Backend(abc.ABC):
@@ -46,7 +50,7 @@ class Backend(abc.ABC):
     config_class: ClassVar[type[BackendConfig]] = BackendConfig
 
     def __init__(self, model: Hoap2Model | None = None, config: BackendConfig | None = None,
-                 **fields: Any):
+                 **fields: Any) -> None:
         model = model if model is not None else Hoap2Model()
         config = config if config is not None else self.config_class()
         if not isinstance(config, self.config_class):
@@ -65,15 +69,18 @@ class Backend(abc.ABC):
 
     @property
     def joint_names(self) -> tuple[str, ...]:
+        """The joints in the model's canonical order (the order of every array)."""
         return self.model.joint_names
 
     # -- lifecycle -------------------------------------------------------------
     def configure(self) -> None:
+        """Connect (or build the world): UNCONFIGURED -> INACTIVE, the state readable."""
         self._require("configure", (State.UNCONFIGURED,))
         self._guard(self._on_configure)
         self.state = State.INACTIVE
 
     def activate(self) -> None:
+        """Servos on: INACTIVE -> ACTIVE; the clamps start from the measured posture."""
         self._require("activate", (State.INACTIVE,))
         frame = self.read()
         self._guard(self._on_activate)
@@ -81,6 +88,7 @@ class Backend(abc.ABC):
         self.state = State.ACTIVE
 
     def deactivate(self) -> None:
+        """Servos off (or holding): ACTIVE -> INACTIVE."""
         self._require("deactivate", (State.ACTIVE,))
         self._guard(self._on_deactivate)
         self.state = State.INACTIVE
@@ -93,6 +101,7 @@ class Backend(abc.ABC):
         self.state = State.UNCONFIGURED
 
     def close(self) -> None:
+        """Deactivate if active, release everything: any state -> FINALIZED (idempotent)."""
         if self.state is State.FINALIZED:
             return
         if self.state is State.ACTIVE:
@@ -108,11 +117,12 @@ class Backend(abc.ABC):
         self.state = State.ERROR
         self._on_error(reason)
 
-    def __enter__(self):
+    def __enter__(self) -> Self:
         self.configure()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
         self.close()
 
     # -- the loop --------------------------------------------------------------
@@ -167,11 +177,11 @@ class Backend(abc.ABC):
     def _on_close(self) -> None: ...
 
     # -- helpers -----------------------------------------------------------------
-    def _require(self, operation: str, allowed) -> None:
+    def _require(self, operation: str, allowed: tuple[State, ...]) -> None:
         if self.state not in allowed:
             raise LifecycleError(operation, self.state, allowed)
 
-    def _guard(self, fn, *args):
+    def _guard(self, fn: Callable[..., R], *args: Any) -> R:
         """Run a subclass call; a fault in it sends the backend to ERROR and re-raises."""
         try:
             return fn(*args)

@@ -18,9 +18,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hoapstack.constants import TICK
-from hoapstack.hal.exceptions import CommandError
+from hoapstack.hal.exceptions import CommandError, HalError
 from hoapstack.hal.types import JointCommand
 
 
@@ -66,13 +67,13 @@ class SafetyClamp:
     counts: ClampCounts = field(init=False)
     _previous: np.ndarray | None = field(init=False, default=None)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         n = len(self.names)
         self.counts = ClampCounts(np.zeros(n, int), np.zeros(n, int), np.zeros(n, int))
         self._delta = np.minimum(self.max_step, self.velocity_limit * self.dt)
         self._shape = (n,)
 
-    def reset(self, q_measured: np.ndarray) -> None:
+    def reset(self, q_measured: ArrayLike) -> None:
         """Start from the measured posture (on activate): the first step is measured from it."""
         self._previous = np.clip(np.asarray(q_measured, dtype=float), self.lower, self.upper)
 
@@ -87,7 +88,7 @@ class SafetyClamp:
             if value is not None:
                 self._validate_field(name, value)
 
-    def _validate_field(self, name: str, value) -> None:
+    def _validate_field(self, name: str, value: ArrayLike) -> None:
         n = len(self.names)
         arr = np.asarray(value)
         if arr.shape != (n,):
@@ -100,13 +101,14 @@ class SafetyClamp:
     def apply(self, command: JointCommand) -> JointCommand:
         """Validate, clamp and count; returns the command actually sent.
 
-        np.clip(x, lo, hi) is np.minimum(np.maximum(x, lo), hi) (the same values), at a
-        quarter of the call overhead; the 1 kHz path makes four such clips.
+        Each clip is written ``np.minimum(np.maximum(x, lo), hi)``: the values of
+        ``np.clip(x, lo, hi)`` with less call overhead on the 1 kHz path
+        (``write_clamps`` in ``hoapstack bench sim``).
         """
         target = self._checked(command.q_target, "q_target")
         raw = None if command.dq_ff is None else self._checked(command.dq_ff, "dq_ff")
         if self._previous is None:
-            raise RuntimeError("SafetyClamp.apply before reset")
+            raise HalError("SafetyClamp.apply before reset (activate resets it)")
         prev, delta, counts = self._previous, self._delta, self.counts
         stepped = np.minimum(np.maximum(target, prev - delta), prev + delta)
         counts.step += stepped != target
@@ -121,7 +123,7 @@ class SafetyClamp:
         q.setflags(write=False)
         return JointCommand(q, dq)
 
-    def _checked(self, value, name: str) -> np.ndarray:
+    def _checked(self, value: ArrayLike, name: str) -> np.ndarray:
         """``value`` as a float array, validated (:meth:`validate`'s errors).
 
         Fast path for a float64 array of the right length: x . x is finite only if every

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
 from hoapstack.exceptions import HoapError
+
+if TYPE_CHECKING:
+    from hoapstack.hal.lifecycle import State
 
 
 class HalError(HoapError):
@@ -18,7 +24,7 @@ class LifecycleError(HalError):
         allowed: the states in which the operation is allowed.
     """
 
-    def __init__(self, operation: str, state, allowed):
+    def __init__(self, operation: str, state: State, allowed: Iterable[State]) -> None:
         self.operation, self.state, self.allowed = operation, state, tuple(allowed)
         names = ", ".join(s.name for s in self.allowed)
         super().__init__(f"cannot {operation} in state {state.name}; allowed in: {names}")
@@ -32,7 +38,7 @@ class CommandError(HalError):
         joint: the first offending joint's name, when one is to blame.
     """
 
-    def __init__(self, message: str, field: str, joint: str | None = None):
+    def __init__(self, message: str, field: str, joint: str | None = None) -> None:
         self.field, self.joint = field, joint
         super().__init__(message)
 
@@ -40,7 +46,7 @@ class CommandError(HalError):
 class BackendFault(HalError):
     """The backend entered its error state; ``reason`` says why."""
 
-    def __init__(self, reason: str):
+    def __init__(self, reason: str) -> None:
         self.reason = reason
         super().__init__(reason)
 
@@ -55,7 +61,7 @@ class SimulationDiverged(HalError):
         t: simulated time [s].
     """
 
-    def __init__(self, what: str, quantity: str, value: float, t: float):
+    def __init__(self, what: str, quantity: str, value: float, t: float) -> None:
         self.what, self.quantity, self.value, self.t = what, quantity, value, t
         super().__init__(f"simulation diverged at t = {t:.4f} s: {quantity} of {what!r} "
                          f"is {value:g}")
@@ -64,7 +70,7 @@ class SimulationDiverged(HalError):
 class UnknownBackend(HalError, KeyError):
     """A backend name the registry does not know; ``valid`` lists the known ones."""
 
-    def __init__(self, name: str, valid):
+    def __init__(self, name: str, valid: Iterable[str]) -> None:
         self.name, self.valid = name, tuple(valid)
         super().__init__(f"unknown backend {name!r}; valid: {', '.join(self.valid)}")
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from enum import IntFlag
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 SOLE_FORCE_ORDER = ("l_fsr_fl", "l_fsr_fr", "l_fsr_rl", "l_fsr_rr",
                     "r_fsr_fl", "r_fsr_fr", "r_fsr_rl", "r_fsr_rr")
@@ -28,13 +29,13 @@ class Health(IntFlag):
     FAULT = 32       # the backend is in its error state
 
 
-def _ro(a, shape: tuple[int, ...], name: str) -> np.ndarray:
+def _ro(a: ArrayLike, shape: tuple[int, ...], name: str) -> np.ndarray:
     """A read-only float array of ``shape``: a copy, or ``a`` itself when it already is one.
 
     No copy for a float64 array that owns its data and is already read-only: the
     backends build such arrays fresh for each frame and keep no writable view of them,
-    so sharing one is as safe as a copy (each copy costs ~0.5 us, ten per frame at
-    1 kHz). A caller that passes one must not write through a view made earlier.
+    so sharing one is as safe as a copy and saves the ten copies a frame would make on
+    the 1 kHz path. A caller that passes one must not write through a view made earlier.
     """
     if type(a) is np.ndarray and a.dtype == np.float64:
         flags = a.flags
@@ -49,7 +50,7 @@ def _ro(a, shape: tuple[int, ...], name: str) -> np.ndarray:
     return out
 
 
-def _set_ro(obj, name: str, shape: tuple[int, ...]) -> None:
+def _set_ro(obj: object, name: str, shape: tuple[int, ...]) -> None:
     """Replace a frozen dataclass field by its read-only array (no store when unchanged)."""
     a = getattr(obj, name)
     out = _ro(a, shape, name)
@@ -80,7 +81,7 @@ class GroundTruth:
     ball_velocity: np.ndarray
     contacts: frozenset[str] = frozenset()
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name, shape in _TRUTH_SHAPES:
             _set_ro(self, name, shape)
 
@@ -111,7 +112,7 @@ class SensorFrame:
     truth: GroundTruth | None = None
     link: dict[str, int] = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         n = (len(self.q),)
         for name, shape in (("q", n), ("dq", n), ("sole_forces", (8,)), ("gyro", (3,)),
                             ("accel", (3,))):
