@@ -1,8 +1,9 @@
-"""``hoapstack bench controller``: time of one whole-body controller tick [us].
+"""Time of one whole-body controller tick [us] (``hoapstack bench controller``).
 
 Example::
 
-    hoapstack bench controller --json
+    from hoapstack.bench.controller import format_report, measure
+    print(format_report(measure(ticks=3000)))
 
 Runs the DART robot lock-stepped under the whole-body controller (punch
 scenario by default, so the arm task and the velocity scaling run too) and
@@ -11,10 +12,10 @@ call (``tick_us_*``: live, with DART's step between ticks evicting caches).
 It then replays the recorded frames through a fresh controller, which
 computes the same commands, timing ticks back to back (``replay_us_*``:
 the hot-cache figure, closer to a deployment loop whose other work is a
-serial exchange). Prints p50, p99, max and mean. A third pass replays the
+serial exchange). Reports p50, p99, max and mean. A third pass replays the
 frames with timers around the tick's stages (``stages_us``: median per tick
 of kinematics, estimator, IK prepare / task / solve, the IK's total, the
-control step's total; the timers add ~0.3 us each, so the stages are
+control step's total; each timer adds its own call, so the stages are
 slightly above their share of the plain tick). ``load_average`` is the
 machine's 1/5/15-minute load at the end: on a shared 2-core machine the p99
 mostly measures preemption by other processes. The goal on this project's
@@ -25,29 +26,17 @@ never asserted.
 from __future__ import annotations
 
 import os
-import sys
 import time
 from collections import defaultdict
 
 import numpy as np
 
-from hoapstack.commands.common import positive_int, print_json
+from hoapstack.bench import Progress
 
 GOAL_P50_US, GOAL_P99_US = 50.0, 150.0
 
 
-def register(sub) -> None:
-    p = sub.add_parser("controller", help="whole-body controller tick time (p50/p99 us)",
-                       description="Time Controller.tick on the DART robot (lock-stepped), "
-                                   "tick only, in microseconds.")
-    p.add_argument("--ticks", type=positive_int, default=3000,
-                   help="ticks to time (default 3000 = the 3 s punch)")
-    p.add_argument("--no-punch", action="store_true", help="quiet stance instead of the punch")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=run)
-
-
-def measure(ticks: int = 3000, punch: bool = True, progress=None) -> dict:
+def measure(ticks: int = 3000, punch: bool = True, progress: Progress | None = None) -> dict:
     """Tick times [us] of the controller driving the DART robot."""
     from hoapstack.hal.dart.backend import DartBackend
     from hoapstack.wholebody.controller import Controller, ControllerConfig
@@ -143,21 +132,13 @@ def stage_times(controller, frames) -> dict:
     return {name: round(float(np.median(v)), 2) for name, v in rows.items()}
 
 
-def run(args) -> int:
-    from tqdm import tqdm
-
-    with tqdm(total=args.ticks, unit="tick", file=sys.stderr, leave=False,
-              mininterval=0.5) as bar:
-        out = measure(args.ticks, not args.no_punch, bar)
-    if args.json:
-        print_json(out)
-    else:
-        print(f"controller tick ({out['scenario']}, {out['ticks']} ticks): "
-              f"p50 {out['tick_us_p50']:.1f} us, p99 {out['tick_us_p99']:.1f} us, "
-              f"max {out['tick_us_max']:.1f} us; replayed back to back: p50 "
-              f"{out['replay_us_p50']:.1f} us, p99 {out['replay_us_p99']:.1f} us "
-              f"(goal p50 <= {GOAL_P50_US:.0f}, p99 <= {GOAL_P99_US:.0f}); load "
-              f"{out['load_average']}")
-        print("replayed stages (median us per tick): " +
-              ", ".join(f"{k} {v:.1f}" for k, v in out["stages_us"].items()))
-    return 0
+def format_report(out: dict) -> str:
+    """The figures of :func:`measure` as two lines of text."""
+    return (f"controller tick ({out['scenario']}, {out['ticks']} ticks): "
+            f"p50 {out['tick_us_p50']:.1f} us, p99 {out['tick_us_p99']:.1f} us, "
+            f"max {out['tick_us_max']:.1f} us; replayed back to back: p50 "
+            f"{out['replay_us_p50']:.1f} us, p99 {out['replay_us_p99']:.1f} us "
+            f"(goal p50 <= {GOAL_P50_US:.0f}, p99 <= {GOAL_P99_US:.0f}); load "
+            f"{out['load_average']}\n"
+            "replayed stages (median us per tick): " +
+            ", ".join(f"{k} {v:.1f}" for k, v in out["stages_us"].items()))

@@ -1,8 +1,9 @@
-"""``hoapstack bench serial``: the round trip of one tick over the pseudo-terminal.
+"""The round trip of one tick over the pseudo-terminal (``hoapstack bench serial``).
 
 Example::
 
-    hoapstack bench serial --ticks 5000 --json
+    from hoapstack.bench.serial import bench_serial, format_report
+    print(format_report(bench_serial(ticks=5000)))
 
 Starts ``hoapstack emulate`` in a child process (kinematic plant by default,
 so the figure is the link's cost rather than the physics'), drives the
@@ -15,15 +16,15 @@ backend's loop statistics and link counters.
 
 from __future__ import annotations
 
-import sys
 import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from hoapstack.commands.common import positive_int
+from hoapstack.bench import Progress
 from hoapstack.constants import TICK
+from hoapstack.exceptions import HoapError
 from hoapstack.hal.emulator.process import EmulatorProcess
 from hoapstack.hal.serial.backend import SerialBackend
 from hoapstack.hal.types import JointCommand
@@ -44,8 +45,15 @@ class SerialBench:
     link: dict
     samples_us: np.ndarray | None = None
 
+    def as_dict(self) -> dict:
+        """The figures without the samples (what ``--json`` prints)."""
+        out = asdict(self)
+        del out["samples_us"]
+        return out
 
-def bench_serial(ticks: int = 5000, plant: str = "kinematic", progress=None) -> SerialBench:
+
+def bench_serial(ticks: int = 5000, plant: str = "kinematic",
+                 progress: Progress | None = None) -> SerialBench:
     """Run the benchmark (see the module docstring)."""
     with tempfile.TemporaryDirectory(prefix="hoap2-bench-") as tmp:
         with EmulatorProcess(Path(tmp) / "hoap2", plant=plant) as emu:
@@ -77,10 +85,12 @@ def plot_round_trips(result: SerialBench, path: str | Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
     rtt = result.samples_us
-    ax.hist(rtt, bins=np.linspace(0, max(1200.0, float(np.percentile(rtt, 99.9))), 120),
-            color="0.4")
+    if rtt is None:
+        raise HoapError("this serial benchmark result has no round-trip samples to plot")
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    bins = np.linspace(0, max(1200.0, float(np.percentile(rtt, 99.9))), 120)
+    ax.hist(rtt, bins=bins.tolist(), color="0.4")
     for x, label, style in ((result.rtt_p50_us, "p50", "-"), (result.rtt_p99_us, "p99", "--"),
                             (TICK * 1e6, "1 ms budget", ":")):
         ax.axvline(x, color="C3", linestyle=style, label=f"{label} {x:.0f} us")
@@ -94,41 +104,10 @@ def plot_round_trips(result: SerialBench, path: str | Path) -> None:
     plt.close(fig)
 
 
-def register(sub) -> None:
-    """Add ``serial`` under ``hoapstack bench``."""
-    p = sub.add_parser("serial", help="round trip per tick over the pty (p50/p99 us)",
-                       description="Time the TARGET -> STATE round trip of the serial backend "
-                                   "against the emulator on a pseudo-terminal.")
-    add_arguments(p)
-    p.set_defaults(func=run)
-
-
-def add_arguments(p) -> None:
-    p.add_argument("--ticks", type=positive_int, default=5000,
-                   help="active ticks to time (default 5000)")
-    p.add_argument("--plant", choices=("kinematic", "dart"), default="kinematic",
-                   help="the emulator's plant (default kinematic: the link's own cost)")
-    p.add_argument("--plot", metavar="PNG", help="write a histogram of the round trips")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-
-
-def run(args) -> int:
-    from tqdm import tqdm
-
-    from hoapstack.commands.common import print_json
-
-    with tqdm(total=args.ticks, unit="tick", file=sys.stderr, leave=False) as bar:
-        result = bench_serial(args.ticks, args.plant, bar)
-    if args.plot:
-        plot_round_trips(result, args.plot)
-    if args.json:
-        out = asdict(result)
-        del out["samples_us"]
-        print_json(out)
-    else:
-        print(f"serial round trip over a pty ({result.plant} plant, {result.ticks} ticks): "
-              f"p50 {result.rtt_p50_us:.0f} us, p99 {result.rtt_p99_us:.0f} us, "
-              f"max {result.rtt_max_us:.0f} us; {result.budget_share_p50:.0%} (p50) / "
-              f"{result.budget_share_p99:.0%} (p99) of the 1 ms budget; "
-              f"{result.link['timeouts']} timeouts, {result.link['crc_errors']} CRC errors")
-    return 0
+def format_report(result: SerialBench) -> str:
+    """The figures of :func:`bench_serial` as one line of text."""
+    return (f"serial round trip over a pty ({result.plant} plant, {result.ticks} ticks): "
+            f"p50 {result.rtt_p50_us:.0f} us, p99 {result.rtt_p99_us:.0f} us, "
+            f"max {result.rtt_max_us:.0f} us; {result.budget_share_p50:.0%} (p50) / "
+            f"{result.budget_share_p99:.0%} (p99) of the 1 ms budget; "
+            f"{result.link['timeouts']} timeouts, {result.link['crc_errors']} CRC errors")

@@ -1,11 +1,12 @@
-"""``hoapstack bench sim``: how fast the DART HOAP-2 runs, and where the time goes.
+"""How fast the DART HOAP-2 runs, and where the time goes (``hoapstack bench sim``).
 
 Example::
 
-    hoapstack bench sim --seconds 3 --json
+    from hoapstack.bench.sim import format_report, measure
+    print(format_report(measure(seconds=3.0)))
 
 The robot holds the crouched stance (the ball on its stand) and is timed in
-three ways, each over ``--seconds`` of simulated time:
+three ways, each over ``seconds`` of simulated time:
 
 1. physics alone: ``DartBackend._physics_tick`` (five 0.2 ms steps of the servo
    law and DART's ``world.step()``, plus the constraint-force and fist-contact
@@ -34,12 +35,11 @@ DART steps timed alone.
 from __future__ import annotations
 
 import os
-import sys
 import time
 
 import numpy as np
 
-from hoapstack.commands.common import positive_float, print_json
+from hoapstack.bench import Progress
 from hoapstack.constants import TICK
 from hoapstack.hal.types import JointCommand
 
@@ -138,7 +138,7 @@ def _hal_loop(backend, ticks: int) -> dict[str, float]:
             "step_us": t_step / ticks * 1e6, "clock_wall": time.perf_counter() - wall_start}
 
 
-def measure(seconds: float = 2.0, progress=None, chunks: int = 10) -> dict:
+def measure(seconds: float = 2.0, progress: Progress | None = None, chunks: int = 10) -> dict:
     """Run the three timings (see the module docstring); returns the figures.
 
     Each timing is split into ``chunks`` parts and the fastest part counts.
@@ -199,36 +199,21 @@ def measure(seconds: float = 2.0, progress=None, chunks: int = 10) -> dict:
     }
 
 
-def register(sub) -> None:
-    p = sub.add_parser("sim", help="real-time factor of the DART HOAP-2, physics and HAL",
-                       description=__doc__.splitlines()[0].split(": ", 1)[1])
-    p.add_argument("--seconds", type=positive_float, default=2.0, metavar="S",
-                   help="simulated seconds per timing (default 2)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=run)
-
-
-def run(args) -> int:
-    from tqdm import tqdm
-
-    with tqdm(total=3, desc="bench sim", file=sys.stderr, leave=False) as bar:
-        out = measure(args.seconds, bar)
-    if args.json:
-        print_json(out)
-        return 0
-    print(f"DART HOAP-2 at {out['physics_dt_s'] * 1e3:.1f} ms, {out['sim_seconds']:.1f} s "
-          f"simulated per timing (load average {out['load_average']:.2f}, "
-          f"{out['cpus']} CPUs)")
-    print(f"  DART world.step:    {out['dart_step_us']:.1f} us/step  "
-          f"(real-time factor {out['dart_only_real_time_factor']:.2f})")
-    print(f"  physics + servo:    real-time factor {out['physics_real_time_factor']:.2f}")
-    print(f"  HAL in the loop:    real-time factor {out['real_time_factor']:.2f} "
-          f"({out['tick_us']:.0f} us/tick; wall clock {out['wall_real_time_factor']:.2f})")
-    print("  where a tick goes [us of CPU] (other: call overhead and cache misses of the")
-    print(f"  interleaved loop; all but DART: {out['python_us_per_tick']:.0f} us):")
-    for name, us in out["breakdown_us_per_tick"].items():
-        print(f"    {name:20s} {us:7.1f}")
-    print("  of which sensors_and_checks:")
-    for name, us in out["sensors_us_per_tick"].items():
-        print(f"      {name:18s} {us:7.1f}")
-    return 0
+def format_report(out: dict) -> str:
+    """The figures of :func:`measure` as a few lines of text."""
+    lines = [
+        f"DART HOAP-2 at {out['physics_dt_s'] * 1e3:.1f} ms, {out['sim_seconds']:.1f} s "
+        f"simulated per timing (load average {out['load_average']:.2f}, "
+        f"{out['cpus']} CPUs)",
+        f"  DART world.step:    {out['dart_step_us']:.1f} us/step  "
+        f"(real-time factor {out['dart_only_real_time_factor']:.2f})",
+        f"  physics + servo:    real-time factor {out['physics_real_time_factor']:.2f}",
+        f"  HAL in the loop:    real-time factor {out['real_time_factor']:.2f} "
+        f"({out['tick_us']:.0f} us/tick; wall clock {out['wall_real_time_factor']:.2f})",
+        "  where a tick goes [us of CPU] (other: call overhead and cache misses of the",
+        f"  interleaved loop; all but DART: {out['python_us_per_tick']:.0f} us):",
+    ]
+    lines += [f"    {name:20s} {us:7.1f}" for name, us in out["breakdown_us_per_tick"].items()]
+    lines.append("  of which sensors_and_checks:")
+    lines += [f"      {name:18s} {us:7.1f}" for name, us in out["sensors_us_per_tick"].items()]
+    return "\n".join(lines)

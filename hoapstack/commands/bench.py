@@ -1,36 +1,121 @@
-"""``hoapstack bench``: speed measurements, one sub-benchmark per module.
+"""``hoapstack bench``: speed measurements, one sub-benchmark per library module.
 
 Example::
 
     hoapstack bench sim --json
+    hoapstack bench serial --ticks 5000 --plot rtt.png
+    hoapstack bench controller --no-punch
 
-Each module in :data:`BENCHES` provides ``register(sub)``, which adds its
-parser under ``hoapstack bench`` and sets ``func(args) -> int``; adding a
-benchmark is one line here. Benchmarks print figures; tests never assert
-them.
+The measuring lives in :mod:`hoapstack.bench` (``measure`` / ``bench_serial``
+and ``format_report``); this module only parses the options, shows progress on
+stderr and prints the figures (``--json``: one JSON object). Benchmarks print
+figures; tests never assert them.
 """
 
 from __future__ import annotations
 
-import importlib
+import argparse
+import sys
 
-BENCHES = (
-    "hoapstack.bench.sim",
-    "hoapstack.bench.serial",
-    "hoapstack.bench.controller",
-)
+from hoapstack.commands.common import positive_float, positive_int, print_json
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``bench`` and its ``sim``, ``serial`` and ``controller`` benchmarks."""
     p = sub.add_parser("bench", help="speed benchmarks (bench sim, ...)",
                        description="Speed benchmarks; each prints its figures (--json: one "
                                    "JSON object).")
     inner = p.add_subparsers(dest="bench", metavar="BENCH", parser_class=type(p))
-    for name in BENCHES:
-        importlib.import_module(name).register(inner)
+    _register_sim(inner)
+    _register_serial(inner)
+    _register_controller(inner)
     p.set_defaults(func=lambda args: _missing(p))
 
 
-def _missing(parser) -> int:
+def _missing(parser: argparse.ArgumentParser) -> int:
     parser.print_help()
     return 2
+
+
+# -- bench sim --------------------------------------------------------------------------
+def _register_sim(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sim", help="real-time factor of the DART HOAP-2, physics and HAL",
+                       description="how fast the DART HOAP-2 runs, and where the time goes.")
+    p.add_argument("--seconds", type=positive_float, default=2.0, metavar="S",
+                   help="simulated seconds per timing (default 2)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_sim)
+
+
+def run_sim(args: argparse.Namespace) -> int:
+    """``hoapstack bench sim``: :func:`hoapstack.bench.sim.measure`, printed."""
+    from tqdm import tqdm
+
+    from hoapstack.bench import sim
+
+    with tqdm(total=3, desc="bench sim", file=sys.stderr, leave=False) as bar:
+        out = sim.measure(args.seconds, bar)
+    if args.json:
+        print_json(out)
+    else:
+        print(sim.format_report(out))
+    return 0
+
+
+# -- bench serial -----------------------------------------------------------------------
+def _register_serial(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("serial", help="round trip per tick over the pty (p50/p99 us)",
+                       description="Time the TARGET -> STATE round trip of the serial backend "
+                                   "against the emulator on a pseudo-terminal.")
+    p.add_argument("--ticks", type=positive_int, default=5000,
+                   help="active ticks to time (default 5000)")
+    p.add_argument("--plant", choices=("kinematic", "dart"), default="kinematic",
+                   help="the emulator's plant (default kinematic: the link's own cost)")
+    p.add_argument("--plot", metavar="PNG", help="write a histogram of the round trips")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_serial)
+
+
+def run_serial(args: argparse.Namespace) -> int:
+    """``hoapstack bench serial``: :func:`hoapstack.bench.serial.bench_serial`, printed."""
+    from tqdm import tqdm
+
+    from hoapstack.bench import serial
+
+    with tqdm(total=args.ticks, unit="tick", file=sys.stderr, leave=False) as bar:
+        result = serial.bench_serial(args.ticks, args.plant, bar)
+    if args.plot:
+        serial.plot_round_trips(result, args.plot)
+    if args.json:
+        print_json(result.as_dict())
+    else:
+        print(serial.format_report(result))
+    return 0
+
+
+# -- bench controller -------------------------------------------------------------------
+def _register_controller(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("controller", help="whole-body controller tick time (p50/p99 us)",
+                       description="Time Controller.tick on the DART robot (lock-stepped), "
+                                   "tick only, in microseconds.")
+    p.add_argument("--ticks", type=positive_int, default=3000,
+                   help="ticks to time (default 3000 = the 3 s punch)")
+    p.add_argument("--no-punch", action="store_true", help="quiet stance instead of the punch")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_controller)
+
+
+def run_controller(args: argparse.Namespace) -> int:
+    """``hoapstack bench controller``: :func:`hoapstack.bench.controller.measure`, printed."""
+    from tqdm import tqdm
+
+    from hoapstack.bench import controller
+
+    with tqdm(total=args.ticks, unit="tick", file=sys.stderr, leave=False,
+              mininterval=0.5) as bar:
+        out = controller.measure(args.ticks, not args.no_punch, bar)
+    if args.json:
+        print_json(out)
+    else:
+        print(controller.format_report(out))
+    return 0

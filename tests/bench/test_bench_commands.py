@@ -1,0 +1,84 @@
+"""``hoapstack bench sim | serial | controller`` at tiny sizes: the figures exist and are
+positive finite numbers. Speed is never asserted (the machine is shared)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from hoapstack.bench import controller, serial, sim
+
+pytestmark = pytest.mark.timeout(180)
+
+
+def bench(*args: str) -> dict:
+    out = subprocess.run([sys.executable, "-m", "hoapstack.cli", "bench", *args, "--json"],
+                         capture_output=True, text=True, timeout=170)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+def positive_finite(out: dict, *keys: str) -> None:
+    for key in keys:
+        value = out[key]
+        assert isinstance(value, (int, float)) and math.isfinite(value) and value > 0, \
+            f"{key} = {value!r}"
+
+
+def test_bench_sim_json():
+    """Every figure of ``bench sim`` is there; times and real-time factors are > 0."""
+    out = bench("sim", "--seconds", "0.05")
+    positive_finite(out, "sim_seconds", "physics_dt_s", "dart_step_us",
+                    "dart_only_real_time_factor", "physics_real_time_factor",
+                    "real_time_factor", "wall_real_time_factor", "tick_us", "cpus")
+    assert out["sim_seconds"] == pytest.approx(0.05)
+    assert set(out["breakdown_us_per_tick"]) == {
+        "dart_step", "servo_law", "physics_bookkeeping", "sensors_and_checks", "read_frame",
+        "write_clamps", "other"}
+    positive_finite(out["breakdown_us_per_tick"], "dart_step", "servo_law",
+                    "sensors_and_checks", "read_frame", "write_clamps")
+    assert set(out["sensors_us_per_tick"]) == {"fetch_and_checks", "sole_sensors",
+                                               "imu_torso_contacts"}
+    positive_finite(out["sensors_us_per_tick"], "fetch_and_checks", "sole_sensors")
+    assert {"python_us_per_tick", "timing", "load_average"} <= set(out)
+    assert sim.format_report(out).startswith("DART HOAP-2 at 0.2 ms")
+
+
+def test_bench_serial_json_and_plot(tmp_path):
+    """``bench serial`` reports its round trips, loop and link counters, and plots them."""
+    png = tmp_path / "rtt.png"
+    out = bench("serial", "--ticks", "50", "--plot", str(png))
+    positive_finite(out, "ticks", "rtt_p50_us", "rtt_p99_us", "rtt_max_us",
+                    "budget_share_p50", "budget_share_p99")
+    assert out["plant"] == "kinematic" and out["ticks"] == 50
+    assert "samples_us" not in out
+    assert out["loop"]["ticks"] == 50 and out["link"]["frames"] >= 50
+    positive_finite(out["loop"], "period_p50_us", "exec_p50_us", "budget_us")
+    assert png.stat().st_size > 0
+    text = serial.format_report(serial.SerialBench(**out))
+    assert text.startswith("serial round trip over a pty (kinematic plant, 50 ticks)")
+
+
+def test_bench_controller_json():
+    """``bench controller`` reports live and replayed tick times and the stages."""
+    out = bench("controller", "--ticks", "50", "--no-punch")
+    positive_finite(out, "tick_us_p50", "tick_us_p99", "tick_us_max", "tick_us_mean",
+                    "replay_us_p50", "replay_us_p99", "replay_us_mean")
+    assert out["ticks"] == 49 and out["scenario"] == "stance"  # the first tick is not timed
+    assert set(out["stages_us"]) == {"kinematics", "estimator", "ik_prepare", "ik_task",
+                                     "ik_solve", "ik_total", "control_total", "tick"}
+    positive_finite(out["stages_us"], *out["stages_us"])
+    assert out["goal_us"] == {"p50": 50.0, "p99": 150.0} and "tripped" in out
+    assert len(out["load_average"]) == 3
+    assert controller.format_report(out).startswith("controller tick (stance, 49 ticks)")
+
+
+def test_bench_modules_are_a_library():
+    """The measuring modules do not reach into the command line."""
+    for module in (sim, serial, controller):
+        assert not hasattr(module, "register") and not hasattr(module, "run")
+        assert "hoapstack.commands" not in open(module.__file__).read()
