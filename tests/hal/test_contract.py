@@ -153,8 +153,8 @@ def test_unknown_field_is_refused_naming_it_when_built_from_fields(case, build, 
 
 
 def test_backend_is_built_from_its_config_class(case, model, build):
-    """The registry builds the class from its config_class instance and keeps that config;
-    the config's max_step is the clamp's per-tick step."""
+    """The registry builds the class from its config_class instance and keeps that config
+    (frozen); the config's max_step is the clamp's per-tick step; another class is refused."""
     cls = backend_class(case.name)
     config = cls.config_class(**case.fields)
     assert isinstance(config, BackendConfig)
@@ -167,14 +167,9 @@ def test_backend_is_built_from_its_config_class(case, model, build):
     i = model.joint_index("r_elbow")
     applied = backend.write(JointCommand(q + 1.0 * (np.arange(len(q)) == i)))
     assert applied.q_target[i] == pytest.approx(q[i] + 0.002)
-
-
-def test_a_config_of_another_class_is_refused(case, build):
-    """A config that is not the backend's config_class is refused naming both classes."""
-    cls = backend_class(case.name)
     with pytest.raises(HalError, match=f"takes a {cls.config_class.__name__}, got "
                                        "BackendConfig"):
-        build(BackendConfig())
+        build(BackendConfig())  # a config of another class is refused, naming both
 
 
 # -- the lifecycle ----------------------------------------------------------------------
