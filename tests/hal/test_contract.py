@@ -141,13 +141,8 @@ def test_unknown_config_field_is_refused_naming_it(case, build):
         build(config, nope=1)
 
 
-def test_unknown_field_is_refused_naming_it_when_built_from_fields(case, build, request):
+def test_unknown_field_is_refused_naming_it_when_built_from_fields(case, build):
     """The same through fields alone (``make_backend("mock", nope=1)``)."""
-    if case.name == "hoap2":
-        request.applymarker(pytest.mark.xfail(
-            strict=True, raises=TypeError,
-            reason="SerialBackend.__init__ builds SerialConfig(**fields) itself, so an "
-                   "unknown field is a TypeError before with_fields can name it"))
     with pytest.raises(HalError, match="'nope'"):
         build(nope=1)
 

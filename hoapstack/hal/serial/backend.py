@@ -37,6 +37,7 @@ import numpy as np
 from hoapstack.calibration import load_calibration
 from hoapstack.hal.backend import Backend
 from hoapstack.hal.capabilities import Paced
+from hoapstack.hal.config import check_fields
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.serial.config import SerialConfig
@@ -77,9 +78,9 @@ class SerialBackend(Backend, Paced):
 
     def __init__(self, model: Hoap2Model | None = None, config: SerialConfig | None = None,
                  **fields: Any):
-        if config is None:
-            config = SerialConfig(**fields)  # validates the port before anything else
-            fields = {}
+        if config is None:  # SerialConfig has no default port: build it from the fields
+            check_fields(SerialConfig, fields, self.name)
+            config, fields = SerialConfig(**fields), {}
         super().__init__(model, config, **fields)
         self.calibration = self.config.calibration or load_calibration(self.model.joint_names)
         lo = self.calibration.to_counts(self.model.lower)
