@@ -7,7 +7,7 @@ Example::
 The robot holds the crouched stance (the ball on its stand) and is timed in
 three ways, each over ``--seconds`` of simulated time:
 
-1. physics alone: ``DartBackend._physics_tick`` (five 0.2 ms steps of the servo
+1. physics alone: ``Simulation.physics_tick`` (five 0.2 ms steps of the servo
    law and DART's ``world.step()``, plus the constraint-force and fist-contact
    bookkeeping), and a copy of its loop that times servo and DART apart;
 2. the sensors: the per-tick state fetch, divergence check and sensor sampling;
@@ -47,9 +47,10 @@ CLOCK = time.thread_time  # CPU time of this thread: what one core spends, whate
 
 
 def _physics(backend, ticks: int) -> dict[str, float]:
-    """Servo law and world.step timed separately (mirrors DartBackend._physics_tick)."""
-    robot, world, servo = backend.robot, backend.world, backend.servo
-    backend.servo.set_target(np.array(backend.q_start), None)
+    """Servo law and world.step timed separately (mirrors Simulation.physics_tick)."""
+    sim = backend.simulation
+    robot, world, servo = sim.robot, sim.world, sim.servo
+    servo.set_target(np.array(backend.q_start), None)
     t_servo = t_dart = 0.0
     pc = CLOCK
     start = pc()
@@ -71,8 +72,9 @@ def _physics_tick(backend, ticks: int) -> dict[str, float]:
     """The backend's own physics tick (servo, DART, constraint-force and fist bookkeeping)."""
     pc = CLOCK
     start = pc()
+    sim = backend.simulation
     for _ in range(ticks):
-        backend._physics_tick()
+        sim.physics_tick()
     wall = pc() - start
     return {"wall": wall, "tick_us": wall / ticks * 1e6}
 
@@ -81,10 +83,11 @@ def _sensors(backend, ticks: int) -> dict[str, float]:
     """Per-tick state fetch, divergence check and sensor sampling [us]."""
     pc = CLOCK
     start = pc()
+    sim = backend.simulation
     for k in range(ticks):
-        backend._fetch()
-        backend._check(k)
-        backend._sense()
+        sim.fetch()
+        sim.check(k * TICK)
+        sim.sense()
     wall = pc() - start
     return {"wall": wall, "sensors_us": wall / ticks * 1e6}
 
@@ -94,12 +97,13 @@ def _sensor_parts(backend, ticks: int) -> dict[str, float]:
     pc = CLOCK
     t_check = t_soles = 0.0
     start = pc()
+    sim = backend.simulation
     for k in range(ticks):
         a = pc()
-        backend._fetch()
-        backend._check(k)
+        sim.fetch()
+        sim.check(k * TICK)
         b = pc()
-        backend.soles.update(backend._tau_c)
+        sim.soles.update(sim.tau_c)
         t_soles += pc() - b
         t_check += b - a
     wall = pc() - start

@@ -17,7 +17,7 @@ repulsive (clipped at zero), and the damper only removes energy: over one
 contact the spring returns at most what it stored and the clip only removes
 restoring force, so the contact never creates energy (in continuous time; at
 the 0.2 ms step a spring-only bounce off a rigid fist returns the ball's speed
-to within 0.02 %, see tests/hal/test_dart_ball.py).
+to within 0.02 %, see tests/hal/dart/test_ball.py).
 
 Defaults: k = 5000 N/m, c = 2 N s/m. Then the ball's contact frequency is
 sqrt(k/m) = 224 rad/s (a 14 ms contact, 70 physics steps of 0.2 ms), the
@@ -28,6 +28,7 @@ impact compresses 4.5 mm, well inside the 20 mm radius.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import dartpy as dart
 import numpy as np
@@ -98,7 +99,8 @@ def ball_state(skeleton) -> tuple[np.ndarray, np.ndarray]:
     FreeJoint coordinates are (rotation vector, translation) and the body-frame
     twist (angular, linear); the linear part is rotated to the world. (The ball
     never spins: every force on it, frictionless contacts and the fist's, acts
-    through its centre.) Two cheap getters instead of the ~5 us frame getters.
+    through its centre.) Read from the skeleton's coordinates, which the backend
+    fetches once per tick anyway, rather than through the body's frame getters.
     """
     return ball_state_from(skeleton.getPositions(), skeleton.getVelocities())
 
@@ -142,14 +144,13 @@ class FistBallContact:
         self.k, self.c, self.r = config.stiffness, config.damping, config.radius
         self.forearm, self.ball = forearm, ball
         self._ball_skel = ball.getSkeleton()
-        self._world = dart.dynamics.Frame.World()
+        self._world = dart.dynamics.Frame.World()  # getTransform(World): the world pose
         self.offset = np.asarray(fist_offset, dtype=float)
         self.force = np.zeros(3)  # last force on the ball [N]
         self.touching = False
 
     def fist_position(self) -> np.ndarray:
-        """World position of the fist tip [m] (getTransform(World) = getWorldTransform(),
-        at half the binding cost)."""
+        """World position of the fist tip [m]."""
         T = self.forearm.getTransform(self._world)
         return T.rotation() @ self.offset + T.translation()
 
@@ -177,3 +178,37 @@ class FistBallContact:
         self.forearm.addExtForce(-self.force, self.offset, False, True)
         self.touching = True
         return True
+
+
+@dataclass(frozen=True, slots=True)
+class SimulatedBall:
+    """The ball in a world: its skeleton, its body and its contact with the fist.
+
+    Attributes:
+        skeleton: the ball's DART skeleton (a FreeJoint: rotation vector, translation).
+        body: its DART body.
+        contact: the fist-ball spring-damper.
+    """
+
+    skeleton: Any
+    body: Any
+    contact: FistBallContact
+
+    def place(self, position, velocity=(0.0, 0.0, 0.0)) -> None:
+        """Put the ball at ``position`` [m] with linear ``velocity`` [m/s], not spinning."""
+        T = dart.math.Isometry3.Identity()
+        T.set_translation(np.asarray(position, dtype=float))
+        self.skeleton.setPositions(dart.dynamics.FreeJoint.convertToPositions(T))
+        self.skeleton.setVelocities(np.concatenate([np.zeros(3),
+                                                    np.asarray(velocity, float)]))
+
+
+def add_ball(world: Any, config: BallConfig, forearm: Any,
+             fist_offset: np.ndarray) -> SimulatedBall:
+    """Add the ball (and its stand, if any) to ``world``, touching the fist at ``fist_offset``
+    [m] in the ``forearm`` body's frame."""
+    skeleton, body, _ = make_ball(config)
+    world.addSkeleton(skeleton)
+    if config.stand:
+        world.addSkeleton(make_stand(config))
+    return SimulatedBall(skeleton, body, FistBallContact(config, forearm, fist_offset, body))

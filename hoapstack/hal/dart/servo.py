@@ -159,8 +159,7 @@ class ServoLaw:
 
         Kept as plain expressions on purpose: preallocated output buffers gained
         nothing, and testing saturation with a float max-reduction instead of the
-        boolean any() measured 3-4 us slower per physics step in the loop with
-        world.step() (the DART step after it got slower; bench sim).
+        boolean any() made the loop with world.step() slower (``hoapstack bench sim``).
         """
         tau = self._kp * (self._q - q) + self._kd * (self._dq - dq)
         over = np.abs(tau) > self.limit

@@ -3,12 +3,16 @@
 :class:`DartConfig` is everything that defines a run; :func:`build_robot`
 turns the URDF into the simulated robot (model error, armature, joint limits,
 sole friction, the start posture with the soles flat on z = 0);
-:func:`make_floor` is the rigid floor, a box whose top face is z = 0.
+:func:`make_floor` is the rigid floor, a box whose top face is z = 0. The
+world built from them, with its sensors and per-tick state, is
+:class:`~hoapstack.hal.dart.simulation.Simulation`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import dartpy as dart
 import numpy as np
@@ -65,7 +69,7 @@ class DartConfig(BackendConfig):
         resolve(self.model_error)  # fail early on an unknown preset
 
 
-def build_robot(model: Hoap2Model, cfg: DartConfig, q0: np.ndarray):
+def build_robot(model: Hoap2Model, cfg: DartConfig, q0: np.ndarray) -> tuple[Any, np.ndarray]:
     """The simulated HOAP-2 at rest in posture q0, soles flat on z = 0.
 
     Returns:
@@ -93,7 +97,7 @@ def build_robot(model: Hoap2Model, cfg: DartConfig, q0: np.ndarray):
     return robot, dof_index
 
 
-def make_floor(friction: float):
+def make_floor(friction: float) -> Any:
     """The rigid floor: a static 4 m x 4 m box whose top face is z = 0."""
     floor = dart.dynamics.Skeleton("floor")
     joint, body = floor.createWeldJointAndBodyNodePair()
@@ -107,18 +111,16 @@ def make_floor(friction: float):
     return floor
 
 
-def body_names(world) -> tuple[dict[int, str], list]:
-    """id(body node) -> name, to classify colliding bodies without DART name calls.
-
-    pybind11 hands back the same Python wrapper for a C++ object while one is
-    alive, so the caller keeps the returned wrappers; a dict lookup by id
-    costs ~0.1 us where ``getName()`` costs ~3 us.
-    """
-    out, bodies = {}, []
+def named_bodies(world: Any, names: Iterable[str]) -> tuple[tuple[str, Any], ...]:
+    """(name, body node) of every body in ``world`` whose name is in ``names``, in world
+    order: the names are read once here, so per-tick code classifies bodies by the
+    wrappers it holds (pybind11 keeps one wrapper per C++ object while it lives)."""
+    wanted = frozenset(names)
+    out = []
     for k in range(world.getNumSkeletons()):
         skel = world.getSkeleton(k)
         for i in range(skel.getNumBodyNodes()):
             body = skel.getBodyNode(i)
-            bodies.append(body)
-            out[id(body)] = body.getName()
-    return out, bodies
+            if (name := body.getName()) in wanted:
+                out.append((name, body))
+    return tuple(out)

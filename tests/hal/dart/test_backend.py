@@ -90,7 +90,7 @@ def test_frame_is_in_model_joint_order(stance, model):
     assert np.abs(frame.q - backend.q_start).max() < 0.005
     for name in ("r_knee", "waist", "l_shoulder_roll"):
         i = model.joint_index(name)
-        assert frame.q[i] == pytest.approx(backend.robot.getDof(name).getPosition())
+        assert frame.q[i] == pytest.approx(backend.simulation.robot.getDof(name).getPosition())
 
 
 def test_base_pose_puts_soles_on_the_floor(stance, model):
@@ -130,17 +130,18 @@ def test_non_finite_state_raises_naming_the_joint(model):
     backend = DartBackend(model)
     backend.configure()
     backend.activate()
-    v = backend.robot.getVelocities()
-    v[backend.robot.getDof("r_knee").getIndexInSkeleton()] = np.nan
-    backend.robot.setVelocities(v)
+    robot = backend.simulation.robot
+    v = robot.getVelocities()
+    v[robot.getDof("r_knee").getIndexInSkeleton()] = np.nan
+    robot.setVelocities(v)
     with pytest.raises(SimulationDiverged, match="r_knee") as err:
         backend.step()
     assert err.value.what == "r_knee"
     assert backend.state is State.ERROR
     assert "r_knee" in backend.error_reason
-    before = backend.robot.getPositions()
+    before = robot.getPositions()
     backend.step()  # a diverged world no longer integrates (and does not raise again)
-    assert np.array_equal(backend.robot.getPositions(), before, equal_nan=True)
+    assert np.array_equal(robot.getPositions(), before, equal_nan=True)
 
 
 def test_exploding_ball_raises_naming_the_ball(model):

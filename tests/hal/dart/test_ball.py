@@ -127,10 +127,11 @@ def _bounce(model, damping: float, speed: float, locked: bool) -> float:
     backend.activate()
     frame = backend.read()
     fist = _fist(model, frame)
+    robot = backend.simulation.robot
     if locked:
-        for k in range(backend.robot.getNumJoints()):
-            backend.robot.getJoint(k).setActuatorType(dart.dynamics.ActuatorType.LOCKED)
-    backend.ball.setGravityMode(False)
+        for k in range(robot.getNumJoints()):
+            robot.getJoint(k).setActuatorType(dart.dynamics.ActuatorType.LOCKED)
+    backend.simulation.ball.body.setGravityMode(False)
     backend.set_ball_state(fist + np.array([0.03, 0.0, 0.0]), (-speed, 0.0, 0.0))
     hold = backend.hold_command()
     touched = False

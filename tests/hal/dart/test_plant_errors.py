@@ -37,7 +37,7 @@ def test_right_hand_mass_x2_adds_the_forearm_mass(model):
     """Doubling the right forearm (hand) makes the robot 0.21 kg heavier: the soles feel it."""
     nominal_mass = model.total_mass
     backend, frame = _quiet_frame(model, "right_hand_mass_x2")
-    forearm = backend.robot.getBodyNode("r_forearm").getMass()
+    forearm = backend.simulation.robot.getBodyNode("r_forearm").getMass()
     assert forearm == pytest.approx(0.42)
     assert frame.sole_forces.sum() == pytest.approx((nominal_mass + 0.21) * G, rel=0.005)
     assert backend.model.total_mass == nominal_mass  # the controller's model is untouched
@@ -49,7 +49,7 @@ def test_body_com_shift_moves_the_true_com_and_the_measured_zmp(model):
     backend, frame = _quiet_frame(model, "body_com_x_plus_1cm")
     base = pin.XYZQUATToSE3(frame.truth.base_pose)
     nominal = model.com(frame.q, base)
-    torso = backend.robot.getBodyNode("torso").getMass()
+    torso = backend.simulation.robot.getBodyNode("torso").getMass()
     expected = torso / model.total_mass * base.rotation @ np.array([0.01, 0.0, 0.0])  # 3.4 mm
     np.testing.assert_allclose(frame.truth.com - nominal, expected, atol=1e-6)
     zmp = _zmp(backend, frame)

@@ -22,8 +22,9 @@ def swaying():
     i, j = model.joint_index("waist"), model.joint_index("r_shoulder_pitch")
     rec = {k: [] for k in ("pose", "q", "gyro", "accel", "tick", "fast", "contacts", "zmp",
                            "cop", "com_acc")}
+    sim = backend.simulation
     shape_body, alive = {}, []  # id(wrapper) is stable only while the wrapper lives
-    for skel, label in ((backend.robot, None), (backend.world.getSkeleton("floor"), "floor")):
+    for skel, label in ((sim.robot, None), (sim.world.getSkeleton("floor"), "floor")):
         for b in range(skel.getNumBodyNodes()):
             body = skel.getBodyNode(b)
             for node in body.getShapeNodes():
@@ -37,11 +38,11 @@ def swaying():
         backend.write(JointCommand(q))
         backend.step()
         frame = backend.read()
-        contacts = backend.world.getLastCollisionResult().getContacts()
-        last = backend.soles.update()  # the last physics step's, as the contact list is
+        contacts = sim.world.getLastCollisionResult().getContacts()
+        last = sim.soles.update()  # the last physics step's, as the contact list is
         rec["tick"].append(frame.sole_forces)  # the tick's mean, as the frame reports it
         rec["fast"].append(last)
-        rec["contacts"].append(backend.soles.from_contacts(contacts, shape_body))
+        rec["contacts"].append(sim.soles.from_contacts(contacts, shape_body))
         corners = backend.sole_corner_positions()
         rec["zmp"].append(last @ corners / last.sum())
         # the contact points' own centre of pressure, straight from DART
@@ -52,7 +53,7 @@ def swaying():
             id(c.collisionObject1.getShapeFrame())) == "floor" or shape_body.get(
             id(c.collisionObject2.getShapeFrame())) == "floor"])
         rec["cop"].append(fz @ pts / fz.sum())
-        rec["com_acc"].append(np.asarray(backend.robot.getCOMLinearVelocity()))  # see below
+        rec["com_acc"].append(np.asarray(sim.robot.getCOMLinearVelocity()))  # see below
         rec["accel"].append(frame.accel)
         rec["gyro"].append(frame.gyro)
         rec["pose"].append(frame.truth.base_pose)

@@ -1,0 +1,250 @@
+"""One configured DART world: the robot, floor and ball, the servos, the sensors, the tick.
+
+:class:`Simulation` is everything ``DartBackend.configure()`` creates, made in
+one place: the world (the URDF robot of :func:`~hoapstack.hal.dart.world.build_robot`
+on the rigid floor, the ball on its stand, gravity along -z), the servo law,
+the sole force sensors and the IMU, and the state each tick leaves behind.
+
+One command tick (1 ms) is ``substeps`` physics steps (five of 0.2 ms), each
+applying the servo PD law of :mod:`.servo`, the fist-ball contact of
+:mod:`.ball` when the fist is near the ball, and any external push. The mean
+joint-space constraint force over the tick's steps feeds the sole sensors
+(:mod:`.sensors`). The robot starts in a calibration posture with the torso
+placed by ``Hoap2Model.standing_base`` so the soles lie flat on z = 0, at
+rest; the constructor then lets it settle for ``SETTLE_TICKS`` ticks with the
+servos holding and heavily damped (k_d = ``SETTLE_KD``), so at t = 0 the robot
+rests on its servo compliance, the contacts are established and the sway
+excited by the first sag has died out (the ZMP is within 0.3 mm of the CoM
+projection).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from typing import Any
+
+import dartpy as dart
+import numpy as np
+import pinocchio as pin
+
+from hoapstack.constants import GRAVITY_VECTOR, TICK
+from hoapstack.hal.dart import divergence
+from hoapstack.hal.dart.ball import SimulatedBall, add_ball, ball_state_from
+from hoapstack.hal.dart.sensors import WORLD, SoleForceSensors
+from hoapstack.hal.dart.servo import ServoLaw
+from hoapstack.hal.dart.tick import Readings, TickState
+from hoapstack.hal.dart.world import DartConfig, build_robot, make_floor, named_bodies
+from hoapstack.hal.exceptions import HalError, SimulationDiverged
+from hoapstack.hal.sensor_models import Imu, SoleForceSplit, frame_offset
+from hoapstack.hal.types import GroundTruth
+from hoapstack.model import Hoap2Model
+
+SETTLE_TICKS = 150  # ticks of servo hold before t = 0
+SETTLE_KD = 12.0  # servo damping while settling [N m s/rad] (stable: < 2 I_a / dt = 20)
+FIST_NEAR = 0.02  # [m]: closer than this at a tick's start, the fist-ball force is evaluated
+
+_FEET = frozenset({"l_foot", "r_foot"})
+_CONTACT_NAMES = _FEET | {"ball", "ball_stand"}  # the bodies whose contacts the truth names
+_NO_BALL = np.full(3, np.nan)
+_NO_BALL.setflags(write=False)
+
+
+@dataclass(frozen=True, slots=True)
+class ExternalPush:
+    """A constant world-frame force [N] on a body's origin (``Simulation.push``)."""
+
+    body: Any
+    force: np.ndarray
+
+
+class Simulation:
+    """The DART world of one configure, built, settled and sampled at t = 0 (module docstring).
+
+    Args:
+        model: the nominal model (joint order, sensor frames).
+        config: the simulation.
+        q0: the start posture (21,) [rad].
+    """
+
+    def __init__(self, model: Hoap2Model, config: DartConfig, q0: np.ndarray):
+        self.model, self.config = model, config
+        robot, self.dof_index = build_robot(model, config, q0)  # dof_index: (21,)
+        world = dart.simulation.World()
+        world.setTimeStep(config.physics_dt)
+        world.setGravity(GRAVITY_VECTOR)
+        world.addSkeleton(robot)
+        world.addSkeleton(make_floor(config.floor_friction))
+        self.world, self.robot = world, robot
+        self.torso = robot.getBodyNode("torso")
+        self.servo = ServoLaw(config.servo, self.dof_index, robot.getNumDofs())
+        self.soles = SoleForceSensors(SoleForceSplit.from_model(model), robot,
+                                      (robot.getBodyNode("l_foot"), robot.getBodyNode("r_foot")))
+        self.imu = Imu.from_model(model, TICK)
+        self.ball: SimulatedBall | None = None
+        if config.ball.enabled:
+            fist = frame_offset(model, "r_fist", "r_forearm")[:3, 3]
+            self.ball = add_ball(world, config.ball, robot.getBodyNode("r_forearm"), fist)
+        self.contact_bodies = named_bodies(world, _CONTACT_NAMES)
+        self.tau_c = np.zeros(robot.getNumDofs())  # constraint forces, mean over a tick [N, N m]
+        self.q_start = q0.copy()
+        self.q_start.setflags(write=False)
+        self.q_cmd = q0.copy()  # the servo target [rad], (21,)
+        self.push_ticks = 0
+        self.pushing: ExternalPush | None = None
+        self.ball_touched = False  # the fist touched the ball during the last tick
+        self.diverged = False
+        self.servo.set_target(self.q_cmd, None)
+        self._settle()
+        if self.ball is not None:  # the ball waited on its stand (or in the air) meanwhile
+            self.ball.place(config.ball.position)
+        self.state = self._fetch()
+        self.readings = self._sense()
+
+    def _settle(self) -> None:
+        """Settle on the servo compliance with heavy damping, so t = 0 starts at rest with
+        contacts established (the first frame reads real forces and no sway is left)."""
+        kd = self.servo.kd
+        self.servo.set_gains(kd=np.maximum(kd, SETTLE_KD))
+        for _ in range(SETTLE_TICKS):
+            self.physics_tick()
+        self.servo.set_gains(kd=kd)
+        self.servo.saturated[:] = 0  # count from t = 0
+
+    # -- one tick ----------------------------------------------------------------
+    def advance(self, t_end: float) -> None:
+        """One command tick ending at ``t_end`` [s]: physics, then the state is fetched and
+        checked, then the sensors sampled. A diverged world no longer integrates."""
+        if self.diverged:
+            return
+        self.physics_tick()
+        self.fetch()
+        self.check(t_end)
+        self.sense()
+
+    def physics_tick(self) -> None:
+        """``substeps`` physics steps with the servo law, the fist contact and any push."""
+        robot, servo, world = self.robot, self.servo, self.world
+        contact = self.ball.contact if self.ball is not None else None
+        near = contact is not None and contact.gap() < FIST_NEAR
+        touched = False
+        push = self.pushing if self.push_ticks > 0 else None
+        tau_c = self.tau_c
+        tau_c[:] = 0.0
+        for _ in range(self.config.substeps):
+            robot.setForces(servo.torques(robot.getPositions(), robot.getVelocities()))
+            if near and contact is not None:
+                touched |= contact.apply()
+            if push is not None:  # world.step() clears external forces: add them each step
+                push.body.addExtForce(push.force)
+            world.step()
+            tau_c += robot.getConstraintForces()
+        tau_c /= self.config.substeps
+        self.push_ticks = max(0, self.push_ticks - 1)
+        self.ball_touched = touched
+
+    def fetch(self) -> None:
+        """Take the end-of-tick state once, for the checks, the frame and the ground truth."""
+        self.state = self._fetch()
+
+    def _fetch(self) -> TickState:
+        p, v = self.robot.getPositions(), self.robot.getVelocities()
+        q, dq = p[self.dof_index], v[self.dof_index]  # new arrays: own their data
+        q.setflags(write=False)
+        dq.setflags(write=False)
+        ball = None
+        if self.ball is not None:
+            ball = (self.ball.skeleton.getPositions(), self.ball.skeleton.getVelocities())
+        return TickState(p, v, q, dq, ball)
+
+    def check(self, t: float) -> None:
+        """Raise SimulationDiverged (and stop integrating) if the fetched state diverged."""
+        try:
+            divergence.check(self.state, t, max_joint_speed=self.config.max_joint_speed,
+                             max_body_speed=self.config.max_body_speed,
+                             joint_names=self.model.joint_names, dof_name=self._dof_name)
+        except SimulationDiverged:
+            self.diverged = True
+            raise
+
+    def sense(self) -> None:
+        """Sample the IMU, the sole sensors and the contacts at the end of the tick."""
+        self.readings = self._sense()
+
+    def _sense(self) -> Readings:
+        T = self.torso.getTransform(WORLD)
+        R, p = T.rotation(), T.translation()
+        twist = self.torso.getSpatialVelocity(WORLD, WORLD)  # (w, v) of the origin, world
+        w, v = twist[:3], twist[3:]
+        self.imu.update(R, w, v)
+        soles = self.soles.update(self.tau_c)
+        result = self.world.getLastCollisionResult()
+        colliding = frozenset(name for name, body in self.contact_bodies
+                              if result.inCollision(body))
+        return Readings(R, p, w, v, soles, self.imu.gyro, self.imu.accel, colliding)
+
+    def _dof_name(self, dof: int) -> str:
+        """The joint owning a DART DOF; the six root DOFs are the torso's."""
+        return "torso" if dof < 6 else self.robot.getDof(int(dof)).getName()
+
+    # -- commands and changes from outside ---------------------------------------
+    def set_target(self, q_cmd: np.ndarray, dq_ff: np.ndarray | None) -> None:
+        """The servo targets [rad], [rad/s] (model order, (21,)) until the next call."""
+        self.q_cmd = np.array(q_cmd, dtype=float)
+        self.servo.set_target(self.q_cmd, None if dq_ff is None
+                              else np.array(dq_ff, dtype=float))
+
+    def hold(self) -> None:
+        """Keep the last target, without feed-forward velocity."""
+        self.servo.set_target(self.q_cmd, None)
+
+    def set_ball_state(self, position, velocity=(0.0, 0.0, 0.0)) -> None:
+        """Place the ball [m], [m/s]; the next frame shows its new state."""
+        if self.ball is None:
+            raise HalError("this simulation has no ball (BallConfig.enabled = False)")
+        self.ball.place(position, velocity)
+        self.fetch()
+
+    def push(self, force, duration: float, body: str = "torso") -> None:
+        """Apply ``force`` [N] (world) at a body's origin for ``duration`` [s] from the next
+        tick on (impulse = force * duration)."""
+        f = np.asarray(force, dtype=float)
+        if f.shape != (3,) or not np.all(np.isfinite(f)) or not duration > 0:
+            raise HalError(f"push needs a finite 3-vector force and duration > 0, got {force}, "
+                           f"{duration}")
+        node = self.robot.getBodyNode(body)
+        if node is None:
+            raise HalError(f"no body {body!r} to push")
+        self.pushing = ExternalPush(node, f)
+        self.push_ticks = int(round(duration / TICK))
+
+    # -- what it shows -------------------------------------------------------------
+    def truth(self) -> GroundTruth:
+        """The ground truth at the end of the last tick (see ``DartBackend.truth``)."""
+        r = self.readings
+        pose = np.concatenate([r.position, pin.Quaternion(r.rotation).coeffs()])  # xyz, xyzw
+        twist = np.concatenate([r.linear, r.angular])
+        if self.state.ball is not None:
+            ball_p, ball_v = ball_state_from(*self.state.ball)
+        else:
+            ball_p = ball_v = _NO_BALL
+        names = set(r.colliding & _FEET)
+        if "ball" in r.colliding:  # the stand touches only the ball; else it is the floor
+            names.add("ball_stand" if "ball_stand" in r.colliding else "ball_floor")
+        if self.ball_touched:
+            names.add("ball")
+        com = self.robot.getCOM()
+        for a in (pose, twist, com, ball_p, ball_v):  # new arrays: GroundTruth takes them as-is
+            a.setflags(write=False)
+        return GroundTruth(pose, twist, com, ball_p, ball_v, frozenset(names))
+
+    def state_hash(self, ticks: int) -> str:
+        """SHA-256 (hex) over the tick count, every skeleton's state and the servo targets."""
+        digest = hashlib.sha256()
+        digest.update(np.int64(ticks).tobytes())
+        for k in range(self.world.getNumSkeletons()):
+            skel = self.world.getSkeleton(k)
+            digest.update(np.ascontiguousarray(skel.getPositions()).tobytes())
+            digest.update(np.ascontiguousarray(skel.getVelocities()).tobytes())
+        digest.update(self.q_cmd.tobytes())
+        return digest.hexdigest()

@@ -1,0 +1,189 @@
+"""Engine-independent sensor models: the eight sole force sensors and the torso IMU.
+
+Any plant that knows a foot's ground wrench or the torso's motion (the DART
+world, a kinematic plant, a mock) turns it into what the HOAP-2's sensors read
+with these models; nothing here imports a physics engine.
+
+Sole force sensors. Per foot, the ground's push on the sole, a wrench
+w = (n_o, f) about the sole centre o (world axes), is reduced to its normal
+force F and centre of pressure p on the sole plane, in the foot frame with
+rotation R (foot to world):
+
+.. math::
+
+    n = R^T n_o, \\quad F = (R^T f)_z, \\quad p = o + (-n_y / F, \\; n_x / F)
+
+and F is split over the four corner sensors with bilinear weights, u along x
+(rear -> front) and v along y (right -> left) of the sole rectangle, clipped
+to [0, 1]:
+
+.. math::
+
+    f_{fl} = F u v, \\; f_{fr} = F u (1 - v), \\; f_{rl} = F (1 - u) v, \\; f_{rr} = F (1-u)(1-v)
+
+Bilinear weights reproduce any affine function of the corners, so the ZMP a
+controller computes from the eight forces and the corner positions,
+sum_k f_k r_k / sum_k f_k, equals the contact centre of pressure exactly
+(on the sole plane). The corner offsets in the foot frame come from the
+pinocchio model's l_fsr_* / r_fsr_* frames.
+
+IMU. Gyro: the torso's angular velocity w in the IMU frame. Accelerometer:
+the specific force of the IMU point in the IMU frame, with a the mean
+acceleration over the last tick (which includes contact impulses that
+per-step accelerations leave out):
+
+.. math::
+
+    v_{imu} = v + w \\times (R_{torso} r_{imu}), \\quad
+    a = \\frac{v_{imu}(t) - v_{imu}(t - \\Delta t)}{\\Delta t}, \\quad
+    \\mathrm{accel} = R^T (a - g), \\quad \\mathrm{gyro} = R^T w
+
+with R = R_torso R_ti the IMU's axes in the world. At rest it reads
++9.81 m/s^2 along the IMU's z.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from hoapstack.constants import GRAVITY_VECTOR
+from hoapstack.hal.types import SOLE_FORCE_ORDER
+from hoapstack.model import FEET, Hoap2Model
+
+MIN_NORMAL_FORCE = 1e-9  # [N]: at or below this a foot is out of contact (all corners read 0)
+
+
+def frame_offset(model: Hoap2Model, frame: str, parent: str) -> np.ndarray:
+    """Placement (4, 4) of a model frame in a parent link's frame (constant: a fixed joint)."""
+    q = np.zeros(len(model.joint_names))
+    rel = model.frame_placement(parent, q).inverse() * model.frame_placement(frame, q)
+    return rel.homogeneous.copy()
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for two 3-vectors, on Python floats: the same IEEE products as ``np.cross``,
+    without its argument handling, which dominates for a single pair."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+class SoleForceSplit:
+    """The split of each foot's ground wrench onto its four corner sensors (module docstring).
+
+    Args:
+        corners: sensor offsets in each foot frame (2, 4, 3), left foot first, each foot
+            in :data:`SOLE_FORCE_ORDER` (fl, fr, rl, rr) [m].
+        centres: sole centres o in the foot frames (2, 3) [m].
+    """
+
+    def __init__(self, corners: np.ndarray, centres: np.ndarray):
+        self.corners = np.array(corners, dtype=float)  # (2, 4, 3)
+        self.centres = np.array(centres, dtype=float)  # (2, 3)
+        if self.corners.shape != (2, 4, 3) or self.centres.shape != (2, 3):
+            raise ValueError(f"sole corners must be (2, 4, 3) and centres (2, 3), got "
+                             f"{self.corners.shape} and {self.centres.shape}")
+        self._centres = self.centres.tolist()  # floats: the split runs on Python scalars
+        fl, fr, rl, _ = self.corners[0].tolist()
+        self.x_rear, self.x_front = rl[0], fl[0]
+        self.y_right, self.y_left = fr[1], fl[1]
+
+    @classmethod
+    def from_model(cls, model: Hoap2Model) -> SoleForceSplit:
+        """The HOAP-2's sensor corners and sole centres, from the model's frames in the
+        ``l_foot`` / ``r_foot`` links."""
+        corners, centres = [], []
+        for foot in FEET:
+            link = f"{foot}_foot"
+            tags = [s for s in SOLE_FORCE_ORDER if s.startswith(foot + "_")]
+            corners.append([frame_offset(model, t, link)[:3, 3] for t in tags])
+            centres.append(frame_offset(model, f"{foot}_sole", link)[:3, 3])
+        return cls(np.array(corners), np.array(centres))
+
+    def split(self, F: float, px: float, py: float) -> tuple[float, float, float, float]:
+        """Corner forces (fl, fr, rl, rr) [N] of a normal force F [N] at the CoP (px, py)
+        [m] in the foot frame: the bilinear weights, clipped to the sole."""
+        u = min(max((px - self.x_rear) / (self.x_front - self.x_rear), 0.0), 1.0)
+        v = min(max((py - self.y_right) / (self.y_left - self.y_right), 0.0), 1.0)
+        return F * (u * v), F * (u * (1 - v)), F * ((1 - u) * v), F * ((1 - u) * (1 - v))
+
+    def from_wrenches(self, rotations: Sequence[np.ndarray], wrenches: np.ndarray
+                      ) -> tuple[np.ndarray, tuple[bool, bool]]:
+        """The eight sensor forces from each foot's ground wrench.
+
+        Args:
+            rotations: each foot's rotation R, foot to world (3, 3), left then right.
+            wrenches: each foot's ground wrench (n_o, f) about its sole centre, world
+                axes (2, 6) [N m, N].
+
+        Returns:
+            The forces (8,) [N] in :data:`SOLE_FORCE_ORDER` (a new read-only array) and,
+            per foot, whether it is in contact (F above :data:`MIN_NORMAL_FORCE`).
+        """
+        out = np.zeros(8)
+        contact = [False, False]
+        for k, (R, wrench) in enumerate(zip(rotations, wrenches, strict=True)):
+            # two matrix-vector products, not one matrix product: BLAS sums the latter in
+            # another order (last-bit differences in the sensor values)
+            n0, n1, _ = (R.T @ wrench[:3]).tolist()
+            F = (R.T @ wrench[3:]).tolist()[2]
+            if F <= MIN_NORMAL_FORCE:
+                continue
+            contact[k] = True
+            x, y, _ = self._centres[k]
+            out[4 * k:4 * k + 4] = self.split(F, x + -n1 / F, y + n0 / F)
+        out.setflags(write=False)
+        return out, (contact[0], contact[1])
+
+    def corner_positions(self, rotations: Sequence[np.ndarray],
+                         translations: Sequence[np.ndarray]) -> np.ndarray:
+        """World positions (8, 3) [m] of the sensor corners, :data:`SOLE_FORCE_ORDER`, for
+        each foot's pose (rotation (3, 3) and origin (3,), left then right)."""
+        return np.concatenate([corners @ np.asarray(R).T + np.asarray(p) for corners, R, p
+                               in zip(self.corners, rotations, translations, strict=True)])
+
+
+class Imu:
+    """The torso IMU: gyro and accelerometer from the torso's motion (module docstring).
+
+    Args:
+        placement: the IMU frame in the torso frame (4, 4).
+        dt: the tick over which the accelerometer averages [s].
+    """
+
+    def __init__(self, placement: np.ndarray, dt: float):
+        placement = np.asarray(placement, dtype=float)
+        self.offset = placement[:3, 3].copy()  # r_imu in the torso frame [m]
+        self.R_ti = placement[:3, :3].copy()  # IMU axes in the torso frame
+        self.dt = dt
+        self.v_prev: np.ndarray | None = None  # v_imu at the last sample (world) [m/s]
+        self.accel = -GRAVITY_VECTOR.copy()  # [m/s^2], IMU axes
+        self.gyro = np.zeros(3)  # [rad/s], IMU axes
+        self.accel.setflags(write=False)
+        self.gyro.setflags(write=False)
+
+    @classmethod
+    def from_model(cls, model: Hoap2Model, dt: float, link: str = "torso") -> Imu:
+        """The IMU at the model's ``imu`` frame, mounted on ``link``."""
+        return cls(frame_offset(model, "imu", link), dt)
+
+    def update(self, R_torso: np.ndarray, w: np.ndarray, v_torso: np.ndarray) -> None:
+        """Sample at the end of a tick.
+
+        Args:
+            R_torso: the torso's rotation, torso to world (3, 3).
+            w: its angular velocity, world axes (3,) [rad/s].
+            v_torso: the velocity of its origin, world axes (3,) [m/s].
+        """
+        R = R_torso @ self.R_ti
+        r = R_torso @ self.offset
+        v = v_torso + _cross(w, r)
+        a = np.zeros(3) if self.v_prev is None else (v - self.v_prev) / self.dt
+        self.v_prev = v
+        self.gyro = R.T @ w
+        self.accel = R.T @ (a - GRAVITY_VECTOR)
+        # new arrays every tick, read-only: a SensorFrame takes them without a copy
+        self.gyro.setflags(write=False)
+        self.accel.setflags(write=False)
