@@ -17,6 +17,7 @@ joint velocity), and the backend stops stepping DART once a check fails.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -53,7 +54,7 @@ def check(state: TickState, t: float, *, max_joint_speed: float, max_body_speed:
     if state.ball is not None:
         ball_q, ball_dq = state.ball
         ball_speed = float(np.linalg.norm(ball_dq[3:]))
-        if not (np.isfinite(ball_speed) and np.isfinite(ball_q).all()):
+        if not (math.isfinite(ball_speed) and np.isfinite(ball_q).all()):
             raise SimulationDiverged("ball", "state", float("nan"), t)
         if ball_speed > max_body_speed:
             raise SimulationDiverged("ball", "speed", ball_speed, t)
