@@ -114,7 +114,7 @@ class DartBackend(Backend):
 
     def _step(self) -> None:
         sim = self.simulation
-        if sim.diverged:
+        if sim.diverged:  # a diverged world no longer integrates, nor waits for the clock
             return
         sim.advance((self.ticks + 1) * TICK)
         if self.config.realtime:

@@ -126,14 +126,15 @@ class Simulation:
         """``substeps`` physics steps with the servo law, the fist contact and any push."""
         robot, servo, world = self.robot, self.servo, self.world
         contact = self.ball.contact if self.ball is not None else None
-        near = contact is not None and contact.gap() < FIST_NEAR
+        if contact is not None and contact.gap() >= FIST_NEAR:
+            contact = None  # too far to touch within the tick
         touched = False
         push = self.pushing if self.push_ticks > 0 else None
         tau_c = self.tau_c
         tau_c[:] = 0.0
         for _ in range(self.config.substeps):
             robot.setForces(servo.torques(robot.getPositions(), robot.getVelocities()))
-            if near and contact is not None:
+            if contact is not None:
                 touched |= contact.apply()
             if push is not None:  # world.step() clears external forces: add them each step
                 push.body.addExtForce(push.force)
