@@ -23,7 +23,7 @@ PSI = math.pi / 3.0  # the movement line: the support polygon's long diagonal di
 PSI_DIR = np.array([math.sin(PSI), math.cos(PSI)])  # (x, y) unit vector of the psi line
 
 
-class ReferenceError(HoapError):
+class ComReferenceError(HoapError):
     """A CoM reference that cannot be parsed or used."""
 
 
@@ -94,24 +94,28 @@ class Sine:
                             A * w * math.cos(ph) * PSI_DIR, -A * w * w * math.sin(ph) * PSI_DIR)
 
 
-def parse(text: str):
+Schedule = Hold | Step | Sine
+
+
+def parse(text: str) -> Schedule:
     """``hold`` | ``step:SIZE_M[:T0_S]`` | ``sine:AMPLITUDE_M:FREQ_HZ[:T0_S]`` -> a schedule."""
     parts = text.strip().lower().split(":")
     kind, args = parts[0], parts[1:]
     try:
         values = [float(a) for a in args]
     except ValueError:
-        raise ReferenceError(f"--com-ref {text!r}: numbers expected after {kind!r}") from None
+        raise ComReferenceError(f"--com-ref {text!r}: numbers expected after {kind!r}") from None
     if any(not math.isfinite(v) for v in values):
-        raise ReferenceError(f"--com-ref {text!r}: values must be finite")
+        raise ComReferenceError(f"--com-ref {text!r}: values must be finite")
     if kind == "hold" and not values:
         return Hold()
     if kind == "step" and len(values) in (1, 2):
         if abs(values[0]) > 0.05:
-            raise ReferenceError(f"--com-ref {text!r}: step must be within +-0.05 m")
+            raise ComReferenceError(f"--com-ref {text!r}: step must be within +-0.05 m")
         return Step(*values)
     if kind == "sine" and len(values) in (2, 3):
         if abs(values[0]) > 0.03 or not 0 < values[1] <= 5:
-            raise ReferenceError(f"--com-ref {text!r}: amplitude within 0.03 m, 0 < f <= 5 Hz")
+            raise ComReferenceError(f"--com-ref {text!r}: amplitude within 0.03 m, 0 < f <= 5 Hz")
         return Sine(*values)
-    raise ReferenceError(f"--com-ref {text!r}: expected hold, step:SIZE[:T0] or sine:AMP:FREQ[:T0]")
+    raise ComReferenceError(f"--com-ref {text!r}: expected hold, step:SIZE[:T0] or "
+                            "sine:AMP:FREQ[:T0]")
