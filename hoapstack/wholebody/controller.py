@@ -41,7 +41,7 @@ from hoapstack.wholebody.ip_pid import InvertedPendulumPid, PidGains
 from hoapstack.wholebody.punch import PunchParams, PunchTrajectory
 from hoapstack.wholebody.references import ComReference
 from hoapstack.wholebody.safety import SafetyLimits, SafetyMonitor
-from hoapstack.wholebody.zmp import SoleSensors, zmp_from_forces
+from hoapstack.wholebody.zmp import SoleGeometry, zmp_from_forces
 from hoapstack.wholebody.zmp_compensation import ZmpCompensator
 
 _MIN_FORCE = 1e-6  # [N] total sole force below which there is no contact (zmp_from_forces)
@@ -185,7 +185,7 @@ class Controller:
         self._R_wb0 = est.R_wb.copy()
         self._R_rows = tuple(tuple(row) for row in self._R_wb0.tolist())
         base = _se3(est.R_wb, est.p_wb)
-        self._sensors = SoleSensors.from_model(model, q, base)
+        self._sensors = SoleGeometry.from_model(model, q, base)
         self._polygon = self._sensors.polygon()
         self._zmp_points = tuple(tuple(p) for p in self._sensors.points.tolist())
         self._inner = self._polygon.shrunk(cfg.zmp_inset)

@@ -40,20 +40,11 @@ class SupportPolygon:
         d = np.roll(v, -1, axis=0) - v
         self.normals = np.stack([d[:, 1], -d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
         self.offsets = np.einsum("ij,ij->i", self.normals, v)  # n_k . a_k = b_k
-        self._edges = [((float(n[0]), float(n[1])), float(b))
-                       for n, b in zip(self.normals, self.offsets, strict=True)]
-        self._edges_rest = self._edges[1:]
 
     def margin(self, p: np.ndarray) -> float:
-        """Signed distance [m] from p to the nearest edge line; positive inside."""
-        x, y = float(p[0]), float(p[1])  # plain floats: a handful of edges
-        (nx, ny), b = self._edges[0]
-        m = b - nx * x - ny * y
-        for (nx, ny), b in self._edges_rest:  # as min(): the first value unless one is smaller
-            d = b - nx * x - ny * y
-            if d < m:
-                m = d
-        return m
+        """Signed distance [m] from p (2,) to the nearest edge line, min_k (b_k - n_k . p);
+        positive inside."""
+        return float(np.min(self.offsets - self.normals @ p[:2]))
 
     def shrunk(self, by: float) -> SupportPolygon:
         """The polygon with every edge moved inwards by ``by`` [m] (stays convex)."""
@@ -89,13 +80,14 @@ class SupportPolygon:
 
 
 @dataclass(frozen=True, slots=True)
-class SoleSensors:
-    """Ground positions of the eight sole sensors [m], (8, 2), order SOLE_FORCE_ORDER."""
+class SoleGeometry:
+    """Where the eight sole force sensors touch the ground: points [m], (8, 2), world x-y,
+    in SOLE_FORCE_ORDER (fixed with the feet; the readings are in ``SensorFrame``)."""
 
     points: np.ndarray
 
     @classmethod
-    def from_model(cls, model, q: np.ndarray, base) -> SoleSensors:
+    def from_model(cls, model, q: np.ndarray, base) -> SoleGeometry:
         """Sensor points from the model frames ``l_fsr_*``, ``r_fsr_*`` at q, base placed."""
         corners = model.sole_corners(q, base)
         names = model.sensor_frames()
@@ -109,7 +101,8 @@ class SoleSensors:
         return SupportPolygon(convex_hull(self.points))
 
 
-def zmp_from_forces(forces: np.ndarray, points: np.ndarray, min_force: float = 1e-6):
+def zmp_from_forces(forces: np.ndarray, points: np.ndarray,
+                    min_force: float = 1e-6) -> tuple[np.ndarray | None, float]:
     """Centre of pressure of the sole forces: p = sum f_i s_i / sum f_i.
 
     Args:

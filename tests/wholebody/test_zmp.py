@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from hoapstack.hal.types import SOLE_FORCE_ORDER
-from hoapstack.wholebody.zmp import SoleSensors, SupportPolygon, zmp_from_forces
+from hoapstack.wholebody.zmp import SoleGeometry, SupportPolygon, zmp_from_forces
 
 
 @pytest.fixture(scope="module")
 def sensors(model, crouched):
-    return SoleSensors.from_model(model, crouched, model.standing_base(crouched))
+    return SoleGeometry.from_model(model, crouched, model.standing_base(crouched))
 
 
 def test_zmp_is_the_point_of_zero_horizontal_moment(sensors):
