@@ -12,26 +12,34 @@ and makes the torso axes a fixed rotation of the world's. The primary task
 
     J = \\begin{bmatrix} J_C - J_{r,v} \\\\ J_C - J_{l,v} \\\\ J_{r,\\omega} \\\\ J_{l,\\omega}
         \\end{bmatrix},\\quad
-    r' = \\begin{bmatrix} v_C + e_r \\\\ v_C + e_l \\\\ \\omega_r \\\\ \\omega_l \\end{bmatrix}
+    r' = \\begin{bmatrix} v_C - e_p \\\\ v_C + e_p \\\\ -K e_r \\\\ -K e_l \\end{bmatrix}
 
-where e_r, e_l, w_r, w_l are small feedback terms that remove the drift of the
-integrated posture (the feet's relative position and orientation kept at
-their values at :meth:`ComIk.hold_feet`). Solution with the right-arm
-(fist position) task in the null space:
+with the feedback terms that remove the drift of the integrated posture (the
+feet's relative placement is held at its value at :meth:`ComIk.hold_feet`):
 
 .. math::
 
-    q' = J^\\# r' + N k,\\quad J^\\# = W^{-1} J^T (J W^{-1} J^T + \\lambda^2 I)^{-1},
-    \\quad N = I - J^\\# J
+    e_p = \\tfrac{K}{2} \\left[(p_l - p_r) - (p_l - p_r)_{held}\\right],\\qquad
+    e_f = \\log(R_f R_{f,held}^T)
 
-    k = \\hat J^\\#_a (r_a' - J_a J^\\# r'),\\quad \\hat J_a = J_a N
+(rows 0:3 minus rows 3:6 give d/dt (p_l - p_r) = -K [(p_l - p_r) - (p_l - p_r)_held]).
+Solution with the right-arm (fist position) task in the null space:
+
+.. math::
+
+    q' = q'_1 + N k,\\quad q'_1 = J^\\# r',\\quad
+    J^\\# = W^{-1} J^T (J W^{-1} J^T + \\lambda^2 I)^{-1},\\quad N = I - J^\\# J
+
+    k = W_a^{-1} \\hat J_a^T (\\hat J_a W_a^{-1} \\hat J_a^T + \\lambda^2 I)^{-1}
+        (r_a' - J_a q'_1),\\qquad \\hat J_a = J_a N
 
 Weight convention: **w_i is a cost** (a large w_i moves joint i less); the
 code stores and applies W^{-1}. CoM task: right-arm joints cost 100 (the
 paper's 0.01 used as an inverse weight), others 1. Arm task: waist cost 3,
-others 1 (the paper's numbers as costs). Damping: lambda^2 grows as the
-smallest eigenvalue s of J W^{-1} J^T (estimated as 1/||(J W^{-1} J^T)^{-1}||_F)
-falls below eps^2 (Nakamura): lambda^2 = lambda_max^2 (1 - s / eps^2).
+others 1 (the paper's numbers as costs). Damping (:mod:`.damped`): lambda^2
+grows as the smallest eigenvalue s of J W^{-1} J^T (estimated as
+1/||(J W^{-1} J^T)^{-1}||_F) falls below eps^2 (Nakamura):
+lambda^2 = lambda_max^2 (1 - s / eps^2).
 
 Joint limits: a joint whose next target would pass within ``limit_margin``
 of a limit while moving outwards is locked for this tick (its inverse
@@ -40,29 +48,23 @@ weight set to 0 in both tasks and the solution recomputed), and counted in
 its velocity limit, the null-space (arm) part is scaled down, q' = q'_1 + s N k
 with the largest s <= 1 that fits, counted in ``speed_scalings``; the
 balance (primary) part is never scaled. Nothing is clipped afterwards.
-
-Evaluation (one tick, few numpy calls). J is one product of a constant 0/+-1
-selection matrix with the kinematics' stacked Jacobian, written next to r' in
-one buffer [J | r'], so that a single product gives J^# [J | r'] = [J^# J | q'_1]
-(q'_1 = J^# r'), and a second J_a [J^# J | q'_1] gives J_a J^# J (hence
-J_a N = J_a - J_a J^# J) and J_a q'_1 together; [J^# J | q'_1] [-k; 1] + k
-is the whole solution q'_1 + N k. The 3 x 3 inverse of the fist task is the closed
-form (:mod:`.damped`). When no joint is near its speed or position limit (the
-usual tick) one test over [q'; q + q' dt] skips the limit handling.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from hoapstack.constants import TICK
 from hoapstack.model import Hoap2Model
-from hoapstack.wholebody.damped import damped_inverse, damped_inverse3
-from hoapstack.wholebody.kinematics import Kinematics, log3
+from hoapstack.wholebody.damped import damped_inverse
+from hoapstack.wholebody.kinematics import Kinematics
 
 RIGHT_ARM = ("r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow")
+LEFT, RIGHT = Kinematics.LEFT, Kinematics.RIGHT
+_MAX_LOCK_ROUNDS = 3  # re-solves per tick after locking joints at a limit
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,24 +76,81 @@ class IkWeights:
     other: float = 1.0
 
 
-def _selection(n_all: int = 18) -> np.ndarray:
-    """T with J = T J_all: rows [J_C - J_rv; J_C - J_lv; J_rw; J_lw] from the stacked
-    kinematics Jacobian (rows 0:3 CoM, 3:6 fist, 6:12 left [v; w], 12:18 right [v; w])."""
-    T = np.zeros((12, n_all))
-    eye = np.eye(3)
-    T[0:3, 0:3], T[0:3, 12:15] = eye, -eye
-    T[3:6, 0:3], T[3:6, 6:9] = eye, -eye
-    T[6:9, 15:18] = eye
-    T[9:12, 9:12] = eye
-    return T
+@dataclass(frozen=True, slots=True)
+class InverseWeights:
+    """The diagonals of W^-1 of the two tasks, (21,) each; 0 locks a joint."""
+
+    com: np.ndarray  # CoM/feet task
+    arm: np.ndarray  # fist task (in the null space)
+
+    @classmethod
+    def from_costs(cls, model: Hoap2Model, costs: IkWeights) -> InverseWeights:
+        """W^-1 from the joint costs (see the module docstring)."""
+        n = len(model.joint_names)
+        com = np.full(n, 1.0 / costs.other)
+        com[[model.joint_index(j) for j in RIGHT_ARM]] = 1.0 / costs.com_right_arm
+        arm = np.full(n, 1.0 / costs.other)
+        arm[model.joint_index("waist")] = 1.0 / costs.arm_waist
+        return cls(com, arm)
+
+    def locking(self, joints: np.ndarray) -> InverseWeights:
+        """These weights with the joints of the mask ``joints`` (21,) locked in both tasks."""
+        com, arm = self.com.copy(), self.arm.copy()
+        com[joints] = 0.0
+        arm[joints] = 0.0
+        return InverseWeights(com, arm)
 
 
-def _floats3(v) -> tuple[float, float, float]:
-    """A 3-vector (array or sequence) as three floats."""
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    x, y, z = v
-    return float(x), float(y), float(z)
+@dataclass(frozen=True, slots=True)
+class JointBounds:
+    """Where a joint locks ([lo, hi]: the limits less the margin) and how fast it may move."""
+
+    lo: np.ndarray     # [rad], (21,)
+    hi: np.ndarray     # [rad], (21,)
+    v_max: np.ndarray  # [rad/s], (21,)
+
+    @property
+    def mid(self) -> np.ndarray:
+        """Centre of [lo, hi] [rad], (21,)."""
+        return 0.5 * (self.lo + self.hi)
+
+    @property
+    def half(self) -> np.ndarray:
+        """Half width of [lo, hi] [rad], (21,)."""
+        return 0.5 * (self.hi - self.lo)
+
+
+@dataclass(slots=True)
+class HeldFeet:
+    """The feet's placement to hold (torso frame), taken by :meth:`ComIk.hold_feet`."""
+
+    rel: np.ndarray = field(default_factory=lambda: np.zeros(3))  # p_l - p_r [m], (3,)
+    rot: np.ndarray = field(default_factory=lambda: np.tile(np.eye(3), (2, 1, 1)))  # (2, 3, 3)
+
+
+@dataclass(slots=True)
+class TargetPositions:
+    """Positions at the target posture (torso frame), set by :meth:`ComIk.prepare`."""
+
+    com: np.ndarray = field(default_factory=lambda: np.zeros(3))             # [m], (3,)
+    fist: np.ndarray = field(default_factory=lambda: np.zeros(3))            # [m], (3,)
+    sole_pos: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))   # [m], (2, 3)
+    # first-order rotation of each sole from the kinematics' posture to the target [rad]
+    sole_rot_shift: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+
+
+@dataclass(slots=True)
+class IkCounters:
+    """What the limit handling did since the start."""
+
+    limit_counts: np.ndarray  # per joint: ticks it was locked at a limit, (21,)
+    speed_scalings: int = 0   # ticks on which the arm part was scaled to the speed limits
+
+
+def task_jacobian(k: Kinematics) -> np.ndarray:
+    """J of the primary task (module docstring), (12, 21), from the kinematics' Jacobians."""
+    J_v, J_w = k.J_sole[:, :3], k.J_sole[:, 3:]  # (2, 3, 21) each
+    return np.vstack([k.J_com - J_v[RIGHT], k.J_com - J_v[LEFT], J_w[RIGHT], J_w[LEFT]])
 
 
 class ComIk:
@@ -101,11 +160,15 @@ class ComIk:
         model: the nominal model.
         dt: tick [s] (for the joint-limit look-ahead).
         weights: joint costs.
-        feedback: gain [1/s] of the feet drift correction.
+        feedback: gain K [1/s] of the feet drift correction.
         eps: damping starts when the smallest eigenvalue of J W^-1 J^T is below eps^2
             (crouched: 6e-4; 1e-4 is reached at knees ~0.25 rad, 0 with straight legs).
         lam_max: maximum damping.
         limit_margin: distance to a joint limit [rad] at which an outward-moving joint locks.
+
+    Attributes:
+        J, r: the primary task's Jacobian (12, 21) and velocity r' (12,) of the last tick.
+        min_eig: the estimate s of the smallest eigenvalue of J W^-1 J^T in the last solve.
     """
 
     def __init__(self, model: Hoap2Model, dt: float = TICK, weights: IkWeights = IkWeights(),
@@ -113,61 +176,52 @@ class ComIk:
                  limit_margin: float = 0.005):
         self.model, self.dt, self.weights, self.feedback = model, dt, weights, feedback
         self.eps2, self.lam2_max = eps * eps, lam_max * lam_max
-        n = self._n = len(model.joint_names)
-        arm = [model.joint_index(j) for j in RIGHT_ARM]
-        waist = model.joint_index("waist")
-        self.w_com = np.full(n, 1.0 / weights.other)
-        self.w_com[arm] = 1.0 / weights.com_right_arm
-        self.w_arm = np.full(n, 1.0 / weights.other)
-        self.w_arm[waist] = 1.0 / weights.arm_waist
-        self.lo = model.lower + limit_margin
-        self.hi = model.upper - limit_margin
-        self._mid, self._half = 0.5 * (self.lo + self.hi), 0.5 * (self.hi - self.lo)
+        self.W = InverseWeights.from_costs(model, weights)
+        self.bounds = JointBounds(model.lower + limit_margin, model.upper - limit_margin,
+                                  np.asarray(model.velocity_limit, dtype=float) * 0.98)
         self.kin = Kinematics(model)
-        self._T = _selection(len(self.kin.J_all))
-        # [J | r'] in one buffer (see the module docstring), stored transposed so that
-        # every product can write into a C-contiguous block (np.dot(..., out=) needs that
-        # and costs half of np.matmul's dispatch); J and r are views into it
-        self._JrT = np.zeros((n + 1, 12))
-        self.J = self._JrT[:n].T
-        self.r = self._JrT[n]
-        self.limit_counts = np.zeros(n, dtype=int)
-        self.speed_scalings = 0
-        self.vmax = np.asarray(model.velocity_limit, dtype=float) * 0.98
-        self._check = np.zeros((2, n))
-        self._check_bound = np.stack([self.vmax, self._half - 1e-12])
-        self.min_eig = np.inf  # smallest eigenvalue estimate of J W^-1 J^T in the last solve
-        self._q1: np.ndarray | None = None  # the primary part of the last solution (arm task on)
-        self._feet_rel = np.zeros(3)     # held p_l - p_r (torso axes)
-        self._feet_rel_xyz = (0.0, 0.0, 0.0)
-        self._feet_rot = np.zeros((2, 3, 3))
-        self._feet_rot_T = np.zeros((2, 3, 3))
-        # positions at the target posture (set by prepare): CoM, fist, left and right sole
-        self.pos_t = (0.0,) * 12
-        self._rot_shift = (0.0,) * 6  # small rotations of the left and right sole
-        # work buffers of the solve
-        self._dq = np.zeros(n)
-        self._lin = np.zeros(len(self.kin.J_all))
-        self._JW = np.zeros((12, n))
-        self._A = np.zeros((12, 12))
-        self._A_diag = self._A.reshape(-1)[::13]  # a view of its diagonal
-        self._Jp = np.zeros((n, 12))
-        self._Z = np.zeros((n, n + 1))
-        self._Y = np.zeros((3, n + 1))
-        self._Jhat = np.zeros((3, n))
-        self._JhW = np.zeros((3, n))
-        self._xk = np.ones(n + 1)
+        self.held = HeldFeet()
+        self.target = TargetPositions()
+        self.counters = IkCounters(np.zeros(len(model.joint_names), dtype=int))
+        self.J = np.zeros((12, len(model.joint_names)))
+        self.r = np.zeros(12)
+        self.min_eig = np.inf
+        self._q1: np.ndarray | None = None  # the primary part of the last solve (arm task on)
+
+    # -- public ------------------------------------------------------------------
+    @property
+    def limit_counts(self) -> np.ndarray:
+        """Per joint: ticks on which the joint was locked at a limit, (21,)."""
+        return self.counters.limit_counts
+
+    @property
+    def speed_scalings(self) -> int:
+        """Ticks on which the arm part was scaled down to the velocity limits."""
+        return self.counters.speed_scalings
+
+    @property
+    def com_t(self) -> np.ndarray:
+        """CoM [m] at the target posture of the last :meth:`prepare`, (3,), torso frame."""
+        return self.target.com
+
+    @property
+    def fist_t(self) -> np.ndarray:
+        """Right fist [m] at the target posture, (3,)."""
+        return self.target.fist
+
+    @property
+    def sole_pos_t(self) -> np.ndarray:
+        """Left and right sole positions [m] at the target posture, (2, 3)."""
+        return self.target.sole_pos
 
     def hold_feet(self, q: np.ndarray) -> None:
-        """Take the feet's relative placement at posture q as the one to hold."""
+        """Take the feet's relative placement at posture q [rad] as the one to hold."""
         k = self.kin
         k.update(q)
-        self._feet_rel[:] = k.sole_pos[k.LEFT] - k.sole_pos[k.RIGHT]
-        self._feet_rel_xyz = tuple(self._feet_rel.tolist())
-        self._feet_rot[:] = k.sole_rot
-        self._feet_rot_T[:] = np.transpose(self._feet_rot, (0, 2, 1))
+        self.held = HeldFeet(k.sole_pos[LEFT] - k.sole_pos[RIGHT], k.sole_rot.copy())
 
-    def solve(self, q: np.ndarray, v_com: np.ndarray, v_fist: np.ndarray | None = None):
+    def solve(self, q: np.ndarray, v_com: np.ndarray,
+              v_fist: np.ndarray | None = None) -> tuple[np.ndarray, int]:
         """Joint velocities q' [rad/s], (21,) for CoM velocity v_com [m/s] (torso axes).
 
         Args:
@@ -186,159 +240,103 @@ class ComIk:
 
         With ``q_kin`` given, ``self.kin`` already holds the kinematics at q_kin (the
         measured posture, computed once per tick for the estimator too): the Jacobians
-        are taken there and the positions at q by first order, p(q) = p(q_kin) + J (q - q_kin),
-        and the feet's orientation errors log(R R_held^T) likewise shifted by J_w (q - q_kin);
-        the neglected terms are second order in the servo tracking error (~1e-6 m for
-        mrad errors). The positions are kept as floats (``pos_t``: CoM, fist, left
-        sole, right sole, 12 floats); :attr:`com_t` etc. give them as arrays.
+        are taken there and the positions at q by first order,
+
+        .. math::
+
+            p(q) = p(q_{kin}) + J_p\\,(q - q_{kin}),
+
+        and the feet's orientation errors log(R R_held^T) likewise shifted by
+        J_w (q - q_kin); the neglected terms are second order in the servo tracking
+        error (~1e-6 m for mrad errors). The positions are in :attr:`target`.
         """
         k = self.kin
         if q_kin is None:
             k.update(q)
-        (lx, ly, lz), (rx, ry, rz) = k.sole_pos.tolist()
-        cx, cy, cz = k.com.tolist()
-        fx, fy, fz = k.fist.tolist()
-        if q_kin is None:
-            self.pos_t = (cx, cy, cz, fx, fy, fz, lx, ly, lz, rx, ry, rz)
-            self._rot_shift = (0.0,) * 6
-        else:
-            np.subtract(q, q_kin, out=self._dq)
-            d = np.dot(k.J_all, self._dq, out=self._lin).tolist()  # CoM, fist, left, right
-            self.pos_t = (cx + d[0], cy + d[1], cz + d[2], fx + d[3], fy + d[4], fz + d[5],
-                          lx + d[6], ly + d[7], lz + d[8], rx + d[12], ry + d[13], rz + d[14])
-            self._rot_shift = (d[9], d[10], d[11], d[15], d[16], d[17])  # left w, right w
-        np.dot(k.J_all.T, self._T.T, out=self._JrT[:self._n])  # J^T = J_all^T T^T
+            q_kin = q
+        dq = q - q_kin                 # (21,)
+        d_sole = k.J_sole @ dq         # (2, 6): [dp; dtheta] of each sole
+        self.target = TargetPositions(com=k.com + k.J_com @ dq, fist=k.fist + k.J_fist @ dq,
+                                      sole_pos=k.sole_pos + d_sole[:, :3],
+                                      sole_rot_shift=d_sole[:, 3:])
+        self.J = task_jacobian(k)
 
-    @property
-    def com_t(self) -> np.ndarray:
-        """CoM [m] at the target posture of the last :meth:`prepare`, (3,), torso frame."""
-        return np.array(self.pos_t[0:3])
-
-    @property
-    def fist_t(self) -> np.ndarray:
-        """Right fist [m] at the target posture, (3,)."""
-        return np.array(self.pos_t[3:6])
-
-    @property
-    def sole_pos_t(self) -> np.ndarray:
-        """Left and right sole positions [m] at the target posture, (2, 3)."""
-        return np.array(self.pos_t[6:12]).reshape(2, 3)
-
-    def solve_prepared(self, q: np.ndarray, v_com: np.ndarray, v_fist: np.ndarray | None):
+    def solve_prepared(self, q: np.ndarray, v_com: np.ndarray,
+                       v_fist: np.ndarray | None) -> tuple[np.ndarray, int]:
         """:meth:`solve` after :meth:`prepare` (same arguments and result)."""
         self._build_task(v_com)
-        qd = self._solve_weighted(self.w_com, self.w_arm, v_fist)
-        if self._inside(q, qd):  # the usual tick: no speed or limit handling needed
-            return qd, 0
-        qd = self._fit_speed(qd)
+        W = self.W
+        qd = self._fit_speed(self._solve_weighted(W, v_fist))
         out = self._outward(q, qd)
-        if out is None:
-            return qd, 0
-        w_com, w_arm = self.w_com.copy(), self.w_arm.copy()
         locked = 0
-        for _ in range(3):
-            w_com[out] = 0.0
-            w_arm[out] = 0.0
-            self.limit_counts += out
-            locked += int(out.sum())
-            qd = self._fit_speed(self._solve_weighted(w_com, w_arm, v_fist))
-            out = self._outward(q, qd)
-            if out is not None:
-                out &= w_com > 0
-                if not out.any():
-                    out = None
+        for _ in range(_MAX_LOCK_ROUNDS):
             if out is None:
                 break
+            W = W.locking(out)
+            self.counters.limit_counts += out
+            locked += int(out.sum())
+            qd = self._fit_speed(self._solve_weighted(W, v_fist))
+            out = self._outward(q, qd)
+            if out is not None:
+                out &= W.com > 0  # a joint already locked cannot be locked again
+                if not out.any():
+                    out = None
         return qd, locked
 
-    def _inside(self, q: np.ndarray, qd: np.ndarray) -> bool:
-        """True when no joint is over its speed (|q'| > vmax) or in its limit band
-        (|q + q' dt - mid| > half): then :meth:`_fit_speed` and :meth:`_outward` would
-        change nothing. Both tests in one pass over the rows [q'; q - mid + q' dt]; the
-        band bound is 1e-12 rad tighter, so rounding never hides a joint from them."""
-        X = self._check
-        np.subtract(q, self._mid, out=X[1])
-        X[1] += qd * self.dt
-        X[0] = qd
-        return np.count_nonzero(np.abs(X) > self._check_bound) == 0
+    # -- internals ---------------------------------------------------------------
+    def _build_task(self, v_com: np.ndarray) -> None:
+        """r' of the module docstring, (12,), from the target positions and the held feet."""
+        K, t, held = self.feedback, self.target, self.held
+        v_com = np.asarray(v_com, dtype=float)
+        e_p = 0.5 * K * ((t.sole_pos[LEFT] - t.sole_pos[RIGHT]) - held.rel)  # (3,)
+        # orientation errors in torso axes at the kinematics' posture, shifted to the target
+        e_rot = [pin.log3(self.kin.sole_rot[f] @ held.rot[f].T) + t.sole_rot_shift[f]
+                 for f in (LEFT, RIGHT)]
+        self.r = np.concatenate([v_com - e_p, v_com + e_p, -K * e_rot[RIGHT], -K * e_rot[LEFT]])
+
+    def _solve_weighted(self, W: InverseWeights, v_fist: np.ndarray | None) -> np.ndarray:
+        """q' = q'_1 + N k of the module docstring with the inverse weights W."""
+        J, r = self.J, self.r
+        JW = J * W.com                                          # J W^-1, (12, 21)
+        A_inv, self.min_eig = damped_inverse(JW @ J.T, self.eps2, self.lam2_max)
+        J_pinv = JW.T @ A_inv                                   # J^#, (21, 12)
+        q1 = J_pinv @ r                                         # q'_1, (21,)
+        if v_fist is None:
+            self._q1 = None
+            return q1
+        J_a = self.kin.J_fist                                   # (3, 21)
+        N = np.eye(len(q1)) - J_pinv @ J                        # (21, 21)
+        J_hat = J_a @ N                                         # (3, 21)
+        JhW = J_hat * W.arm                                     # J_hat W_a^-1, (3, 21)
+        B_inv, _ = damped_inverse(JhW @ J_hat.T, self.eps2, self.lam2_max)
+        k = JhW.T @ (B_inv @ (np.asarray(v_fist, dtype=float) - J_a @ q1))  # (21,)
+        self._q1 = q1
+        return q1 + N @ k
 
     def _outward(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
-        """Joints whose next target would enter the limit margin while moving outwards.
+        """Joints whose next target q + q' dt enters the limit band while moving outwards.
 
         In the band iff |q + q' dt - mid| > half; None when no joint is (the usual case).
         """
-        off = qd * self.dt
-        off += q
-        off -= self._mid
-        if np.count_nonzero(np.abs(off) > self._half) == 0:
-            return None
-        out = (np.abs(off) > self._half) & (off * qd > 0)  # in the band: which way is it going?
+        off = q + qd * self.dt - self.bounds.mid
+        out = (np.abs(off) > self.bounds.half) & (off * qd > 0)
         return out if out.any() else None
 
     def _fit_speed(self, qd: np.ndarray) -> np.ndarray:
         """Scale the null-space (arm) part so that |q'_i| <= the velocity limit.
 
-        The last solve's primary part q'_1 is ``self._q1`` (None without an arm task);
-        the arm part is q' - q'_1 = N k.
+        With the last solve's primary part q'_1 (``self._q1``; None without an arm task)
+        and the arm part N k = q' - q'_1: q'_1 + s N k with the largest s in [0, 1] such
+        that |q'_1,i + s (N k)_i| <= v_max,i for every joint i over its limit.
         """
-        over = np.abs(qd) > self.vmax
-        if self._q1 is None or np.count_nonzero(over) == 0:
+        v_max = self.bounds.v_max
+        over = np.abs(qd) > v_max
+        if self._q1 is None or not over.any():
             return qd
-        base = self._q1
-        arm = qd - base
-        # largest s in [0, 1] with |base + s arm| <= vmax for every joint
-        s = 1.0
-        for i in np.flatnonzero(over):
-            if arm[i] == 0.0:
-                continue
-            bound = (np.sign(arm[i]) * self.vmax[i] - base[i]) / arm[i]
-            s = min(s, max(0.0, bound))
-        self.speed_scalings += 1
-        return base + s * arm
-
-    # -- internals -------------------------------------------------------------
-    def _build_task(self, v_com: np.ndarray) -> None:
-        r, K, k = self.r, self.feedback, self.kin
-        # drift: d/dt (p_l - p_r) = rows_r - rows_l should be -K e (3-vectors in floats)
-        lx, ly, lz, rx, ry, rz = self.pos_t[6:12]
-        hx, hy, hz = self._feet_rel_xyz
-        c = 0.5 * K
-        ex, ey, ez = c * ((lx - rx) - hx), c * ((ly - ry) - hy), c * ((lz - rz) - hz)
-        vx, vy, vz = _floats3(v_com)
-        # orientation error in torso axes, log(R R_held^T), to first order at the target
-        M = np.matmul(k.sole_rot, self._feet_rot_T)  # both feet at once, (2, 3, 3)
-        sl0, sl1, sl2, sr0, sr1, sr2 = self._rot_shift
-        Ml, Mr = M.tolist()
-        wr0, wr1, wr2 = log3(Mr)
-        wl0, wl1, wl2 = log3(Ml)
-        r[:] = (vx - ex, vy - ey, vz - ez, vx + ex, vy + ey, vz + ez,
-                -K * (wr0 + sr0), -K * (wr1 + sr1), -K * (wr2 + sr2),
-                -K * (wl0 + sl0), -K * (wl1 + sl1), -K * (wl2 + sl2))
-
-    def _solve_weighted(self, w_com, w_arm, v_fist):
-        n = self._n
-        JW = np.multiply(self.J, w_com, out=self._JW)      # J W^-1, (12, 21)
-        Ainv, self.min_eig = damped_inverse(np.dot(JW, self._JrT[:n], out=self._A),
-                                            self.eps2, self.lam2_max, self._A_diag)
-        Jp = np.dot(JW.T, Ainv, out=self._Jp)              # J#, (21, 12)
-        Z = np.dot(Jp, self._JrT.T, out=self._Z)           # [J# J | q'_1], (21, 22)
-        self._q1 = None
-        if v_fist is None:
-            return Z[:, n].copy()
-        Ja = self.kin.J_fist
-        Y = np.dot(Ja, Z, out=self._Y)                     # [J_a J# J | J_a q'_1], (3, 22)
-        Jhat = np.subtract(Ja, Y[:, :n], out=self._Jhat)   # J_a N, (3, 21)
-        JhW = np.multiply(Jhat, w_arm, out=self._JhW)
-        Binv, _ = damped_inverse3(JhW.dot(Jhat.T).tolist(), self.eps2, self.lam2_max)
-        fx, fy, fz = _floats3(v_fist)
-        y0, y1, y2 = Y[:, n].tolist()
-        e0, e1, e2 = fx - y0, fy - y1, fz - y2             # r_a' - J_a q'_1
-        b = Binv
-        u = (b[0] * e0 + b[1] * e1 + b[2] * e2, b[3] * e0 + b[4] * e1 + b[5] * e2,
-             b[6] * e0 + b[7] * e1 + b[8] * e2)            # B^-1 e
-        xk = self._xk                                       # [-k; 1], k = W_a^-1 Jhat^T B^-1 e
-        np.dot((-u[0], -u[1], -u[2]), JhW, out=xk[:n])
-        self._q1 = Z[:, n]
-        qd = Z.dot(xk)                                      # q'_1 - J# J k
-        qd -= xk[:n]                                        # + k: q'_1 + N k
-        return qd
+        q1 = self._q1
+        arm = qd - q1
+        i = over & (arm != 0.0)
+        s_i = (np.sign(arm[i]) * v_max[i] - q1[i]) / arm[i]  # where each joint hits its limit
+        s = min(1.0, max(0.0, float(s_i.min()))) if s_i.size else 1.0
+        self.counters.speed_scalings += 1
+        return q1 + s * arm

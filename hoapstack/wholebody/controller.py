@@ -26,7 +26,6 @@ whose stamp step is off by more than half a period are counted in
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,16 +34,14 @@ import pinocchio as pin
 from hoapstack.constants import GRAVITY, TICK
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
-from hoapstack.wholebody.com_ik import ComIk, IkWeights
+from hoapstack.wholebody.com_ik import LEFT, ComIk, IkWeights
 from hoapstack.wholebody.estimator import FlatFeetEstimator
 from hoapstack.wholebody.ip_pid import InvertedPendulumPid, PidGains
 from hoapstack.wholebody.punch import PunchParams, PunchTrajectory
 from hoapstack.wholebody.references import ComReference
 from hoapstack.wholebody.safety import SafetyLimits, SafetyMonitor
-from hoapstack.wholebody.zmp import SoleGeometry, zmp_from_forces
+from hoapstack.wholebody.zmp import SoleGeometry, SupportPolygon, zmp_from_forces
 from hoapstack.wholebody.zmp_compensation import ZmpCompensator
-
-_MIN_FORCE = 1e-6  # [N] total sole force below which there is no contact (zmp_from_forces)
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,6 +80,21 @@ class TickState:
     fist_target: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
+@dataclass(frozen=True, slots=True)
+class StartPose:
+    """What the first frame fixes: the world frame, the support polygon and what is held."""
+
+    t0: float                  # stamp of the first frame [s]
+    R_wb: np.ndarray           # torso rotation in the world, (3, 3)
+    soles: SoleGeometry        # sensor points on the ground
+    polygon: SupportPolygon    # the support polygon (world)
+    inner: SupportPolygon      # ... shrunk by zmp_inset: where the objective ZMP may go
+    com: np.ndarray            # CoM [m], (3,), world
+    height: float              # CoM height z_0 [m] to hold
+    fist: np.ndarray           # right fist [m], (3,), torso frame
+    hold: ComReference         # the reference without one given: hold the starting CoM
+
+
 class Controller:
     """Whole-body CoM/ZMP controller for double support.
 
@@ -102,11 +114,9 @@ class Controller:
         self.ticks = 0
         self.irregular_ticks = 0
         self.q_target: np.ndarray | None = None
-        self.com_origin = np.zeros(3)
-        self._t0 = self._t_prev = 0.0
+        self.start: StartPose | None = None
+        self._t_prev = 0.0
         self._punch: PunchTrajectory | None = None
-        self._fist_hold = np.zeros(3)
-        self._R_wb0 = np.eye(3)
 
     # -- public ------------------------------------------------------------------
     @property
@@ -115,9 +125,14 @@ class Controller:
         return self.ik.limit_counts
 
     @property
-    def polygon(self):
+    def polygon(self) -> SupportPolygon | None:
         """The support polygon (world, fixed at the first frame), or None before it."""
-        return getattr(self, "_polygon", None)
+        return self.start.polygon if self.start is not None else None
+
+    @property
+    def com_origin(self) -> np.ndarray:
+        """The CoM at the first frame [m], (3,), world (zeros before it)."""
+        return self.start.com if self.start is not None else np.zeros(3)
 
     @property
     def tripped(self) -> str | None:
@@ -126,144 +141,129 @@ class Controller:
 
     def time(self, frame: SensorFrame) -> float:
         """Controller time [s] of a frame: its stamp minus the first frame's."""
-        return frame.t - self._t0
+        return frame.t - (self.start.t0 if self.start is not None else 0.0)
 
     def tick(self, frame: SensorFrame, reference: ComReference | None = None) -> JointCommand:
         """One control period: sensor frame in, joint position targets out."""
-        if self.q_target is None:
-            self._start(frame)
+        if self.start is None:
+            self.start = self._start(frame)
         else:
             step = frame.t - self._t_prev
             if abs(step - self.config.dt) > 0.5 * self.config.dt:
                 self.irregular_ticks += 1
+        start, _, q_target = self._running()
+        s, cfg, est = self.state, self.config, self.estimator
         self._t_prev = frame.t
         self.ticks += 1
-        s, cfg = self.state, self.config
-        t = s.t = frame.t - self._t0
-        est = self.estimator
+        t = s.t = frame.t - start.t0
         self.ik.kin.update(frame.q)  # the one kinematics pass of the tick (measured q)
         est.update_from(self.ik.kin, frame.dq)
-        s.com[:] = com = est.com_xyz
-        s.com_velocity[:] = est.com_velocity_xyz
-        cx, cy, cz = com
-        # ZMP p = sum f_i s_i / sum f_i over f_i = max(reading, 0), eight sensors in floats
-        raw = frame.sole_forces.tolist()
-        sx = sy = total = 0.0
-        for f, (px, py) in zip(raw, self._zmp_points, strict=True):
-            if f <= 0.0:  # a sensor cannot pull (NaN passes through, as with np.maximum)
-                continue
-            sx += f * px
-            sy += f * py
-            total += f
-        s.force_total = total
-        if not math.isfinite(cx + cy + cz + sum(raw)):
+        s.com[:] = est.com
+        s.com_velocity[:] = est.com_velocity
+        zmp, s.force_total = zmp_from_forces(frame.sole_forces, start.soles.points)
+        if not (np.isfinite(est.com).all() and np.isfinite(frame.sole_forces).all()):
             self.safety.trip(t, "non-finite sensor data")
             return self._hold()
-        if total >= _MIN_FORCE:  # without contact keep the last ZMP; the monitor counts the ticks
-            zx, zy = sx / total, sy / total
-            s.zmp[0], s.zmp[1] = zx, zy
-        else:
-            zx, zy = s.zmp.tolist()
-        s.zmp_margin = self._polygon.margin((zx, zy))
-        ref = reference if reference is not None else self._hold_ref
-        com_error = s.com_error = self._com_error(ref, cx, cy)
-        if self.safety.check(t, frame.health, total, s.zmp_margin, com_error):
+        if zmp is not None:  # without contact keep the last ZMP; the monitor counts the ticks
+            s.zmp[:] = zmp
+        s.zmp_margin = start.polygon.margin(s.zmp)
+        ref = reference if reference is not None else start.hold
+        s.com_error = self._com_error(ref)
+        if self.safety.check(t, frame.health, s.force_total, s.zmp_margin, s.com_error):
             return self._hold()
-        q_dot = self._control(t, ref, frame.q, com, est.com_velocity_xyz, (zx, zy))
-        self.q_target += q_dot * cfg.dt
-        return JointCommand(self.q_target.copy(), q_dot)
+        q_dot = self._control(t, ref, frame.q, est.com, est.com_velocity, s.zmp)
+        q_target += q_dot * cfg.dt
+        return JointCommand(q_target.copy(), q_dot)
 
     # -- internals -----------------------------------------------------------------
-    def _start(self, frame: SensorFrame) -> None:
-        cfg, model = self.config, self.model
-        self._t0 = self._t_prev = frame.t
+    def _running(self) -> tuple[StartPose, InvertedPendulumPid, np.ndarray]:
+        """What the first frame created: the start pose, the IP PID and the targets q_t."""
+        if self.start is None or self.pid is None or self.q_target is None:
+            raise RuntimeError("the controller has not seen its first frame")
+        return self.start, self.pid, self.q_target
+
+    def _start(self, frame: SensorFrame) -> StartPose:
+        """Fix the world frame, the polygon and the held fist at the first frame."""
+        cfg, model, est, ik = self.config, self.model, self.estimator, self.ik
+        self._t_prev = frame.t
         q = np.array(frame.q, dtype=float)
         self.q_target = q.copy()
-        est = self.estimator
         est.start(q)
         est.update(q, np.zeros_like(q))
-        self._R_wb0 = est.R_wb.copy()
-        self._R_rows = tuple(tuple(row) for row in self._R_wb0.tolist())
-        base = _se3(est.R_wb, est.p_wb)
-        self._sensors = SoleGeometry.from_model(model, q, base)
-        self._polygon = self._sensors.polygon()
-        self._zmp_points = tuple(tuple(p) for p in self._sensors.points.tolist())
-        self._inner = self._polygon.shrunk(cfg.zmp_inset)
-        self.com_origin = est.com.copy()
-        self._hold_ref = ComReference.hold(self.com_origin)
-        self._height = float(est.com[2])
-        self.ik.hold_feet(q)
-        self.ik.kin.update(q)
-        self._fist_hold = self.ik.kin.fist.copy()
-        self._fist_hold_xyz = tuple(self._fist_hold.tolist())
+        soles = SoleGeometry.from_model(model, q, pin.SE3(est.R_wb.copy(), est.p_wb.copy()))
+        polygon = soles.polygon()
+        ik.hold_feet(q)
+        ik.kin.update(q)
+        start = StartPose(t0=frame.t, R_wb=est.R_wb.copy(), soles=soles, polygon=polygon,
+                          inner=polygon.shrunk(cfg.zmp_inset), com=est.com.copy(),
+                          height=float(est.com[2]), fist=ik.kin.fist.copy(),
+                          hold=ComReference.hold(est.com))
         if cfg.punch is not None:
-            self._punch = PunchTrajectory(self._fist_hold, cfg.punch)
-        omega2 = GRAVITY / self._height
+            self._punch = PunchTrajectory(start.fist, cfg.punch)
+        omega2 = GRAVITY / start.height
         self.pid = InvertedPendulumPid(PidGains.from_poles(cfg.pid_pole, omega2), cfg.dt)
-        zmp, _ = zmp_from_forces(frame.sole_forces, self._sensors.points)
+        zmp, _ = zmp_from_forces(frame.sole_forces, soles.points)
         zmp = zmp if zmp is not None else est.com[:2]  # the first frame may precede contact
         self.state.zmp[:] = zmp
         self.pid.reset(zmp)
         self.compensator.reset()
+        return start
 
-    def _com_error(self, ref: ComReference, cx: float, cy: float) -> float:
-        s = self.state
+    def _com_error(self, ref: ComReference) -> float:
+        """|x_r - x| [m] (position mode) or the deviation from the integrated v_ref."""
+        s, (_, pid, _) = self.state, self._running()
         if ref.mode == "position":
             s.com_ref[:] = ref.position
-            rx, ry = ref.position.tolist()
-            return math.hypot(rx - cx, ry - cy)
+            return float(np.linalg.norm(ref.position - s.com[:2]))
         # velocity mode: the PID's integral is the deviation from the integrated reference
-        s.com_ref[:] = s.com[:2] - self.pid.integral
-        return math.hypot(self.pid.integral[0], self.pid.integral[1])
+        s.com_ref[:] = s.com[:2] - pid.integral
+        return float(np.linalg.norm(pid.integral))
 
-    def _control(self, t: float, ref: ComReference, q_measured: np.ndarray, com, com_velocity,
-                 zmp) -> np.ndarray:
-        """Steps 2-5 of the module docstring; 2- and 3-vectors in plain floats."""
+    def _control(self, t: float, ref: ComReference, q_measured: np.ndarray, com: np.ndarray,
+                 com_velocity: np.ndarray, zmp: np.ndarray) -> np.ndarray:
+        """Steps 2-5 of the module docstring: q' [rad/s], (21,).
+
+        Args:
+            t: controller time [s].
+            ref: the CoM reference of this tick.
+            q_measured: measured joint angles [rad], (21,) (``ik.kin`` holds them already).
+            com, com_velocity: measured CoM [m] and its velocity [m/s], (3,) each, world.
+            zmp: measured ZMP [m], (2,), world.
+        """
         s, cfg, ik = self.state, self.config, self.ik
-        ik.prepare(self.q_target, q_measured)
-        cx, cy, cz = com
-        vx, vy, _ = com_velocity
-        omega2 = GRAVITY / max(cz, 0.05)
+        start, pid, q_target = self._running()
+        ik.prepare(q_target, q_measured)
+        omega2 = GRAVITY / max(com[2], 0.05)
         # the PID's x'' is the commanded one: the measured x'' = w^2 (x - p) carries the
         # servo-compliance rocking mode (see zmp_compensation) and destabilises the loop
-        ax, ay = self.compensator.acceleration_xy()
-        vrx, vry = ref.velocity.tolist()
+        a_cmd = self.compensator.acceleration
+        v_ref = ref.velocity
         if ref.mode == "position":
-            rx, ry = ref.position.tolist()
-            vrx, vry = vrx + cfg.k_com * (rx - cx), vry + cfg.k_com * (ry - cy)
+            v_ref = v_ref + cfg.k_com * (ref.position - com[:2])  # x_r' + K_C (x_r - x)
         if cfg.zmp_objective is None:
-            arx, ary = ref.acceleration.tolist()
-            pox, poy = self.pid.step_xy(vx, vy, ax, ay, vrx, vry, arx, ary, self._inner)
+            p_o = pid.step(com_velocity[:2], a_cmd, v_ref, ref.acceleration, start.inner)
         else:
-            pox, poy = (float(v) for v in cfg.zmp_objective)
-        s.zmp_objective[0], s.zmp_objective[1] = pox, poy
-        dx, dy = self.compensator.step_xy(zmp[0], zmp[1], pox, poy, omega2, cx, cy)
-        # CoM height of the commanded posture over the left sole, world axes
-        p = ik.pos_t  # CoM, fist, left sole, right sole at the target posture (torso frame)
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._R_rows
-        z_cmd = r20 * (p[0] - p[6]) + r21 * (p[1] - p[7]) + r22 * (p[2] - p[8])
-        wx, wy, wz = dx / cfg.dt, dy / cfg.dt, cfg.k_height * (self._height - z_cmd)
-        v_com = (r00 * wx + r10 * wy + r20 * wz,  # R_wb0^T v_world
-                 r01 * wx + r11 * wy + r21 * wz,
-                 r02 * wx + r12 * wy + r22 * wz)
+            p_o = np.array(cfg.zmp_objective, dtype=float)
+        s.zmp_objective[:] = p_o
+        delta = self.compensator.step(zmp, p_o, omega2, com)  # Delta r_{i+1} [m], world x-y
+        # CoM velocity in the world: x-y from the compensation, z holds the height z_0 of
+        # the commanded posture's CoM over the left sole (world axes); then torso axes
+        z_cmd = start.R_wb[2] @ (ik.com_t - ik.sole_pos_t[LEFT])
+        v_world = np.append(delta / cfg.dt, cfg.k_height * (start.height - z_cmd))
+        v_com = start.R_wb.T @ v_world
         v_fist = None
         if self._punch is not None or cfg.fist_hold:
             if self._punch is not None:
-                target, vel = self._punch.at_xyz(t)
+                fist_ref, fist_vel = self._punch.at(t)
             else:
-                target, vel = self._fist_hold_xyz, (0.0, 0.0, 0.0)
-            s.fist_target[:] = target
+                fist_ref, fist_vel = start.fist, np.zeros(3)
+            s.fist_target[:] = fist_ref
             s.fist[:] = ik.kin.fist  # measured
-            k = cfg.k_fist
-            v_fist = (vel[0] + k * (target[0] - p[3]), vel[1] + k * (target[1] - p[4]),
-                      vel[2] + k * (target[2] - p[5]))
-        q_dot, _ = ik.solve_prepared(self.q_target, v_com, v_fist)
+            v_fist = fist_vel + cfg.k_fist * (fist_ref - ik.fist_t)
+        q_dot, _ = ik.solve_prepared(q_target, v_com, v_fist)
         return q_dot
 
     def _hold(self) -> JointCommand:
         """Safe hold: the targets stay where they are, no feed-forward velocity."""
-        return JointCommand(self.q_target.copy(), np.zeros_like(self.q_target))
-
-
-def _se3(R: np.ndarray, p: np.ndarray) -> pin.SE3:
-    return pin.SE3(np.array(R), np.array(p))
+        _, _, q_target = self._running()
+        return JointCommand(q_target.copy(), np.zeros_like(q_target))

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hoapstack.constants import TICK
+from hoapstack.wholebody.zmp import SupportPolygon
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,34 +76,28 @@ class InvertedPendulumPid:
         self.integral[:] = 0.0
 
     def step(self, v: np.ndarray, a: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray,
-             polygon=None) -> np.ndarray:
-        """One tick: returns the objective ZMP [m], (2,) (a view).
+             polygon: SupportPolygon | None = None) -> np.ndarray:
+        """One tick of p_o' (module docstring), integrated: returns the objective ZMP [m], (2,).
+
+        .. math::
+
+            E_{i+1} = E_i + e\\,dt,\\quad
+            p_{o,i+1} = p_{o,i} + dt\\,[K_P e + K_I E_{i+1} + K_D (v' - v'_{ref})],
+            \\quad e = v - v_{ref}
 
         Args:
-            v, a: measured CoM velocity [m/s] and acceleration [m/s^2] (x, y).
-            v_ref, a_ref: reference CoM velocity and its derivative.
-            polygon: a :class:`~hoapstack.wholebody.zmp.SupportPolygon` to keep p_o in.
+            v, a: CoM velocity [m/s] and acceleration [m/s^2], (2,) each (x, y).
+            v_ref, a_ref: reference CoM velocity and its derivative, (2,) each.
+            polygon: a support polygon to keep p_o in; while p_o is held at its edge
+                the integral E stays (anti-windup).
         """
-        self.step_xy(float(v[0]), float(v[1]), float(a[0]), float(a[1]), float(v_ref[0]),
-                     float(v_ref[1]), float(a_ref[0]), float(a_ref[1]), polygon)
-        return self.zmp_objective
-
-    def step_xy(self, vx: float, vy: float, ax: float, ay: float, vrx: float, vry: float,
-                arx: float, ary: float, polygon=None) -> tuple[float, float]:
-        """:meth:`step` on plain floats (the controller's path); returns p_o as floats."""
         g, dt = self.gains, self.dt
-        # two axes in plain floats: numpy costs ~1 us per operation on 2-vectors
-        ex, ey = vx - vrx, vy - vry
-        ix, iy = self.integral.tolist()
-        dax, day = ax - arx, ay - ary
-        po = self.zmp_objective
-        px, py = po.tolist()
-        nx = px + dt * (g.kp * ex + g.ki * (ix + ex * dt) + g.kd * dax)
-        ny = py + dt * (g.kp * ey + g.ki * (iy + ey * dt) + g.kd * day)
-        po[0], po[1] = nx, ny
-        if polygon is not None and polygon.margin((nx, ny)) < 0.0:
-            po[:] = polygon.project(po)  # held at the edge: freeze the integral (anti-windup)
-            nx, ny = po.tolist()
+        e = v - v_ref
+        integral = self.integral + e * dt
+        p_o = self.zmp_objective + dt * (g.kp * e + g.ki * integral + g.kd * (a - a_ref))
+        if polygon is not None and polygon.margin(p_o) < 0.0:
+            p_o = polygon.project(p_o)
         else:
-            self.integral[0], self.integral[1] = ix + ex * dt, iy + ey * dt
-        return nx, ny
+            self.integral = integral
+        self.zmp_objective = p_o
+        return p_o

@@ -10,34 +10,12 @@ Jacobians are then read from pinocchio's buffers without recomputation.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pinocchio as pin
 
 from hoapstack.model import BASE_NQ, BASE_NV, Hoap2Model
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
-def log3(R) -> tuple[float, float, float]:
-    """The rotation vector w = theta u of a rotation matrix R (nested rows), as floats.
-
-    With v = vee(R - R^T) / 2 = sin(theta) u and cos(theta) = (tr R - 1) / 2,
-    theta = atan2(|v|, cos theta) and w = (theta / sin theta) v; theta / sin theta
-    -> 1 + theta^2 / 6 for small angles. Beyond 90 degrees (where v loses the axis)
-    it falls back to ``pin.log3``. Cheaper than ``pin.log3`` for the feet's
-    small errors at 1 kHz (no numpy conversions).
-    """
-    (a, b, c), (d, e, f), (g, h, i) = R
-    vx, vy, vz = 0.5 * (h - f), 0.5 * (c - g), 0.5 * (d - b)
-    cos = 0.5 * (a + e + i - 1.0)
-    if cos < 0.0:
-        return tuple(pin.log3(np.array(R, dtype=float)).tolist())
-    sin = math.sqrt(vx * vx + vy * vy + vz * vz)
-    theta = math.atan2(sin, cos)
-    k = theta / sin if sin > 1e-6 else 1.0 + theta * theta / 6.0
-    return k * vx, k * vy, k * vz
 
 
 class Kinematics:

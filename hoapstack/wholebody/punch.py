@@ -64,36 +64,28 @@ class PunchTrajectory:
         self.start = np.array(start, dtype=float)
         self.params = params
         self.pre = np.array(params.pre_punch, dtype=float)
-        self._start = tuple(self.start.tolist())
-        self._pre = tuple(self.pre.tolist())
-        self._span = tuple((self.pre - self.start).tolist())  # pre - start
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Target fist position [m] and velocity [m/s], (3,) each."""
-        pos, vel = self.at_xyz(t)
-        return np.array(pos), np.array(vel)
-
-    def at_xyz(self, t: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """:meth:`at` as float triples (the controller's 1 kHz path)."""
+        """Target fist position [m] and velocity [m/s] at time t [s], (3,) each."""
         P = self.params
         u = (t - P.t_raise) / P.raise_duration
         if u <= 0.0:
-            return self._start, (0.0, 0.0, 0.0)
-        if u < 1.0:
+            return self.start.copy(), np.zeros(3)
+        if u < 1.0:  # raise: x = start + s(u) (pre - start)
             s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
             ds = 30.0 * u * u * (1.0 - u) ** 2 / P.raise_duration
-            (ax, ay, az), (dx, dy, dz) = self._start, self._span
-            return (ax + s * dx, ay + s * dy, az + s * dz), (ds * dx, ds * dy, ds * dz)
-        x, vx = self._pre[0], 0.0
+            span = self.pre - self.start
+            return self.start + s * span, ds * span
+        x, vx = self.pre[0], 0.0
         tau = t - P.t_a
         quarter = 0.25 / P.frequency
-        if 0.0 < tau <= quarter:
+        if 0.0 < tau <= quarter:  # out-stroke: x = p sin(2 pi f tau) + q
             w = 2.0 * math.pi * P.frequency
             x = P.p * math.sin(w * tau) + P.q
             vx = P.p * w * math.cos(w * tau)
-        elif quarter < tau < quarter + P.return_duration:
+        elif quarter < tau < quarter + P.return_duration:  # min-jerk back to q
             u = (tau - quarter) / P.return_duration
             s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
             x = P.q + P.p * (1.0 - s)
             vx = -P.p * 30.0 * u * u * (1.0 - u) ** 2 / P.return_duration
-        return (x, self._pre[1], self._pre[2]), (vx, 0.0, 0.0)
+        return np.array([x, self.pre[1], self.pre[2]]), np.array([vx, 0.0, 0.0])

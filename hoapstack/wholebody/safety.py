@@ -66,7 +66,7 @@ class SafetyMonitor:
         if self.reason is not None:
             return True
         L = self.limits
-        bad = int(health) & _STOP  # int arithmetic: IntFlag's operators cost ~1 us each
+        bad = int(health) & _STOP  # the stop bits that are set
         if bad:
             self.trip(t, f"backend health {Health(bad)!r}")
             return True

@@ -51,8 +51,6 @@ shifts the measured ZMP, not the predicted one) without exciting the mode.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from hoapstack.constants import TICK
@@ -77,68 +75,53 @@ class ZmpCompensator:
         self.dt, self.gain, self.beta, self.max_speed = dt, gain, beta, max_speed
         self.delta = np.zeros(2)        # Delta r_i [m]
         self.delta_prev = np.zeros(2)   # Delta r_{i-1} [m]
-        self._acc = np.zeros(2)
         self.saturations = 0
 
     def reset(self, velocity: np.ndarray | None = None) -> None:
         """Start from a commanded CoM velocity [m/s] (zero: at rest, zero acceleration)."""
         v = np.zeros(2) if velocity is None else np.asarray(velocity, dtype=float)[:2]
-        self.delta[:] = v * self.dt
-        self.delta_prev[:] = self.delta
+        self.delta = v * self.dt
+        self.delta_prev = self.delta.copy()
 
     def step(self, zmp: np.ndarray, zmp_objective: np.ndarray, omega2: float,
              com: np.ndarray | None = None) -> np.ndarray:
-        """Advance one tick; returns Delta r_{i+1} [m], (2,) (a view: copy to keep it).
+        """Advance one tick; returns Delta r_{i+1} [m], (2,).
+
+        With a_i dt^2 = Delta r_i - Delta r_{i-1} and K = w^2 dt^2 (module docstring):
+
+        .. math::
+
+            \\Delta r_{i+1} = \\Delta r_i + a_i dt^2 + k \\beta K (p_i - p_o)
+                + (1 - \\beta)\\,[k K (x_i - p_o) - k\\,a_i dt^2]
+
+        and then capped at ``max_speed * dt`` in length.
 
         Args:
             zmp: measured ZMP p_i [m], (2,).
             zmp_objective: objective ZMP p_o [m], (2,).
             omega2: w^2 = (g + z'') / (z - z_p) [1/s^2].
-            com: measured CoM x_i [m] for the model share; None uses the pure law (beta = 1).
+            com: measured CoM x_i [m], (2,) or (3,), for the model share; None uses the
+                pure law (beta = 1).
         """
-        cx, cy = (0.0, 0.0) if com is None else (float(com[0]), float(com[1]))
-        self.step_xy(float(zmp[0]), float(zmp[1]), float(zmp_objective[0]),
-                     float(zmp_objective[1]), omega2, cx, cy, com is not None)
-        return self.delta
-
-    def step_xy(self, px: float, py: float, pox: float, poy: float, omega2: float,
-                cx: float = 0.0, cy: float = 0.0, model: bool = True) -> tuple[float, float]:
-        """:meth:`step` on plain floats (the controller's path); returns Delta r_{i+1} [m].
-
-        ``model`` False is ``com=None`` (the pure law, beta = 1).
-        """
-        K = self.gain * omega2 * self.dt * self.dt
-        b = self.beta if model else 1.0
-        dx, dy = self.delta.tolist()
-        qx, qy = self.delta_prev.tolist()
-        # plain floats: numpy costs ~1 us per operation on 2-vectors
-        ax, ay = dx - qx, dy - qy  # a_i dt^2
-        nx = dx + ax + b * K * (px - pox)
-        ny = dy + ay + b * K * (py - poy)
-        if b < 1.0:
-            nx += (1.0 - b) * (K * (cx - pox) - self.gain * ax)
-            ny += (1.0 - b) * (K * (cy - poy) - self.gain * ay)
+        K = self.gain * omega2 * self.dt * self.dt  # k K of the docstring
+        beta = self.beta if com is not None else 1.0
+        acc = self.delta - self.delta_prev           # a_i dt^2, (2,)
+        delta = self.delta + acc + beta * K * (zmp - zmp_objective)
+        if com is not None and beta < 1.0:
+            delta += (1.0 - beta) * (K * (com[:2] - zmp_objective) - self.gain * acc)
         cap = self.max_speed * self.dt
-        n = math.hypot(nx, ny)
-        if n > cap:
-            nx, ny = nx * cap / n, ny * cap / n
+        length = float(np.linalg.norm(delta))
+        if length > cap:
+            delta = delta * cap / length
             self.saturations += 1
-        self.delta_prev[0], self.delta_prev[1] = dx, dy
-        self.delta[0], self.delta[1] = nx, ny
-        return nx, ny
+        self.delta_prev = self.delta
+        self.delta = delta
+        return delta
 
     @property
     def acceleration(self) -> np.ndarray:
-        """Commanded CoM acceleration (Delta r_{i+1} - Delta r_i) / dt^2 [m/s^2], (2,) (a view)."""
-        self._acc[0], self._acc[1] = self.acceleration_xy()
-        return self._acc
-
-    def acceleration_xy(self) -> tuple[float, float]:
-        """:attr:`acceleration` as two floats."""
-        k = 1.0 / (self.dt * self.dt)
-        dx, dy = self.delta.tolist()
-        px, py = self.delta_prev.tolist()
-        return (dx - px) * k, (dy - py) * k
+        """Commanded CoM acceleration (Delta r_{i+1} - Delta r_i) / dt^2 [m/s^2], (2,)."""
+        return (self.delta - self.delta_prev) / (self.dt * self.dt)
 
     @property
     def velocity(self) -> np.ndarray:

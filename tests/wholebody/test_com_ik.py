@@ -120,10 +120,10 @@ def test_damping_near_the_straight_leg_singularity(model, crouched):
         ik = ComIk(model, lam_max=lam)
         ik.hold_feet(q)
         ik.prepare(q)
-        JW = ik.J * ik.w_com
+        JW = ik.J * ik.W.com
         _, V = np.linalg.eigh(JW @ ik.J.T)
         ik.r[:] = 0.05 * V[:, 0]  # 5 cm/s along the least reachable task direction
-        qd = ik._solve_weighted(ik.w_com, ik.w_arm, None)
+        qd = ik._solve_weighted(ik.W, None)
         assert ik.min_eig < ik.eps2
         speeds[lam] = np.abs(qd).max()
     assert speeds[0.01] < 5.0 and speeds[0.0] > 50.0

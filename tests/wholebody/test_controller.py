@@ -25,7 +25,7 @@ def test_time_comes_from_the_frame_stamps(model, crouched):
         c.tick(frame(t0 + 0.001 * k, crouched))
     assert c.state.t == pytest.approx(0.039, abs=1e-9)
     c.ik.kin.update(crouched)
-    expected, _ = PunchTrajectory(c._fist_hold, c.config.punch).at(0.039)
+    expected, _ = PunchTrajectory(c.start.fist, c.config.punch).at(0.039)
     assert np.allclose(c.state.fist_target, expected)
     assert c.irregular_ticks == 0
     c.tick(frame(t0 + 0.045, crouched))  # five periods later: counted, time still from stamp
