@@ -52,99 +52,30 @@ balance (primary) part is never scaled. Nothing is clipped afterwards.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 import pinocchio as pin
 
 from hoapstack.constants import TICK
 from hoapstack.model import Hoap2Model
 from hoapstack.wholebody.damped import damped_inverse
+from hoapstack.wholebody.ik_state import (
+    RIGHT_ARM,
+    HeldFeet,
+    IkCounters,
+    IkWeights,
+    InverseWeights,
+    JointBounds,
+    TargetPositions,
+)
 from hoapstack.wholebody.kinematics import Kinematics
 
-RIGHT_ARM = ("r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow")
+__all__ = ["LEFT", "RIGHT", "RIGHT_ARM", "ComIk", "HeldFeet", "IkCounters", "IkWeights",
+           "InverseWeights", "JointBounds", "TargetPositions", "task_jacobian"]
+
+
 LEFT, RIGHT = Kinematics.LEFT, Kinematics.RIGHT
 _MAX_LOCK_ROUNDS = 3  # re-solves per tick after locking joints at a limit
-
-
-@dataclass(frozen=True, slots=True)
-class IkWeights:
-    """Joint costs (large = moves less) of the two tasks."""
-
-    com_right_arm: float = 100.0
-    arm_waist: float = 3.0
-    other: float = 1.0
-
-
-@dataclass(frozen=True, slots=True)
-class InverseWeights:
-    """The diagonals of W^-1 of the two tasks, (21,) each; 0 locks a joint."""
-
-    com: np.ndarray  # CoM/feet task
-    arm: np.ndarray  # fist task (in the null space)
-
-    @classmethod
-    def from_costs(cls, model: Hoap2Model, costs: IkWeights) -> InverseWeights:
-        """W^-1 from the joint costs (see the module docstring)."""
-        n = len(model.joint_names)
-        com = np.full(n, 1.0 / costs.other)
-        com[[model.joint_index(j) for j in RIGHT_ARM]] = 1.0 / costs.com_right_arm
-        arm = np.full(n, 1.0 / costs.other)
-        arm[model.joint_index("waist")] = 1.0 / costs.arm_waist
-        return cls(com, arm)
-
-    def locking(self, joints: np.ndarray) -> InverseWeights:
-        """These weights with the joints of the mask ``joints`` (21,) locked in both tasks."""
-        com, arm = self.com.copy(), self.arm.copy()
-        com[joints] = 0.0
-        arm[joints] = 0.0
-        return InverseWeights(com, arm)
-
-
-@dataclass(frozen=True, slots=True)
-class JointBounds:
-    """Where a joint locks ([lo, hi]: the limits less the margin) and how fast it may move."""
-
-    lo: np.ndarray     # [rad], (21,)
-    hi: np.ndarray     # [rad], (21,)
-    v_max: np.ndarray  # [rad/s], (21,)
-
-    @property
-    def mid(self) -> np.ndarray:
-        """Centre of [lo, hi] [rad], (21,)."""
-        return 0.5 * (self.lo + self.hi)
-
-    @property
-    def half(self) -> np.ndarray:
-        """Half width of [lo, hi] [rad], (21,)."""
-        return 0.5 * (self.hi - self.lo)
-
-
-@dataclass(slots=True)
-class HeldFeet:
-    """The feet's placement to hold (torso frame), taken by :meth:`ComIk.hold_feet`."""
-
-    rel: np.ndarray = field(default_factory=lambda: np.zeros(3))  # p_l - p_r [m], (3,)
-    rot: np.ndarray = field(default_factory=lambda: np.tile(np.eye(3), (2, 1, 1)))  # (2, 3, 3)
-
-
-@dataclass(slots=True)
-class TargetPositions:
-    """Positions at the target posture (torso frame), set by :meth:`ComIk.prepare`."""
-
-    com: np.ndarray = field(default_factory=lambda: np.zeros(3))             # [m], (3,)
-    fist: np.ndarray = field(default_factory=lambda: np.zeros(3))            # [m], (3,)
-    sole_pos: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))   # [m], (2, 3)
-    # first-order rotation of each sole from the kinematics' posture to the target [rad]
-    sole_rot_shift: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
-
-
-@dataclass(slots=True)
-class IkCounters:
-    """What the limit handling did since the start."""
-
-    limit_counts: np.ndarray  # per joint: ticks it was locked at a limit, (21,)
-    speed_scalings: int = 0   # ticks on which the arm part was scaled to the speed limits
+_DEFAULT_WEIGHTS = IkWeights()
 
 
 def task_jacobian(k: Kinematics) -> np.ndarray:
@@ -171,7 +102,7 @@ class ComIk:
         min_eig: the estimate s of the smallest eigenvalue of J W^-1 J^T in the last solve.
     """
 
-    def __init__(self, model: Hoap2Model, dt: float = TICK, weights: IkWeights = IkWeights(),
+    def __init__(self, model: Hoap2Model, dt: float = TICK, weights: IkWeights = _DEFAULT_WEIGHTS,
                  feedback: float = 20.0, eps: float = 0.01, lam_max: float = 0.01,
                  limit_margin: float = 0.005):
         self.model, self.dt, self.weights, self.feedback = model, dt, weights, feedback
