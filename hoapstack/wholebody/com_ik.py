@@ -81,7 +81,7 @@ _DEFAULT_WEIGHTS = IkWeights()
 def task_jacobian(k: Kinematics) -> np.ndarray:
     """J of the primary task (module docstring), (12, 21), from the kinematics' Jacobians."""
     J_v, J_w = k.J_sole[:, :3], k.J_sole[:, 3:]  # (2, 3, 21) each
-    return np.vstack([k.J_com - J_v[RIGHT], k.J_com - J_v[LEFT], J_w[RIGHT], J_w[LEFT]])
+    return np.concatenate([k.J_com - J_v[RIGHT], k.J_com - J_v[LEFT], J_w[RIGHT], J_w[LEFT]])
 
 
 class ComIk:
@@ -108,8 +108,9 @@ class ComIk:
         self.model, self.dt, self.weights, self.feedback = model, dt, weights, feedback
         self.eps2, self.lam2_max = eps * eps, lam_max * lam_max
         self.W = InverseWeights.from_costs(model, weights)
-        self.bounds = JointBounds(model.lower + limit_margin, model.upper - limit_margin,
-                                  np.asarray(model.velocity_limit, dtype=float) * 0.98)
+        self.bounds = JointBounds.from_limits(model.lower + limit_margin,
+                                              model.upper - limit_margin,
+                                              np.asarray(model.velocity_limit) * 0.98)
         self.kin = Kinematics(model)
         self.held = HeldFeet()
         self.target = TargetPositions()
@@ -235,14 +236,14 @@ class ComIk:
         if v_fist is None:
             self._q1 = None
             return q1
+        # N = I - J^# J is applied as x - J^# (J x), never formed as a (21, 21) matrix
         J_a = self.kin.J_fist                                   # (3, 21)
-        N = np.eye(len(q1)) - J_pinv @ J                        # (21, 21)
-        J_hat = J_a @ N                                         # (3, 21)
+        J_hat = J_a - (J_a @ J_pinv) @ J                        # J_a N, (3, 21)
         JhW = J_hat * W.arm                                     # J_hat W_a^-1, (3, 21)
         B_inv, _ = damped_inverse(JhW @ J_hat.T, self.eps2, self.lam2_max)
         k = JhW.T @ (B_inv @ (np.asarray(v_fist, dtype=float) - J_a @ q1))  # (21,)
         self._q1 = q1
-        return q1 + N @ k
+        return q1 + (k - J_pinv @ (J @ k))                      # q'_1 + N k
 
     def _outward(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
         """Joints whose next target q + q' dt enters the limit band while moving outwards.

@@ -26,6 +26,7 @@ whose stamp step is off by more than half a period are counted in
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -214,10 +215,10 @@ class Controller:
         s, (_, pid, _) = self.state, self._running()
         if ref.mode == "position":
             s.com_ref[:] = ref.position
-            return float(np.linalg.norm(ref.position - s.com[:2]))
+            return math.hypot(*(ref.position - s.com[:2]))
         # velocity mode: the PID's integral is the deviation from the integrated reference
         s.com_ref[:] = s.com[:2] - pid.integral
-        return float(np.linalg.norm(pid.integral))
+        return math.hypot(*pid.integral)
 
     def _control(self, t: float, ref: ComReference, q_measured: np.ndarray, com: np.ndarray,
                  com_velocity: np.ndarray, zmp: np.ndarray) -> np.ndarray:
@@ -249,7 +250,8 @@ class Controller:
         # CoM velocity in the world: x-y from the compensation, z holds the height z_0 of
         # the commanded posture's CoM over the left sole (world axes); then torso axes
         z_cmd = start.R_wb[2] @ (ik.com_t - ik.sole_pos_t[LEFT])
-        v_world = np.append(delta / cfg.dt, cfg.k_height * (start.height - z_cmd))
+        v_world = np.array([delta[0] / cfg.dt, delta[1] / cfg.dt,
+                            cfg.k_height * (start.height - z_cmd)])
         v_com = start.R_wb.T @ v_world
         v_fist = None
         if self._punch is not None or cfg.fist_hold:

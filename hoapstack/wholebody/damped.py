@@ -41,7 +41,7 @@ def damped_inverse(A: np.ndarray, eps2: float, lam2_max: float) -> tuple[np.ndar
     I = np.eye(len(A))  # noqa: E741 - the identity, as in the equations
     A = A + TINY * I
     A_inv = np.linalg.inv(A)
-    norm = float(np.linalg.norm(A_inv))  # ||A^-1||_F
+    norm = math.sqrt(np.vdot(A_inv, A_inv))  # ||A^-1||_F
     s = 1.0 / norm if 0.0 < norm < math.inf else 0.0
     if s < eps2:
         lam2 = lam2_max * (1.0 - s / eps2)

@@ -52,17 +52,14 @@ class JointBounds:
 
     lo: np.ndarray     # [rad], (21,)
     hi: np.ndarray     # [rad], (21,)
+    mid: np.ndarray    # centre (lo + hi) / 2 [rad], (21,)
+    half: np.ndarray   # half width (hi - lo) / 2 [rad], (21,)
     v_max: np.ndarray  # [rad/s], (21,)
 
-    @property
-    def mid(self) -> np.ndarray:
-        """Centre of [lo, hi] [rad], (21,)."""
-        return 0.5 * (self.lo + self.hi)
-
-    @property
-    def half(self) -> np.ndarray:
-        """Half width of [lo, hi] [rad], (21,)."""
-        return 0.5 * (self.hi - self.lo)
+    @classmethod
+    def from_limits(cls, lo: np.ndarray, hi: np.ndarray, v_max: np.ndarray) -> JointBounds:
+        """Bounds [lo, hi] [rad] and speed limits [rad/s], (21,) each."""
+        return cls(lo, hi, 0.5 * (lo + hi), 0.5 * (hi - lo), np.asarray(v_max, dtype=float))
 
 
 @dataclass(slots=True)

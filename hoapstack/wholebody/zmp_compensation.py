@@ -51,6 +51,8 @@ shifts the measured ZMP, not the predicted one) without exciting the mode.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from hoapstack.constants import TICK
@@ -110,7 +112,7 @@ class ZmpCompensator:
         if com is not None and beta < 1.0:
             delta += (1.0 - beta) * (K * (com[:2] - zmp_objective) - self.gain * acc)
         cap = self.max_speed * self.dt
-        length = float(np.linalg.norm(delta))
+        length = math.hypot(*delta)
         if length > cap:
             delta = delta * cap / length
             self.saturations += 1
