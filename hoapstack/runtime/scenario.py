@@ -135,7 +135,8 @@ class WholeBodyRun:
         """Write the log as one .npz (format in the module docstring)."""
         n = self.n
         arrays = {k: self.log[k][:n] for k in LOG_KEYS if k != "polygon"}
-        arrays["polygon"] = self.controller.polygon.vertices
+        polygon = self.controller.polygon
+        arrays["polygon"] = polygon.vertices if polygon is not None else np.zeros((0, 2))
         meta = {"version": LOG_VERSION, "config": _jsonable(asdict(self.controller.config)),
                 "summary": self.summary()}
         np.savez_compressed(path, meta=np.array(json.dumps(meta)),
