@@ -18,10 +18,13 @@ from typing import Any
 
 import numpy as np
 
+from hoapstack.argtypes import finite_float, positive_float, positive_int
 from hoapstack.exceptions import HoapError
 from hoapstack.hal.config import CLI, cli_fields
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.registry import config_class, make_config, names
+
+__all__ = ["finite_float", "positive_float", "positive_int"]  # re-exported argument types
 
 BACKEND_FLAGS = "backend_flags"  # the parsed args' attribute: dest -> (flag, backends)
 
@@ -30,44 +33,11 @@ class UsageError(HoapError):
     """Bad command-line usage (exit code 2)."""
 
 
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
-
-
-def finite_float(text: str) -> float:
-    """argparse type: any finite number."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return value
-
-
 def spread_m(text: str) -> float:
     """argparse type: an initial CoM offset range along psi, within [0, 0.02] m."""
     value = finite_float(text)
     if not 0.0 <= value <= 0.02:
         raise argparse.ArgumentTypeError(f"must be within [0, 0.02] m, got {text!r}")
-    return value
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
     return value
 
 

@@ -8,8 +8,8 @@ parsed values into an :class:`~hoapstack.hal.emulator.assembly.EmulatorConfig`.
 from __future__ import annotations
 
 import argparse
-import math
 
+from hoapstack.argtypes import positive_float, positive_int
 from hoapstack.hal.emulator.assembly import PLANTS, EmulatorConfig
 from hoapstack.hal.emulator.exceptions import EmulatorError
 from hoapstack.hal.emulator.runner import FAULTS, FaultSpec
@@ -22,21 +22,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plant", choices=PLANTS, default="kinematic",
                    help="what moves behind the protocol (default: kinematic)")
     p.add_argument("--fault", choices=FAULTS, default="none", help="link fault to inject")
-    p.add_argument("--fault-rate", type=_positive_float, default=0.05,
+    p.add_argument("--fault-rate", type=positive_float, default=0.05,
                    help="probability per answer of drop/corrupt/delay (default 0.05)")
-    p.add_argument("--fault-after", type=_positive_int, default=1000,
+    p.add_argument("--fault-after", type=positive_int, default=1000,
                    help="disconnect after this many commands (default 1000)")
-    p.add_argument("--fault-duration", type=_positive_float, default=0.5,
+    p.add_argument("--fault-duration", type=positive_float, default=0.5,
                    help="disconnect: seconds before the cable comes back (default 0.5)")
-    p.add_argument("--fault-delay", type=_positive_float, default=0.005,
+    p.add_argument("--fault-delay", type=positive_float, default=0.005,
                    help="delay: seconds an answer is held back (default 0.005)")
     p.add_argument("--seed", type=int, default=0, help="seed of the fault draws")
     p.add_argument("--posture", default="crouched", help="starting posture (calibration name)")
     p.add_argument("--calibration", help="the device's calibration file (default: the robot's)")
-    p.add_argument("--protocol-version", type=_positive_int, default=PROTOCOL_VERSION,
+    p.add_argument("--protocol-version", type=positive_int, default=PROTOCOL_VERSION,
                    help=f"protocol version to speak (default {PROTOCOL_VERSION}; another one "
                         "plays a mismatched firmware)")
-    p.add_argument("--max-seconds", type=_positive_float, help="stop after this long")
+    p.add_argument("--max-seconds", type=positive_float, help="stop after this long")
     p.add_argument("--json", action="store_true", help="print a JSON summary when stopped")
 
 
@@ -48,25 +48,3 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
                       args.fault_delay, args.seed)
     return EmulatorConfig(args.link, args.plant, fault, args.posture, args.calibration,
                           args.protocol_version)
-
-
-def _positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return value

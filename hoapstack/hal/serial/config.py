@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass
 
+from hoapstack.argtypes import int_in_range, positive_float
 from hoapstack.calibration import Calibration
 from hoapstack.hal.config import BackendConfig, option
 from hoapstack.hal.exceptions import HalError
@@ -30,15 +31,8 @@ def cpu_list(text: str) -> tuple[int, ...]:
     return cpus
 
 
-def rt_priority(text: str) -> int:
-    """Parse a SCHED_FIFO priority 1..99."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if not 1 <= value <= 99:
-        raise argparse.ArgumentTypeError(f"SCHED_FIFO priority must be 1..99, got {value}")
-    return value
+rt_priority = int_in_range(1, 99)
+"""A SCHED_FIFO priority, 1..99."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,7 +61,7 @@ class SerialConfig(BackendConfig):
     baud: int = option(3_000_000, help="line rate [bit/s]", type=int)
     calibration: Calibration | None = None
     deadline: float = option(0.02, help="watchdog: longest wait for a valid STATE [s]",
-                             metavar="S")
+                             type=positive_float, metavar="S")
     timeout: float = 0.002
     retries: int = 2
     on_loss: str = option("hold", help="what the servos do on a fault",
