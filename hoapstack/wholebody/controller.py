@@ -18,6 +18,16 @@ ground truth):
    integrated into the position targets: q_t += q' dt.
 6. Safety monitor (:mod:`.safety`): once tripped the targets freeze (safe hold).
 
+Start-up (the first frame): by default the controller takes over from the
+*measured* posture, q_t = q (what the behaviour reference and the learned
+policies were made with). On a position-servoed robot that replaces the targets
+in force by the sagged posture, and the servos let go of the load for a tick
+(DART: the total sole force dips from 70 N to 43 N). :meth:`Controller.take_over`
+starts instead from the targets in force: q_t, the held feet, the fist and the
+CoM height come from them, the world frame, the support polygon and the CoM
+reference (the estimate at that moment) from the measurement, so the first
+output is those targets plus one integration step.
+
 Time for the references and the punch is the frame stamp minus the first
 frame's stamp. The control laws assume the nominal period ``dt``; frames
 whose stamp step is off by more than half a period are counted in
@@ -33,6 +43,7 @@ import numpy as np
 import pinocchio as pin
 
 from hoapstack.constants import GRAVITY, TICK
+from hoapstack.exceptions import HoapError
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
 from hoapstack.wholebody.com_ik import LEFT, ComIk, IkWeights
@@ -43,6 +54,10 @@ from hoapstack.wholebody.references import ComReference
 from hoapstack.wholebody.safety import SafetyLimits, SafetyMonitor
 from hoapstack.wholebody.zmp import SoleGeometry, SupportPolygon, zmp_from_forces
 from hoapstack.wholebody.zmp_compensation import ZmpCompensator
+
+
+class StartError(HoapError):
+    """The controller cannot take over: bad targets in force, or it has started already."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,6 +109,8 @@ class StartPose:
     height: float              # CoM height z_0 [m] to hold
     fist: np.ndarray           # right fist [m], (3,), torso frame
     hold: ComReference         # the reference without one given: hold the starting CoM
+    q_from: np.ndarray | None = None  # the targets in force it took over from [rad], (21,);
+    #                                   None: it started from the measured posture
 
 
 class Controller:
@@ -118,6 +135,7 @@ class Controller:
         self.start: StartPose | None = None
         self._t_prev = 0.0
         self._punch: PunchTrajectory | None = None
+        self._q_from: np.ndarray | None = None  # set by take_over for the first tick
 
     # -- public ------------------------------------------------------------------
     @property
@@ -144,10 +162,41 @@ class Controller:
         """Controller time [s] of a frame: its stamp minus the first frame's."""
         return frame.t - (self.start.t0 if self.start is not None else 0.0)
 
+    def take_over(self, frame: SensorFrame, q_in_force: np.ndarray,
+                  reference: ComReference | None = None) -> JointCommand:
+        """The first tick, bumpless: start from the servo targets in force, not the measured q.
+
+        Args:
+            frame: the first sensor frame.
+            q_in_force: the targets the servos hold now [rad], (21,): the last applied
+                command (``backend.write``'s result) or the backend's ``hold_command()``.
+            reference: this tick's CoM reference; None holds the CoM estimated now.
+
+        Returns:
+            The first command: ``q_in_force`` plus one integration step.
+
+        Raises:
+            StartError: the controller has started already, or ``q_in_force`` is not
+                21 finite angles.
+        """
+        if self.start is not None:
+            raise StartError("the controller has started already: take_over is its first tick")
+        q_from = np.array(q_in_force, dtype=float)
+        n = len(self.model.joint_names)
+        if q_from.shape != (n,) or not np.isfinite(q_from).all():
+            raise StartError(f"targets in force must be {n} finite angles [rad], got shape "
+                             f"{q_from.shape}")
+        self._q_from = q_from
+        return self.tick(frame, reference)
+
     def tick(self, frame: SensorFrame, reference: ComReference | None = None) -> JointCommand:
-        """One control period: sensor frame in, joint position targets out."""
+        """One control period: sensor frame in, joint position targets out.
+
+        The first tick starts from the measured posture (module docstring); use
+        :meth:`take_over` for the first tick to start from the targets in force.
+        """
         if self.start is None:
-            self.start = self._start(frame)
+            self.start = self._start(frame, self._q_from)
         else:
             step = frame.t - self._t_prev
             if abs(step - self.config.dt) > 0.5 * self.config.dt:
@@ -183,22 +232,37 @@ class Controller:
             raise RuntimeError("the controller has not seen its first frame")
         return self.start, self.pid, self.q_target
 
-    def _start(self, frame: SensorFrame) -> StartPose:
-        """Fix the world frame, the polygon and the held fist at the first frame."""
+    def _start(self, frame: SensorFrame, q_from: np.ndarray | None = None) -> StartPose:
+        """Fix the world frame, the polygon and the held fist at the first frame.
+
+        Args:
+            frame: the first frame.
+            q_from: the targets in force [rad], (21,), to start the targets, the held
+                feet, fist and CoM height from; None: the measured posture (the default).
+        """
         cfg, model, est, ik = self.config, self.model, self.estimator, self.ik
         self._t_prev = frame.t
         q = np.array(frame.q, dtype=float)
-        self.q_target = q.copy()
+        # the world, the polygon and the CoM reference are where the robot is (measured);
+        # what the targets hold (feet, fist, height) is taken from the targets themselves,
+        # or their feedback would pull the targets to the sagged posture over a few ticks
+        q_t = q if q_from is None else q_from
+        self.q_target = q_t.copy()
         est.start(q)
         est.update(q, np.zeros_like(q))
         soles = SoleGeometry.from_model(model, q, pin.SE3(est.R_wb.copy(), est.p_wb.copy()))
         polygon = soles.polygon()
-        ik.hold_feet(q)
-        ik.kin.update(q)
+        ik.hold_feet(q_t)
+        ik.kin.update(q_t)
+        if q_from is None:
+            height = float(est.com[2])
+        else:  # the targets' CoM over the left sole, world axes: what _control holds
+            height = float(est.R_wb[2] @ (ik.kin.com - ik.kin.sole_pos[LEFT]))
         start = StartPose(t0=frame.t, R_wb=est.R_wb.copy(), soles=soles, polygon=polygon,
                           inner=polygon.shrunk(cfg.zmp_inset), com=est.com.copy(),
-                          height=float(est.com[2]), fist=ik.kin.fist.copy(),
-                          hold=ComReference.hold(est.com))
+                          height=height, fist=ik.kin.fist.copy(),
+                          hold=ComReference.hold(est.com),
+                          q_from=None if q_from is None else q_from.copy())
         if cfg.punch is not None:
             self._punch = PunchTrajectory(start.fist, cfg.punch)
         omega2 = GRAVITY / start.height
