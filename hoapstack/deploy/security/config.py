@@ -115,10 +115,11 @@ def robot_acl(lab: Lab) -> dict[str, Any]:
         _rule("robot-out", ["put", "reply", "declare_queryable", "liveliness_token"],
               [f"{k.prefix}/**"], ["egress"]),
     ]
-    subjects = [{"id": "policy", "cert_common_names": list(lab.policy_cns)},
-                {"id": "operator", "cert_common_names": list(lab.operator_cns)},
-                # No CN listed: any peer, and with mTLS every peer holds a lab certificate.
-                {"id": "authenticated"}]
+    subjects: list[dict[str, Any]] = [
+        {"id": "policy", "cert_common_names": list(lab.policy_cns)},
+        {"id": "operator", "cert_common_names": list(lab.operator_cns)},
+        # No CN listed: any peer, and with mTLS every peer holds a lab certificate.
+        {"id": "authenticated"}]
     if not lab.operator_cns:
         subjects = [s for s in subjects if s["id"] != "operator"]
     policies = [{"rules": ["command", "estop", "policy-token"], "subjects": ["policy"]},
