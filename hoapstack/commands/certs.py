@@ -12,9 +12,11 @@ runs with ``--zenoh-config <folder>/zenoh.json5``. See docs/security.md.
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from hoapstack.deploy.bus import check_endpoint
+from hoapstack.deploy.errors import InvalidEndpoint
 from hoapstack.deploy.security.bundle import write_lab
 from hoapstack.deploy.security.config import CONFIG_FILE, Lab
 
@@ -29,7 +31,7 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--robot-id", default="hoap2", help="robot id (default hoap2)")
     p.add_argument("--robot-listen", action="append", default=[], metavar="ENDPOINT",
-                   type=check_endpoint,
+                   type=_tls_endpoint,
                    help="the robot's TLS endpoint, e.g. tls/192.168.1.10:7447 (repeatable; "
                         "default tls/127.0.0.1:7447); the other nodes connect to it")
     p.add_argument("--robot-host", action="append", default=[], metavar="NAME",
@@ -45,6 +47,16 @@ def register(sub) -> None:
                    help="overwrite existing node keys, certificates and configs (an existing "
                         "CA is always reused, never overwritten)")
     p.set_defaults(func=run)
+
+
+def _tls_endpoint(text: str) -> str:
+    """argparse type: a well-formed ``tls/<host>:<port>`` endpoint."""
+    try:
+        if check_endpoint(text).partition("/")[0] != "tls":
+            raise InvalidEndpoint(text, "the robot listens on tls/ only")
+    except InvalidEndpoint as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return text
 
 
 def run(args) -> int:

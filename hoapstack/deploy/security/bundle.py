@@ -89,8 +89,8 @@ def write_lab(out: str | Path, lab: Lab, *, robot_listen: Iterable[str] = (),
     hosts = [*robot_hosts, *(_host(e) for e in listen or ())]
     node_dirs = {cn: out / cn for _, cn in lab.members()}
     if not force:  # all or nothing: check before writing anything
-        existing = [str(p / f) for p in node_dirs.values() for f in (CERT_FILE, KEY_FILE)
-                    if (p / f).exists()]
+        files = (CERT_FILE, KEY_FILE, CA_FILE, CONFIG_FILE)
+        existing = [str(p / f) for p in node_dirs.values() for f in files if (p / f).exists()]
         if existing:
             raise CertificateError(f"{existing[0]} exists; pass --force to overwrite it")
     ca, reused = _ca(out / "ca", force)
