@@ -43,9 +43,11 @@ def robot_main(config: str, lifetime: float) -> int:
     from hoapstack.deploy.messages import ComVelocityCommand, EStop, RobotState
 
     signal.alarm(int(lifetime) + 1)  # never outlive the test, whatever happens
+    lock = threading.Lock()
 
     def say(*words: object) -> None:
-        print(*words, flush=True)
+        with lock:  # callbacks run on several Zenoh threads: one whole line at a time
+            print(*words, flush=True)
 
     with Bus(make_config(config_file=config), ROBOT) as bus:
         k = bus.keys
