@@ -4,7 +4,7 @@ Made with the ``cryptography`` package (never by shelling out to openssl): ECDSA
 in PKCS#8 PEM, X.509 v3 certificates signed by the lab's own CA. Each node certificate
 carries both extended key usages, server and client, because a Zenoh peer may be either
 side of a link; its subject common name (CN) is the identity the robot's access control
-matches (:mod:`hoapstack.deploy.security.acl`). Its subject alternative names are
+matches (:func:`hoapstack.deploy.security.config.robot_acl`). Its subject alternative names are
 ``localhost``, ``127.0.0.1`` and the hostnames/addresses given, so a peer that connects to
 ``tls/<host>:<port>`` can check it reached the right machine.
 """
