@@ -70,7 +70,7 @@ from hoapstack.wholebody.ik_state import (
 from hoapstack.wholebody.kinematics import Kinematics
 
 __all__ = ["LEFT", "RIGHT", "RIGHT_ARM", "ComIk", "HeldFeet", "IkCounters", "IkWeights",
-           "InverseWeights", "JointBounds", "TargetPositions", "task_jacobian"]
+           "InverseWeights", "JointBounds", "TargetPositions", "task_jacobian", "task_selection"]
 
 
 LEFT, RIGHT = Kinematics.LEFT, Kinematics.RIGHT
@@ -78,10 +78,27 @@ _MAX_LOCK_ROUNDS = 3  # re-solves per tick after locking joints at a limit
 _DEFAULT_WEIGHTS = IkWeights()
 
 
+def task_selection() -> np.ndarray:
+    """S with J = S J_all (module docstring), (12, 18): rows of 0 and +-1 that pick
+    J_C - J_{r,v}, J_C - J_{l,v}, J_{r,w}, J_{l,w} out of the kinematics' stacked
+    Jacobian (rows 0:3 CoM, 3:6 fist, 6:12 left sole [v; w], 12:18 right sole [v; w]).
+    Exact: each element of S J_all is one difference or one copy."""
+    I = np.eye(3)  # noqa: E741 - the identity, as in the equations
+    S = np.zeros((12, 18))
+    S[0:3, 0:3], S[0:3, 12:15] = I, -I  # J_C - J_{r,v}
+    S[3:6, 0:3], S[3:6, 6:9] = I, -I    # J_C - J_{l,v}
+    S[6:9, 15:18] = I                   # J_{r,w}
+    S[9:12, 9:12] = I                   # J_{l,w}
+    S.setflags(write=False)
+    return S
+
+
+TASK_SELECTION = task_selection()
+
+
 def task_jacobian(k: Kinematics) -> np.ndarray:
-    """J of the primary task (module docstring), (12, 21), from the kinematics' Jacobians."""
-    J_v, J_w = k.J_sole[:, :3], k.J_sole[:, 3:]  # (2, 3, 21) each
-    return np.concatenate([k.J_com - J_v[RIGHT], k.J_com - J_v[LEFT], J_w[RIGHT], J_w[LEFT]])
+    """J of the primary task (module docstring), (12, 21): J = S J_all."""
+    return TASK_SELECTION @ k.J_all
 
 
 class ComIk:
@@ -150,7 +167,7 @@ class ComIk:
         """Take the feet's relative placement at posture q [rad] as the one to hold."""
         k = self.kin
         k.update(q)
-        self.held = HeldFeet(k.sole_pos[LEFT] - k.sole_pos[RIGHT], k.sole_rot.copy())
+        self.held = HeldFeet.at(k.sole_pos[LEFT] - k.sole_pos[RIGHT], k.sole_rot)
 
     def solve(self, q: np.ndarray, v_com: np.ndarray,
               v_fist: np.ndarray | None = None) -> tuple[np.ndarray, int]:
@@ -186,11 +203,8 @@ class ComIk:
         if q_kin is None:
             k.update(q)
             q_kin = q
-        dq = q - q_kin                 # (21,)
-        d_sole = k.J_sole @ dq         # (2, 6): [dp; dtheta] of each sole
-        self.target = TargetPositions(com=k.com + k.J_com @ dq, fist=k.fist + k.J_fist @ dq,
-                                      sole_pos=k.sole_pos + d_sole[:, :3],
-                                      sole_rot_shift=d_sole[:, 3:])
+        # every position (and each sole's rotation from q_kin) at once, in J_all's rows
+        self.target = TargetPositions.from_stacked(k.x_all + k.J_all @ (q - q_kin))
         self.J = task_jacobian(k)
 
     def solve_prepared(self, q: np.ndarray, v_com: np.ndarray,
@@ -221,10 +235,12 @@ class ComIk:
         K, t, held = self.feedback, self.target, self.held
         v_com = np.asarray(v_com, dtype=float)
         e_p = 0.5 * K * ((t.sole_pos[LEFT] - t.sole_pos[RIGHT]) - held.rel)  # (3,)
-        # orientation errors in torso axes at the kinematics' posture, shifted to the target
-        e_rot = [pin.log3(self.kin.sole_rot[f] @ held.rot[f].T) + t.sole_rot_shift[f]
-                 for f in (LEFT, RIGHT)]
-        self.r = np.concatenate([v_com - e_p, v_com + e_p, -K * e_rot[RIGHT], -K * e_rot[LEFT]])
+        # orientation errors e_f = log(R_f R_f,held^T) in torso axes at the kinematics'
+        # posture (both feet in one product), shifted to the target
+        R_err = self.kin.sole_rot @ held.rot_T  # (2, 3, 3)
+        e_r = pin.log3(R_err[RIGHT]) + t.sole_rot_shift[RIGHT]
+        e_l = pin.log3(R_err[LEFT]) + t.sole_rot_shift[LEFT]
+        self.r = np.concatenate([v_com - e_p, v_com + e_p, -K * e_r, -K * e_l])
 
     def _solve_weighted(self, W: InverseWeights, v_fist: np.ndarray | None) -> np.ndarray:
         """q' = q'_1 + N k of the module docstring with the inverse weights W."""

@@ -86,9 +86,10 @@ class FlatFeetEstimator:
         L = k.LEFT
         p_l = k.sole_pos[L]
         R_wb = k.sole_rot[L].T.copy()  # the kinematics' buffers change with the next update
-        v_sole = k.J_sole[L] @ dq      # (6,): [v_l; w_l], torso axes
+        v = k.J_all @ dq               # every velocity at once (rows of J_all), torso axes
+        v_C, v_l, w_l = v[0:3], v[6:9], v[9:12]
         c_rel = k.com - p_l            # c_b - p_l, (3,)
         self.R_wb = R_wb
         self.p_wb = self.left_sole_world - R_wb @ p_l
         self.com = R_wb @ c_rel + self.left_sole_world
-        self.com_velocity = R_wb @ ((k.J_com @ dq - v_sole[:3]) + pin.skew(c_rel) @ v_sole[3:])
+        self.com_velocity = R_wb @ ((v_C - v_l) + pin.skew(c_rel) @ w_l)

@@ -68,6 +68,13 @@ class HeldFeet:
 
     rel: np.ndarray = field(default_factory=lambda: np.zeros(3))  # p_l - p_r [m], (3,)
     rot: np.ndarray = field(default_factory=lambda: np.tile(np.eye(3), (2, 1, 1)))  # (2, 3, 3)
+    rot_T: np.ndarray = field(default_factory=lambda: np.tile(np.eye(3), (2, 1, 1)))  # R^T
+
+    @classmethod
+    def at(cls, rel: np.ndarray, rot: np.ndarray) -> HeldFeet:
+        """Hold p_l - p_r = rel [m] (3,) and the soles' rotations rot (2, 3, 3) (copied)."""
+        rot = np.array(rot, dtype=float)
+        return cls(np.array(rel, dtype=float), rot, rot.transpose(0, 2, 1).copy())
 
 
 @dataclass(slots=True)
@@ -79,6 +86,13 @@ class TargetPositions:
     sole_pos: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))   # [m], (2, 3)
     # first-order rotation of each sole from the kinematics' posture to the target [rad]
     sole_rot_shift: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+
+    @classmethod
+    def from_stacked(cls, x: np.ndarray) -> TargetPositions:
+        """From the quantities stacked as the rows of ``Kinematics.J_all``, (18,): CoM, fist,
+        [p; rotation] of the left and of the right sole; the fields are views into x."""
+        soles = x[6:18].reshape(2, 6)
+        return cls(com=x[0:3], fist=x[3:6], sole_pos=soles[:, :3], sole_rot_shift=soles[:, 3:])
 
 
 @dataclass(slots=True)

@@ -29,10 +29,13 @@ class Kinematics:
         J_com: CoM Jacobian, (3, 21).
         sole_pos: positions of the left and right sole frames [m], (2, 3).
         sole_rot: their rotations, (2, 3, 3).
-        H_sole: their homogeneous placements (2, 4, 4); sole_pos and sole_rot are views.
+        H_sole: their homogeneous placements (2, 4, 4); sole_rot is a view.
         J_sole: their Jacobians [v; w], (2, 6, 21).
         fist: right fist position [m], (3,); J_fist its linear Jacobian (3, 21).
         J_all: all of the Jacobians stacked (18, 21); the others are views into it.
+        x_all: the quantities whose velocities J_all gives, stacked alike (18,): CoM, fist,
+            [p; 0] of each sole (a rotation is measured from this posture, so it is 0 here);
+            com, fist and sole_pos are views into it.
     """
 
     LEFT, RIGHT = 0, 1
@@ -52,13 +55,15 @@ class Kinematics:
         self.J_com = self.J_all[0:3]
         self.J_fist = self.J_all[3:6]
         self.J_sole = self.J_all[6:18].reshape(2, 6, n)  # a view
-        self.com = np.zeros(3)
-        # the soles' homogeneous placements, written in one assignment per sole; position
-        # and rotation are views into them
+        # the positions in the rows of J_all, so that a first-order shift of all of them is
+        # one product: x(q) = x_all + J_all (q - q_kin) (see ComIk.prepare)
+        self.x_all = np.zeros(18)
+        self.com = self.x_all[0:3]
+        self.fist = self.x_all[3:6]
+        self.sole_pos = self.x_all[6:18].reshape(2, 6)[:, :3]  # a view
+        # the soles' homogeneous placements, one assignment per sole; sole_rot is a view
         self.H_sole = np.zeros((2, 4, 4))
-        self.sole_pos = self.H_sole[:, :3, 3]
         self.sole_rot = self.H_sole[:, :3, :3]
-        self.fist = np.zeros(3)
 
     def update(self, q: np.ndarray, fist: bool = True) -> None:
         """Forward kinematics and Jacobians at joint angles q [rad], (21,).
@@ -78,6 +83,7 @@ class Kinematics:
         H, J_sole = self.H_sole, self.J_sole
         H[0] = pin.updateFramePlacement(pm, d, lf).homogeneous
         H[1] = pin.updateFramePlacement(pm, d, rf).homogeneous
+        self.sole_pos[:] = H[:, :3, 3]
         J_sole[0] = pin.getFrameJacobian(pm, d, lf, _LWA)[:, BASE_NV:]
         J_sole[1] = pin.getFrameJacobian(pm, d, rf, _LWA)[:, BASE_NV:]
         if fist:

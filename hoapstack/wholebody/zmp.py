@@ -44,7 +44,7 @@ class SupportPolygon:
     def margin(self, p: np.ndarray) -> float:
         """Signed distance [m] from p (2,) to the nearest edge line, min_k (b_k - n_k . p);
         positive inside."""
-        return float(np.min(self.offsets - self.normals @ p[:2]))
+        return float((self.offsets - self.normals @ p[:2]).min())
 
     def shrunk(self, by: float) -> SupportPolygon:
         """The polygon with every edge moved inwards by ``by`` [m] (stays convex)."""
