@@ -48,6 +48,12 @@ weight set to 0 in both tasks and the solution recomputed), and counted in
 its velocity limit, the null-space (arm) part is scaled down, q' = q'_1 + s N k
 with the largest s <= 1 that fits, counted in ``speed_scalings``; the
 balance (primary) part is never scaled. Nothing is clipped afterwards.
+
+Evaluation: J = S J_all, one product of a constant 0/+-1 selection matrix S
+(:func:`task_selection`) with the kinematics' stacked Jacobian; the target
+posture's positions are one product too (:meth:`ComIk.prepare`). The solve
+above (pseudo-inverse, damping, null space) runs as the compiled kernels of
+:mod:`.kernels`, which are these formulas line for line (tested against numpy).
 """
 
 from __future__ import annotations
@@ -57,7 +63,7 @@ import pinocchio as pin
 
 from hoapstack.constants import TICK
 from hoapstack.model import Hoap2Model
-from hoapstack.wholebody.damped import damped_inverse
+from hoapstack.wholebody import kernels
 from hoapstack.wholebody.ik_state import (
     RIGHT_ARM,
     HeldFeet,
@@ -136,6 +142,8 @@ class ComIk:
         self.r = np.zeros(12)
         self.min_eig = np.inf
         self._q1: np.ndarray | None = None  # the primary part of the last solve (arm task on)
+        # compile (or load) the solve's kernels now, not on the first tick
+        kernels.warm_up(self.J, self.r, self.W.com, self.kin.J_fist, self.W.arm)
 
     # -- public ------------------------------------------------------------------
     @property
@@ -243,23 +251,19 @@ class ComIk:
         self.r = np.concatenate([v_com - e_p, v_com + e_p, -K * e_r, -K * e_l])
 
     def _solve_weighted(self, W: InverseWeights, v_fist: np.ndarray | None) -> np.ndarray:
-        """q' = q'_1 + N k of the module docstring with the inverse weights W."""
-        J, r = self.J, self.r
-        JW = J * W.com                                          # J W^-1, (12, 21)
-        A_inv, self.min_eig = damped_inverse(JW @ J.T, self.eps2, self.lam2_max)
-        J_pinv = JW.T @ A_inv                                   # J^#, (21, 12)
-        q1 = J_pinv @ r                                         # q'_1, (21,)
+        """q' = q'_1 + N k of the module docstring with the inverse weights W.
+
+        The two halves are the compiled kernels of :mod:`.kernels` (the same formulas).
+        """
+        J_pinv, q1, self.min_eig = kernels.primary_solve(self.J, self.r, W.com, self.eps2,
+                                                         self.lam2_max)
         if v_fist is None:
             self._q1 = None
             return q1
-        # N = I - J^# J is applied as x - J^# (J x), never formed as a (21, 21) matrix
-        J_a = self.kin.J_fist                                   # (3, 21)
-        J_hat = J_a - (J_a @ J_pinv) @ J                        # J_a N, (3, 21)
-        JhW = J_hat * W.arm                                     # J_hat W_a^-1, (3, 21)
-        B_inv, _ = damped_inverse(JhW @ J_hat.T, self.eps2, self.lam2_max)
-        k = JhW.T @ (B_inv @ (np.asarray(v_fist, dtype=float) - J_a @ q1))  # (21,)
         self._q1 = q1
-        return q1 + (k - J_pinv @ (J @ k))                      # q'_1 + N k
+        return kernels.null_space_solve(self.J, J_pinv, q1, self.kin.J_fist, W.arm,
+                                        np.asarray(v_fist, dtype=float), self.eps2,
+                                        self.lam2_max)
 
     def _outward(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
         """Joints whose next target q + q' dt enters the limit band while moving outwards.
@@ -267,7 +271,10 @@ class ComIk:
         In the band iff |q + q' dt - mid| > half; None when no joint is (the usual case).
         """
         off = q + qd * self.dt - self.bounds.mid
-        out = (np.abs(off) > self.bounds.half) & (off * qd > 0)
+        in_band = np.abs(off) > self.bounds.half
+        if not in_band.any():  # the usual tick: no joint near a limit
+            return None
+        out = in_band & (off * qd > 0)
         return out if out.any() else None
 
     def _fit_speed(self, qd: np.ndarray) -> np.ndarray:

@@ -13,38 +13,19 @@ with Nakamura's damping
 where s, a lower bound on the smallest eigenvalue of A within a factor sqrt(n),
 replaces an eigen-decomposition. The explicit inverse is needed anyway: its
 Frobenius norm gives s, and the pseudo-inverse J^# = W^-1 J^T A^-1 is used as
-a matrix.
-
-The inverse is Eigen's LU with partial pivoting (``eigenpy.PartialPivLU``, the
-Eigen bindings pinocchio is built on): the same factorisation as LAPACK's behind
-``np.linalg.inv``, without that function's per-call checks and error-state
-handling, which cost more than the factorisation of these small matrices.
+a matrix. This numpy function is the reference; the controller's tick runs the
+same lines compiled (:func:`hoapstack.wholebody.kernels.damped_inverse`).
 """
 
 from __future__ import annotations
 
 import math
-from functools import cache
 
-import eigenpy
 import numpy as np
 
 # Added to the diagonal before every inversion, so that A is never exactly singular
 # (a locked task or straight legs give a rank-deficient A; LAPACK would raise).
 TINY = 1e-12
-
-
-@cache
-def identity(n: int) -> np.ndarray:
-    """I of size n (read-only, made once per size)."""
-    I = np.eye(n)  # noqa: E741 - the identity, as in the equations
-    I.setflags(write=False)
-    return I
-
-
-def inverse(A: np.ndarray) -> np.ndarray:
-    """A^-1 of a regular square matrix by LU with partial pivoting (a new array)."""
-    return eigenpy.PartialPivLU(A).inverse()
 
 
 def damped_inverse(A: np.ndarray, eps2: float, lam2_max: float) -> tuple[np.ndarray, float]:
@@ -58,12 +39,12 @@ def damped_inverse(A: np.ndarray, eps2: float, lam2_max: float) -> tuple[np.ndar
     Returns:
         the inverse, (n, n), and the estimate s of the smallest eigenvalue of A.
     """
-    I = identity(len(A))  # noqa: E741 - the identity, as in the equations
+    I = np.eye(len(A))  # noqa: E741 - the identity, as in the equations
     A = A + TINY * I
-    A_inv = inverse(A)
+    A_inv = np.linalg.inv(A)
     norm = math.sqrt(np.vdot(A_inv, A_inv))  # ||A^-1||_F
     s = 1.0 / norm if 0.0 < norm < math.inf else 0.0
     if s < eps2:
         lam2 = lam2_max * (1.0 - s / eps2)
-        A_inv = inverse(A + (lam2 + TINY) * I)  # TINY again: lambda_max = 0 stays regular
+        A_inv = np.linalg.inv(A + (lam2 + TINY) * I)  # TINY again: lambda_max = 0 stays regular
     return A_inv, s
