@@ -46,8 +46,8 @@ from hoapstack.constants import GRAVITY, TICK
 from hoapstack.exceptions import HoapError
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
-from hoapstack.wholebody.com_ik import LEFT, ComIk, IkWeights
 from hoapstack.wholebody.estimator import FlatFeetEstimator
+from hoapstack.wholebody.ik.com_ik import LEFT, ComIk, IkWeights
 from hoapstack.wholebody.ip_pid import InvertedPendulumPid, PidGains
 from hoapstack.wholebody.punch import PunchParams, PunchTrajectory
 from hoapstack.wholebody.references import ComReference

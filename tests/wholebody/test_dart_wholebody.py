@@ -14,8 +14,8 @@ import pytest
 from hoapstack.hal.dart.backend import DartBackend
 from hoapstack.hal.types import SOLE_FORCE_ORDER, SensorFrame
 from hoapstack.runtime.scenario import Push, WholeBodyRun
-from hoapstack.wholebody.com_ik import RIGHT_ARM
 from hoapstack.wholebody.controller import Controller, ControllerConfig
+from hoapstack.wholebody.ik.com_ik import RIGHT_ARM
 from hoapstack.wholebody.punch import PunchParams
 from hoapstack.wholebody.references import PSI_DIR, ComReference, Sine, Step
 

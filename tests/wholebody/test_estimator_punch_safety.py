@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from hoapstack.hal.types import Health
-from hoapstack.wholebody.com_ik import ComIk
 from hoapstack.wholebody.estimator import FlatFeetEstimator
+from hoapstack.wholebody.ik.com_ik import ComIk
 from hoapstack.wholebody.punch import PunchParams, PunchTrajectory
 from hoapstack.wholebody.safety import SafetyLimits, SafetyMonitor
 

@@ -14,7 +14,7 @@ where s, a lower bound on the smallest eigenvalue of A within a factor sqrt(n),
 replaces an eigen-decomposition. The explicit inverse is needed anyway: its
 Frobenius norm gives s, and the pseudo-inverse J^# = W^-1 J^T A^-1 is used as
 a matrix. This numpy function is the reference; the controller's tick runs the
-same lines compiled (:func:`hoapstack.wholebody.kernels.damped_inverse`).
+same lines compiled (:func:`hoapstack.wholebody.ik.kernels.damped_inverse`).
 """
 
 from __future__ import annotations

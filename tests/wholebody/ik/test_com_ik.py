@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from hoapstack.wholebody.com_ik import RIGHT_ARM, ComIk, IkWeights
+from hoapstack.wholebody.ik.com_ik import RIGHT_ARM, ComIk, IkWeights
 from hoapstack.wholebody.kinematics import Kinematics
 
 DT = 0.001

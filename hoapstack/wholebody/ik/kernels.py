@@ -17,7 +17,7 @@ checks them against those plain numpy references:
 
 with lambda^2 from Nakamura's rule (:mod:`.damped`). :func:`warm_up` compiles
 them (or loads them from numba's on-disk cache, ``cache=True``) before a
-controller's first tick; :class:`~hoapstack.wholebody.com_ik.ComIk` calls it in
+controller's first tick; :class:`~hoapstack.wholebody.ik.com_ik.ComIk` calls it in
 its constructor.
 """
 
@@ -28,12 +28,12 @@ import math
 import numpy as np
 from numba import njit
 
-from hoapstack.wholebody.damped import TINY
+from hoapstack.wholebody.ik.damped import TINY
 
 
 @njit(cache=True)
 def damped_inverse(A: np.ndarray, eps2: float, lam2_max: float) -> tuple[np.ndarray, float]:
-    """:func:`hoapstack.wholebody.damped.damped_inverse`, compiled."""
+    """:func:`hoapstack.wholebody.ik.damped.damped_inverse`, compiled."""
     I = np.eye(len(A))  # noqa: E741 - the identity, as in the equations
     A = A + TINY * I
     A_inv = np.linalg.inv(A)

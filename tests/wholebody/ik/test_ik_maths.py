@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hoapstack.wholebody.com_ik import ComIk
-from hoapstack.wholebody.damped import damped_inverse
+from hoapstack.wholebody.ik.com_ik import ComIk
+from hoapstack.wholebody.ik.damped import damped_inverse
 
 
 def _lam2(s: float, eps2: float, lam2_max: float) -> float:

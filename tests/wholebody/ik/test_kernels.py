@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hoapstack.wholebody import damped, kernels
+from hoapstack.wholebody.ik import damped, kernels
 
 
 def _close(actual: np.ndarray, expected: np.ndarray) -> bool:

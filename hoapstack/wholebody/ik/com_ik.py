@@ -63,8 +63,8 @@ import pinocchio as pin
 
 from hoapstack.constants import TICK
 from hoapstack.model import Hoap2Model
-from hoapstack.wholebody import kernels
-from hoapstack.wholebody.ik_state import (
+from hoapstack.wholebody.ik import kernels
+from hoapstack.wholebody.ik.ik_state import (
     RIGHT_ARM,
     HeldFeet,
     IkCounters,
