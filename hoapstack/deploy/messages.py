@@ -54,13 +54,19 @@ class ComVelocityCommand(Message):
     """Desired CoM velocity along the psi line, policy -> robot on ``hoap/<id>/cmd/com_velocity``.
 
     The robot uses only the newest fresh command (see :mod:`hoapstack.deploy.watchdog`).
+    ``observed_tick``/``observed_t`` say which published :class:`RobotState` the command
+    answers, so a lock-stepped robot matches a command to its decision and a real-time one
+    can tell how old the observation behind it is (version 2 added them).
     """
 
     NAME = "hoapstack_msgs/msg/ComVelocityCommand"
+    SCHEMA_VERSION = 2
 
     velocity: float = wire("float64", "[m/s] desired CoM velocity along the psi line")
     decision_time: float = wire("float64",
                                 "[s] policy compute time, observation in to command out")
+    observed_tick: int = wire("uint64", "tick of the RobotState this command answers")
+    observed_t: float = wire("float64", "[s] robot clock (t) of that RobotState")
 
 
 @dataclass(frozen=True)

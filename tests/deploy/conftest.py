@@ -36,7 +36,7 @@ MESSAGES = {
                           com_velocity=vec(3), zmp=vec(2), q=vec(21), health=u32,
                           lifecycle=st.integers(0, 4), mode=st.integers(0, 2)),
     ComVelocityCommand: st.builds(ComVelocityCommand, **_header(), velocity=finite,
-                                  decision_time=finite),
+                                  decision_time=finite, observed_tick=u64, observed_t=finite),
     EStop: st.builds(EStop, **_header(), source=text, reason=text),
     Status: st.builds(Status, **_header(), lifecycle=st.integers(0, 4), mode=st.integers(0, 2),
                       tick_rate=finite, overruns=u64, health=u32, link_frames=u64,
@@ -58,6 +58,6 @@ def strategies():
 def command():
     """Factory of valid commands for robot ``hoap2`` (arguments override)."""
     def make(velocity: float = 0.1, robot_id: str = "hoap2", seq: int = 1) -> ComVelocityCommand:
-        return ComVelocityCommand(robot_id, seq, 12.5, velocity, 0.002)
+        return ComVelocityCommand(robot_id, seq, 12.5, velocity, 0.002, 1250, 12.49)
 
     return make

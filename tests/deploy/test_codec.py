@@ -13,12 +13,13 @@ from hoapstack.deploy.messages import MESSAGE_TYPES, N_JOINTS, ComVelocityComman
 
 def test_command_bytes_by_hand():
     """Header, string with NUL, padding to each primitive's size counted after the header."""
-    data = ComVelocityCommand("hoap2", 7, 2.0, 0.1, 0.001).encode()
+    data = ComVelocityCommand("hoap2", 7, 2.0, 0.1, 0.001, 42, 1.5).encode()
     expected = (ENCAPSULATION
                 + struct.pack("<I", 6) + b"hoap2\x00" + b"\x00" * 6   # string, pad to 16
                 + struct.pack("<Q", 7) + struct.pack("<d", 2.0)       # seq @16, stamp @24
-                + struct.pack("<H", 1) + b"\x00" * 6                  # version @32, pad to 40
-                + struct.pack("<d", 0.1) + struct.pack("<d", 0.001))  # @40, @48
+                + struct.pack("<H", 2) + b"\x00" * 6                  # version @32, pad to 40
+                + struct.pack("<d", 0.1) + struct.pack("<d", 0.001)   # @40, @48
+                + struct.pack("<Q", 42) + struct.pack("<d", 1.5))     # @56, @64
     assert data == expected
 
 
@@ -41,7 +42,8 @@ def test_every_type_has_a_strategy_and_a_name(strategies):
     assert set(strategies) == set(MESSAGE_TYPES)
     for kind in MESSAGE_TYPES:
         assert kind.NAME == f"hoapstack_msgs/msg/{kind.__name__}"
-        assert kind.SCHEMA_VERSION == 1
+        # ComVelocityCommand 2 added observed_tick / observed_t
+        assert kind.SCHEMA_VERSION == (2 if kind is ComVelocityCommand else 1)
         lines = kind.definition().splitlines()
         assert lines[-len(kind.body()) - 4].startswith("string robot_id")
 
@@ -54,7 +56,7 @@ def test_arrays_are_tuples_of_float_and_checked(command):
     with pytest.raises(ValueError, match="q must have 21"):
         RobotState("hoap2", 0, 0.0, 0.0, 0, (0,) * 3, (0,) * 3, (0,) * 2, (0,) * 20, 0, 0, 0)
     with pytest.raises(ValueError, match="seq"):
-        ComVelocityCommand("hoap2", -1, 0.0, 0.0, 0.0)
+        ComVelocityCommand("hoap2", -1, 0.0, 0.0, 0.0, 0, 0.0)
     with pytest.raises(ValueError, match="robot id"):
         command(robot_id="Hoap*")
 

@@ -57,7 +57,7 @@ def test_the_bound_is_configurable(command):
 
 
 def test_a_negative_decision_time():
-    msg = ComVelocityCommand("hoap2", 1, 0.0, 0.0, -0.001)
+    msg = ComVelocityCommand("hoap2", 1, 0.0, 0.0, -0.001, 0, 0.0)
     assert rejected(msg.encode()).code is Reject.BOUNDS
 
 
@@ -71,9 +71,9 @@ def test_not_finite(command, value):
 
 def test_unknown_schema_version(command):
     data = bytearray(command().encode())
-    data[VERSION_AT:VERSION_AT + 2] = struct.pack("<H", 2)
+    data[VERSION_AT:VERSION_AT + 2] = struct.pack("<H", 3)
     e = rejected(bytes(data))
-    assert e.code is Reject.VERSION and "schema version 2" in e.reason
+    assert e.code is Reject.VERSION and "schema version 3" in e.reason
 
 
 @pytest.mark.parametrize("header", [b"\x00\x00\x00\x00", b"\x00\x01\x00\x01", b"\x01\x00\x00\x00"])

@@ -77,9 +77,9 @@ def _child(args: argparse.Namespace) -> int:
                 return 2
             for i in range(args.count):
                 pub.put(ComVelocityCommand(ROBOT, i, time.time(), 0.001 * (i % 200) - 0.1,
-                                           1e-4).encode())
+                                           1e-4, i, 0.0).encode())
             pub.put(b"\x00\x01\x00\x00garbage")
-            pub.put(ComVelocityCommand("other", args.count, time.time(), 0.0, 0.0).encode())
+            pub.put(ComVelocityCommand("other", args.count, time.time(), 0.0, 0.0, 0, 0.0).encode())
             time.sleep(0.5)  # let the last samples leave before the session closes
         elif args.mode == "token":
             token = bus.token(bus.keys.alive_policy("child"))  # kept: dropping undeclares it
@@ -123,7 +123,7 @@ def measure(samples: int = 300, lease: float | None = 1.0) -> dict[str, float | 
             for i in range(samples + 20):
                 got.clear()
                 t0 = time.perf_counter()
-                pub.put(ComVelocityCommand(ROBOT, i, time.time(), 0.0, 0.0).encode())
+                pub.put(ComVelocityCommand(ROBOT, i, time.time(), 0.0, 0.0, i, 0.0).encode())
                 if got.wait(2.0) and i >= 20:  # the first ones warm up the routes
                     rtt.append((time.perf_counter() - t0) * 1e3)
         finally:
