@@ -1,0 +1,116 @@
+"""``hoapstack deploy``: run a learned CoM policy on a robot over Zenoh.
+
+Example::
+
+    hoapstack deploy --backend dart --policy examples/learned.npz --json
+    hoapstack deploy --backend dart --policy learned.npz --clock lockstep
+    hoapstack deploy --role robot --backend hoap2 --port /dev/ttyUSB0 --listen tcp/0.0.0.0:7447
+    hoapstack deploy --role policy --policy learned.npz --connect tcp/192.168.1.10:7447
+
+``--role both`` (default) starts the robot node and the policy node as two processes on
+this host, connected over loopback. See docs/deploy.md.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from hoapstack.commands.common import (
+    UsageError,
+    add_backend_arguments,
+    backend_options,
+    positive_float,
+    print_json,
+)
+from hoapstack.deploy import bus as busmod
+from hoapstack.deploy.nodes.launch import (
+    DEFAULT_LEASE,
+    BusOptions,
+    DeployPlan,
+    run_both,
+    run_policy,
+    run_robot,
+)
+from hoapstack.deploy.nodes.policy import POLICY_MODES
+from hoapstack.deploy.nodes.robot import CLOCKS, RobotNodeConfig
+
+SUMMARY = ("fell", "ticks", "overruns", "tick_rate", "commands_received", "commands_rejected",
+           "stale_events", "ball_momentum", "latency_us_p50", "latency_us_p99", "stopped_by")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("deploy", help="run a learned policy on a robot over Zenoh",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("--policy", type=Path, required=True, help="learned.npz")
+    p.add_argument("--role", choices=["robot", "policy", "both"], default="both",
+                   help="which node(s) to run here (default both, as two processes)")
+    p.add_argument("--mode", choices=[*POLICY_MODES, "joint-trajectory"], default="feedback",
+                   help="policy node: feedback (default) or com-trajectory")
+    p.add_argument("--robot-id", default="hoap2", help="robot id, scopes every key")
+    p.add_argument("--duration", type=positive_float,
+                   help="robot clock [s] to run (default: the task's end + 0.5 s hold)")
+    p.add_argument("--clock", choices=CLOCKS, default="realtime",
+                   help="realtime (the backend paces) or lockstep (simulation: wait for "
+                        "each decision's command)")
+    p.add_argument("--lease", type=positive_float, default=DEFAULT_LEASE,
+                   help=f"Zenoh transport lease [s] (default {DEFAULT_LEASE})")
+    p.add_argument("--no-listen", action="store_true", help="listen on no endpoint")
+    p.add_argument("--backend-options-json", default="{}", help="(internal) backend options")
+    p.add_argument("--yes", action="store_true", help="hoap2: no confirmation before servos on")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    busmod.add_arguments(p)
+    add_backend_arguments(p)
+    p.set_defaults(func=run)
+
+
+def _confirm(args) -> None:
+    """On the real robot, servos go on only after a yes (or --yes)."""
+    if args.backend != "hoap2" or args.role == "policy" or args.yes:
+        return
+    if not sys.stdin.isatty():
+        raise UsageError("--backend hoap2 switches the servos on: confirm on a terminal "
+                         "or pass --yes")
+    answer = input(f"switch on the servos of robot {args.robot_id!r} and run "
+                   f"{args.policy}? [y/N] ")
+    if answer.strip().lower() not in ("y", "yes"):
+        raise UsageError("not confirmed: servos stay off")
+
+
+def _plan(args) -> DeployPlan:
+    if args.mode == "joint-trajectory":
+        raise UsageError("--mode joint-trajectory is not built yet (use feedback or "
+                         "com-trajectory)")
+    if args.clock == "lockstep" and args.backend != "dart":
+        raise UsageError("--clock lockstep needs a simulated robot (--backend dart)")
+    options = json.loads(args.backend_options_json) | backend_options(args)
+    options = {k: tuple(v) if isinstance(v, list) else v for k, v in options.items()}
+    listen = () if args.no_listen else (tuple(args.listen) if args.listen else None)
+    bus = BusOptions(listen=listen, connect=tuple(args.connect), zenoh_config=args.zenoh_config,
+                     lease=args.lease)
+    robot = RobotNodeConfig(backend=args.backend, backend_options=options, clock=args.clock,
+                            duration=args.duration)
+    return DeployPlan(args.policy, args.robot_id, robot, args.mode, bus)
+
+
+def run(args) -> int:
+    plan = _plan(args)
+    _confirm(args)
+    if args.role == "robot":
+        result = run_robot(plan)
+    elif args.role == "policy":
+        result = run_policy(plan)
+    else:
+        print(f"deploy: robot and policy node for {args.policy} on {args.backend} "
+              f"(clock {args.clock}, mode {args.mode})", file=sys.stderr)
+        result = run_both(plan)
+    if args.json:
+        print_json(result)
+        return 0
+    for key in SUMMARY:
+        if key in result:
+            print(f"{key}: {result[key]}")
+    if "policy" in result:
+        print(f"policy: {result['policy']}")
+    return 0

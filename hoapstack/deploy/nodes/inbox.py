@@ -1,0 +1,110 @@
+"""What the robot node receives, handed from Zenoh's threads to the control loop.
+
+Zenoh calls the subscribers on its own threads; the control loop must never wait on them.
+:class:`Inbox` is the hand-over: the callbacks validate (through
+:meth:`hoapstack.deploy.bus.Bus.subscribe`), count and store under a lock, and the loop
+reads the newest command and the estop flag without blocking. Only the lock-stepped clock
+waits, on purpose, for the command that answers a given tick (:meth:`Inbox.wait_for_tick`).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+
+import numpy as np
+
+from hoapstack.deploy.errors import PayloadRejected
+from hoapstack.deploy.messages import ComVelocityCommand, EStop
+
+
+class Inbox:
+    """Commands and stops received by the robot node, with their counters.
+
+    Attributes:
+        received: valid commands received.
+        rejected: rejected command payloads by :class:`~hoapstack.deploy.errors.Reject` code.
+        estop_rejected: rejected stop payloads by code (they are not acted on either).
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Condition()
+        self.received = 0
+        self.rejected: Counter[str] = Counter()
+        self.estop_rejected: Counter[str] = Counter()
+        self._latest: ComVelocityCommand | None = None
+        self._latencies: list[float] = []
+        self.estop: EStop | None = None
+        self.estop_received_at: float | None = None
+        """``time.monotonic()`` when the first valid stop arrived [s]."""
+        self.interrupted = False  # set by the signal handler (from the main thread)
+
+    # -- Zenoh threads --------------------------------------------------------------
+    def on_command(self, cmd: ComVelocityCommand) -> None:
+        now = time.time()
+        with self._lock:
+            self.received += 1
+            # same host: the sender's stamp and our clock are the same clock
+            self._latencies.append(now - cmd.stamp)
+            if self._latest is None or cmd.observed_tick >= self._latest.observed_tick:
+                self._latest = cmd
+            self._lock.notify_all()
+
+    def on_command_rejected(self, err: PayloadRejected) -> None:
+        with self._lock:
+            self.rejected[str(err.code)] += 1
+
+    def on_estop(self, stop: EStop) -> None:
+        with self._lock:
+            if self.estop is None:
+                self.estop, self.estop_received_at = stop, time.monotonic()
+            self._lock.notify_all()
+
+    def on_estop_rejected(self, err: PayloadRejected) -> None:
+        with self._lock:
+            self.estop_rejected[str(err.code)] += 1
+
+    def interrupt(self) -> None:
+        """Ask the loop to stop (signal handler). Never blocks."""
+        self.interrupted = True
+
+    # -- the control loop -------------------------------------------------------------
+    @property
+    def latest(self) -> ComVelocityCommand | None:
+        """The newest valid command (by the tick it answers), or None."""
+        with self._lock:
+            return self._latest
+
+    def stop_reason(self) -> str | None:
+        """"estop" or "signal" if the loop must stop now, else None."""
+        if self.estop is not None:
+            return "estop"
+        return "signal" if self.interrupted else None
+
+    def wait_for_tick(self, tick: int, timeout: float,
+                      give_up: Callable[[], bool] = lambda: False) -> ComVelocityCommand | None:
+        """The newest command answering ``tick`` or later, waiting up to ``timeout`` [s].
+
+        Returns None on timeout, on a stop request, or as soon as ``give_up()`` holds
+        (checked every 10 ms: the policy's liveliness token is gone).
+        """
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while True:
+                cmd = self._latest
+                if cmd is not None and cmd.observed_tick >= tick:
+                    return cmd
+                left = deadline - time.monotonic()
+                if left <= 0 or self.stop_reason() is not None or give_up():
+                    return None
+                self._lock.wait(min(left, 0.01))
+
+    def latency_us(self) -> tuple[float, float]:
+        """Command latency policy -> robot, p50 and p99 [us] (NaN before any command)."""
+        with self._lock:
+            lat = np.array(self._latencies) * 1e6
+        if lat.size == 0:
+            return float("nan"), float("nan")
+        return float(np.percentile(lat, 50)), float(np.percentile(lat, 99))

@@ -1,0 +1,140 @@
+"""The policy node: a learned CoM policy answering the robot's published state.
+
+It subscribes to ``RobotState`` and, at each decision of the learned task (from
+``t_start`` every ``decision_dt`` = 50 ms, i.e. 20 Hz of robot clock, until ``t_end``),
+sends a :class:`~hoapstack.deploy.messages.ComVelocityCommand` answering the first state at
+or past that decision (``observed_tick``). Decisions follow the robot's clock, not this
+host's: a robot running below real time still gets one command per 50 ms of its time.
+
+Modes:
+
+- ``feedback``: the paper's policy, mu(x, t) = theta^T phi(x, t) on the live CoM estimate
+  x (clipped to the observation box) and t = tick * 1 ms, clipped to ``v_max``. This is
+  exactly what ``hoapstack eval`` computes, so a lock-stepped run reproduces it.
+- ``com-trajectory``: open loop, the nominal run's CoM velocity along psi over each
+  decision interval (from its recorded CoM), streamed by the robot's time.
+
+(``joint-trajectory``, the nominal joint targets played without the controller, is not
+built yet.) The node follows the robot node's liveliness token and says on stderr when
+the robot goes (within the transport lease, at once for a killed process) and comes back;
+a restarted robot (its tick goes back) is answered from its first decision again.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from hoapstack.constants import TICK
+from hoapstack.deploy.bus import Bus
+from hoapstack.deploy.errors import PayloadRejected
+from hoapstack.deploy.messages import ComVelocityCommand, RobotState
+from hoapstack.learning.export import Learned
+from hoapstack.wholebody.references import PSI_DIR
+
+POLICY_MODES = ("feedback", "com-trajectory")
+
+
+class PolicyNode:
+    """Sends the learned policy's CoM velocity from the robot's state (module docstring).
+
+    Args:
+        bus: the node's bus.
+        learned: the validated learned file.
+        mode: one of :data:`POLICY_MODES`.
+        name: this node's name (its liveliness token's last chunk).
+    """
+
+    def __init__(self, bus: Bus, learned: Learned, mode: str = "feedback", name: str = "policy"):
+        if mode not in POLICY_MODES:
+            raise ValueError(f"mode must be one of {POLICY_MODES}, got {mode!r}")
+        k = bus.keys
+        self.robot_id, self.mode, self.learned = k.robot_id, mode, learned
+        T = learned.task["task"]
+        self.v_max = float(T["v_max"])
+        self.first = round(T["t_start"] / TICK)
+        self.every = round(T["decision_dt"] / TICK)
+        self.end = round(T["t_end"] / TICK)
+        self.policy = learned.policy()
+        self._lock = threading.Lock()
+        self._next, self._last_tick = self.first, -1
+        self.sent = self.states = 0
+        self.rejected: dict[str, int] = {}
+        self.robot_lost = self.robot_found = 0
+        self.lost_at: list[float] = []
+        """``time.time()`` of each noticed loss of the robot node."""
+        self._pub = bus.publisher(k.cmd_com_velocity, ComVelocityCommand)
+        self._sub = bus.subscribe(k.state, RobotState, self._on_state, self._on_reject)
+        self.robot = bus.watch(k.alive_robot, self._on_robot)
+        # Kept for the node's lifetime: Zenoh undeclares a token whose object is dropped.
+        self._token = bus.token(k.alive_policy(name))
+
+    def velocity(self, state: RobotState) -> float:
+        """The command [m/s] for a decision at ``state``."""
+        if self.mode == "feedback":
+            x = float(np.clip(state.com[0], -0.2, 0.2))  # the task's observation box
+            a = float(self.policy.mean(np.array([x, state.tick * TICK])))
+        else:
+            com, n = self.learned.nominal_com, len(self.learned.nominal_com)
+            i = min(state.tick, n - 1)
+            j = min(i + self.every, n - 1)
+            a = 0.0 if j <= i else float((com[j, :2] - com[i, :2]) @ PSI_DIR / ((j - i) * TICK))
+        return min(max(a, -self.v_max), self.v_max)
+
+    # -- Zenoh threads ------------------------------------------------------------------
+    def _on_state(self, state: RobotState) -> None:
+        t0 = time.perf_counter()
+        with self._lock:
+            self.states += 1
+            if state.tick < self._last_tick:  # a restarted robot node counts from 0 again
+                self._next = self.first
+            self._last_tick = state.tick
+            if not self._next <= state.tick < self.end:
+                return
+            self._next = self.first + ((state.tick - self.first) // self.every + 1) * self.every
+            v = self.velocity(state)
+            self.sent += 1
+            seq = self.sent
+        took = min(time.perf_counter() - t0, 0.05)
+        cmd = ComVelocityCommand(self.robot_id, seq, time.time(), velocity=v, decision_time=took,
+                                 observed_tick=state.tick, observed_t=state.t)
+        self._pub.put(cmd.encode())
+
+    def _on_reject(self, err: PayloadRejected) -> None:
+        with self._lock:
+            self.rejected[str(err.code)] = self.rejected.get(str(err.code), 0) + 1
+
+    def _on_robot(self, key: str, alive: bool) -> None:
+        now = time.time()
+        if alive:
+            self.robot_found += 1
+            if self.robot_lost:
+                _say(f"robot node {self.robot_id} is back (liveliness token at {now:.6f})")
+        else:
+            self.robot_lost += 1
+            self.lost_at.append(now)
+            _say(f"robot node {self.robot_id} lost: its liveliness token went at {now:.6f}")
+
+    # -- the node ---------------------------------------------------------------------------
+    def run(self, duration: float | None = None, stop: threading.Event | None = None) -> dict:
+        """Serve until ``duration`` [s, wall] passes or ``stop`` is set; return the summary."""
+        stop = stop or threading.Event()
+        deadline = None if duration is None else time.monotonic() + duration
+        while not stop.wait(0.05):
+            if deadline is not None and time.monotonic() >= deadline:
+                break
+        return self.summary()
+
+    def summary(self) -> dict[str, Any]:
+        with self._lock:
+            return {"mode": self.mode, "commands_sent": self.sent, "states_received": self.states,
+                    "states_rejected": dict(self.rejected), "robot_lost": self.robot_lost,
+                    "robot_found": self.robot_found, "lost_at": list(self.lost_at)}
+
+
+def _say(text: str) -> None:
+    print(f"policy: {text}", file=sys.stderr, flush=True)
