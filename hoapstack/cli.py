@@ -19,7 +19,8 @@ import sys
 from hoapstack.commands.common import UsageError
 from hoapstack.exceptions import HoapError
 
-SUBCOMMANDS = ("info", "sim", "bench", "plot", "emulate", "train", "eval", "deploy", "replay")
+SUBCOMMANDS = ("info", "sim", "bench", "plot", "emulate", "train", "eval", "deploy", "estop",
+               "status", "replay")
 EXIT_USAGE, EXIT_ERROR = 2, 1
 
 

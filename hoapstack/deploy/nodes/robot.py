@@ -142,7 +142,7 @@ class RobotNode:
         if fresh:
             if self._hold is not None:
                 self._hold = None
-                self.wire.event("INFO", f"commands fresh again at t={env.t:.3f} s: tracking")
+                self.wire.event("INFO", f"commands at t={env.t:.3f} s: tracking the policy")
             return ref
         if self._hold is None:
             self._hold = env.hold_here()

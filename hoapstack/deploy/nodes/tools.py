@@ -1,0 +1,46 @@
+"""One-shot bus clients: send an estop, ask for the live nodes and a robot's status."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import zenoh
+
+from hoapstack.deploy.bus import Bus
+from hoapstack.deploy.messages import LIFECYCLE, MODES, EStop
+
+
+def send_estop(config: zenoh.Config, robot_id: str, source: str, reason: str,
+               wait: float = 3.0) -> bool:
+    """Publish one EStop for ``robot_id``; True if a robot subscriber matched within ``wait``.
+
+    The stop is sent even when nothing matched yet (a robot that appears late may still
+    get it from a router); the samples are flushed before the session closes.
+    """
+    with Bus(config, robot_id) as bus:
+        pub = bus.publisher(bus.keys.estop, EStop)
+        deadline = time.monotonic() + wait
+        while not pub.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.01)
+        matched = bool(pub.matching_status.matching)
+        pub.put(EStop(robot_id, 1, time.time(), source=source, reason=reason).encode())
+        time.sleep(0.2)  # let the sample leave before the session closes
+    return matched
+
+
+def robot_status(config: zenoh.Config, robot_id: str, wait: float = 1.0) -> dict[str, Any]:
+    """The live node tokens of ``robot_id`` and its robot node's status (None if no answer)."""
+    with Bus(config, robot_id) as bus:
+        alive = bus.watch(bus.keys.alive_any)
+        time.sleep(min(wait, 0.5))  # tokens of peers arrive once the link is up
+        status = bus.query_status(timeout=wait)
+        nodes = sorted(k.removeprefix(bus.keys.prefix + "/alive/") for k in alive.alive)
+    out: dict[str, Any] = {"robot_id": robot_id, "nodes": nodes, "status": None}
+    if status is not None:
+        d = dataclasses.asdict(status)
+        d["lifecycle"] = LIFECYCLE[status.lifecycle].lower()
+        d["mode"] = MODES[status.mode].lower()
+        out["status"] = d
+    return out
