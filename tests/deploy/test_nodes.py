@@ -1,0 +1,185 @@
+"""The robot node, the policy node and ``hoapstack estop``/``status`` as separate processes.
+
+Real Zenoh sessions on loopback, DART underneath. Every process is started through the
+``procs`` fixture, which kills whatever still runs at teardown; every wait is bounded.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from hoapstack.deploy.bus import Bus, make_config
+from hoapstack.deploy.messages import RobotState
+from hoapstack.deploy.nodes.launch import free_port
+
+ROOT = Path(__file__).resolve().parents[2]
+LEARNED = ROOT / "examples" / "learned.npz"
+CHILD = Path(__file__).with_name("nodes_child.py")
+
+pytestmark = [pytest.mark.timeout(150), pytest.mark.skipif(not LEARNED.is_file(),
+                                                           reason="no examples/learned.npz")]
+
+
+class Proc:
+    """A child process whose stdout is kept and whose stderr lines are time-stamped."""
+
+    def __init__(self, argv: list[str]):
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+        self.popen = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.lines: list[tuple[float, str]] = []
+        self._err = threading.Thread(target=self._read_err, daemon=True)
+        self._err.start()
+
+    def _read_err(self) -> None:
+        assert self.popen.stderr is not None
+        for line in self.popen.stderr:
+            self.lines.append((time.time(), line.rstrip()))
+
+    def wait_line(self, text: str, timeout: float) -> str | None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for _, line in list(self.lines):
+                if text in line:
+                    return line
+            time.sleep(0.01)
+        return None
+
+    def summary(self, timeout: float = 90.0) -> dict:
+        out, _ = self.popen.communicate(timeout=timeout)
+        lines = [ln for ln in out.splitlines() if ln.startswith("{")]
+        assert lines, f"no summary; exit {self.popen.returncode}; stderr: {self.lines[-5:]}"
+        return json.loads(lines[-1])
+
+    def stop(self) -> None:
+        if self.popen.poll() is None:
+            self.popen.kill()
+        try:
+            self.popen.communicate(timeout=10)
+        except (ValueError, subprocess.TimeoutExpired):
+            pass
+
+
+@pytest.fixture
+def procs():
+    """Start processes with ``procs(argv)``; all are killed and reaped at teardown."""
+    started: list[Proc] = []
+
+    def start(argv: list[str]) -> Proc:
+        started.append(Proc(argv))
+        return started[-1]
+
+    try:
+        yield start
+    finally:
+        for p in started:
+            p.stop()
+
+
+@pytest.fixture(scope="module")
+def eval_momentum() -> float:
+    """``hoapstack eval --policy examples/learned.npz --runs 1 --spread 0``'s learned figure."""
+    from hoapstack.learning.evaluate import learned_task
+    from hoapstack.learning.rollout import Job, run_episode
+
+    policy, spec = learned_task(LEARNED)
+    env = spec.make()
+    try:
+        return run_episode(env, Job(policy, False, 1000, {"com_offset": 0.0})).momentum
+    finally:
+        env.close()
+
+
+def deploy(role: str, *args: str) -> list[str]:
+    return [sys.executable, "-m", "hoapstack.cli", "deploy", "--role", role, "--json",
+            "--policy", str(LEARNED), "--backend", "dart", *args]
+
+
+def nodes(procs, *robot_args: str, policy: bool = True) -> tuple[str, Proc, Proc | None]:
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    robot = procs(deploy("robot", "--listen", ep, *robot_args))
+    pol = procs(deploy("policy", "--no-listen", "--connect", ep)) if policy else None
+    return ep, robot, pol
+
+
+def wait_tick(ep: str, tick: int, timeout: float = 60.0) -> RobotState | None:
+    """Watch the robot's state from a session of this process until ``tick`` is reached."""
+    got: list[RobotState] = []
+    with Bus(make_config(listen=[], connect=[ep]), "hoap2") as bus:
+        bus.subscribe(bus.keys.state, RobotState, got.append)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if got and got[-1].tick >= tick:
+                return got[-1]
+            time.sleep(0.005)
+    return None
+
+
+def test_lockstep_equals_eval_and_bad_payloads_change_nothing(procs, eval_momentum):
+    ep, robot, _ = nodes(procs, "--clock", "lockstep", policy=False)
+    injector = procs([sys.executable, str(CHILD), "--connect", ep, "--lifetime", "60"])
+    assert injector.wait_line("ready", 30) is not None  # the robot waits for a policy
+    procs(deploy("policy", "--no-listen", "--connect", ep))
+    out = robot.summary()
+    injector.stop()
+    # Each bad payload was rejected for its own reason, and none was acted on: the run is
+    # eval's to the last digit (a 0.5 m/s or NaN command answering every tick would show).
+    assert out["ball_momentum"] == pytest.approx(eval_momentum, abs=1e-9), (out, robot.lines)
+    assert out["fell"] is False and out["stale_events"] == 0 and out["stopped_by"] is None
+    by = out["commands_rejected_by"]
+    assert {"size", "version", "robot_id", "bounds", "not_finite"} <= set(by), by
+    assert min(by[k] for k in ("version", "robot_id", "bounds", "not_finite")) >= 5
+    assert out["estops_rejected_by"].get("robot_id", 0) >= 5  # another robot's stop
+    assert out["commands_received"] == 28  # one per decision, t in [0.5, 1.9) s
+
+
+def test_realtime_punches_and_holds_when_the_policy_is_killed(procs, eval_momentum):
+    ep, robot, policy = nodes(procs)
+    assert wait_tick(ep, 1500) is not None  # past the impact (about 1.40 s)
+    assert policy is not None
+    policy.popen.send_signal(signal.SIGKILL)
+    out = robot.summary()
+    assert out["fell"] is False and out["ended_held"] is True
+    assert out["stale_events"] >= 1  # the watchdog saw the stream go and held the CoM
+    assert out["ball_momentum"] == pytest.approx(eval_momentum, rel=0.10)
+    assert out["commands_received"] >= 15
+    assert out["latency_us_p50"] > 0 and out["overruns"] >= 0
+    assert robot.wait_line("holding the CoM where it is", 1) is not None
+
+
+def test_estop_from_another_process_stops_within_50ms(procs):
+    ep, robot, _ = nodes(procs, "--duration", "10")
+    assert wait_tick(ep, 700) is not None
+    status = procs([sys.executable, "-m", "hoapstack.cli", "status", "--connect", ep, "--json"])
+    st = status.summary(30)
+    assert {"robot", "policy/policy"} <= set(st["nodes"]) and st["status"]["lifecycle"] == "active"
+    estop = procs([sys.executable, "-m", "hoapstack.cli", "estop", "--connect", ep])
+    assert estop.popen.wait(30) == 0, estop.lines
+    out = robot.summary()
+    assert out["stopped_by"] == "estop" and out["fell"] is False
+    assert out["estop_receipt_to_stop_ms"] is not None and out["estop_receipt_to_stop_ms"] < 50
+    assert out["t"] < 10.0  # stopped before its end
+
+
+def test_policy_notices_the_robots_loss_and_picks_up_a_restarted_one(procs):
+    ep, robot, policy = nodes(procs, "--duration", "20")
+    assert policy is not None and wait_tick(ep, 600) is not None
+    t_kill = time.time()
+    robot.popen.send_signal(signal.SIGKILL)
+    line = policy.wait_line("lost", 5)
+    assert line is not None, policy.lines[-5:]
+    assert float(line.rsplit(" ", 1)[1]) - t_kill < 1.0
+    again = procs(deploy("robot", "--listen", ep, "--duration", "0.8"))
+    assert policy.wait_line("is back", 30) is not None
+    out = again.summary()
+    assert out["commands_received"] >= 4  # decisions at 0.50 ... 0.75 s answered
