@@ -156,15 +156,14 @@ class RobotNode:
     def after_tick(self, env: DeployedPunch) -> None:
         f, tick = self.figures, env.tick
         frame = env.robot.last_frame
-        if frame is not None:
-            f.health, f.link = int(frame.health), frame.link
+        if frame is None:  # a tick always reads a frame first
+            return
+        f.health, f.link = int(frame.health), frame.link
         held = self._hold is not None or env.ctrl.tripped is not None
         f.mode = SAFE_HOLD if held else TRACKING
         if tick % self._every == 0 or self._is_decision(env, tick):
             s = env.ctrl.state
-            self.wire.publish_state(frame.t if frame is not None else env.t, tick, s.com,
-                                    s.com_velocity, s.zmp,
-                                    frame.q if frame is not None else env.ctrl.q_target)
+            self.wire.publish_state(frame.t, tick, s.com, s.com_velocity, s.zmp, frame.q)
         if tick % 100 == 0:
             wall = time.monotonic() - self._t0_wall
             f.tick_rate = tick / wall if wall > 0 else 0.0

@@ -22,12 +22,18 @@ def send_estop(config: zenoh.Config, robot_id: str, source: str, reason: str,
     with Bus(config, robot_id) as bus:
         pub = bus.publisher(bus.keys.estop, EStop)
         deadline = time.monotonic() + wait
-        while not pub.matching_status.matching and time.monotonic() < deadline:
+        while not _matching(pub) and time.monotonic() < deadline:
             time.sleep(0.01)
-        matched = bool(pub.matching_status.matching)
+        matched = _matching(pub)
         pub.put(EStop(robot_id, 1, time.time(), source=source, reason=reason).encode())
         time.sleep(0.2)  # let the sample leave before the session closes
     return matched
+
+
+def _matching(pub: zenoh.Publisher) -> bool:
+    """Whether a subscriber matches ``pub``. (zenoh's stub types ``matching_status`` as a
+    bool; it is a ``MatchingStatus``, always truthy, whose ``matching`` is the answer.)"""
+    return bool(pub.matching_status.matching)  # type: ignore[attr-defined]
 
 
 def robot_status(config: zenoh.Config, robot_id: str, wait: float = 1.0) -> dict[str, Any]:
