@@ -1,6 +1,6 @@
 """Deployment of learned policies on the robot over Zenoh, recorded to MCAP.
 
-This first layer is the wire and the bus:
+The wire and the bus, and the nodes on them:
 
 - :mod:`.keys`: the key scheme, ``hoap/<robot id>/...``, and robot id checks;
 - :mod:`.cdr`, :mod:`.schema`, :mod:`.messages`: ROS 2 messages (``ros2msg`` + ``cdr``),
@@ -8,7 +8,8 @@ This first layer is the wire and the bus:
 - :mod:`.validate`: checks on receipt; every bad payload raises
   :class:`~.errors.PayloadRejected` with a countable code;
 - :mod:`.bus`: the loopback-only Zenoh config and session helpers;
-- :mod:`.watchdog`: staleness of the command stream.
+- :mod:`.watchdog`: staleness of the command stream;
+- :mod:`.nodes`: the robot node, the policy node, running them, estop and status clients.
 
 See ``docs/deploy.md``.
 """

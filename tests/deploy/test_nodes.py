@@ -172,13 +172,18 @@ def test_estop_from_another_process_stops_within_50ms(procs):
 
 
 def test_policy_notices_the_robots_loss_and_picks_up_a_restarted_one(procs):
-    ep, robot, policy = nodes(procs, "--duration", "20")
-    assert policy is not None and wait_tick(ep, 600) is not None
-    t_kill = time.time()
-    robot.popen.send_signal(signal.SIGKILL)
+    # A frozen robot (SIGSTOP: its socket stays open) is the slow case: only the transport
+    # lease (0.5 s here) tells. A killed one's socket closes and its token goes at once.
+    ep, robot, _ = nodes(procs, "--duration", "20", "--lease", "0.5", policy=False)
+    policy = procs(deploy("policy", "--no-listen", "--connect", ep, "--lease", "0.5"))
+    assert wait_tick(ep, 600) is not None
+    t_stop = time.time()
+    robot.popen.send_signal(signal.SIGSTOP)
     line = policy.wait_line("lost", 5)
     assert line is not None, policy.lines[-5:]
-    assert float(line.rsplit(" ", 1)[1]) - t_kill < 1.0
+    assert float(line.rsplit(" ", 1)[1]) - t_stop < 1.0
+    robot.popen.send_signal(signal.SIGKILL)
+    robot.popen.wait(10)
     again = procs(deploy("robot", "--listen", ep, "--duration", "0.8"))
     assert policy.wait_line("is back", 30) is not None
     out = again.summary()
