@@ -145,13 +145,15 @@ def test_lockstep_equals_eval_and_bad_payloads_change_nothing(procs, eval_moment
 
 def test_realtime_punches_and_holds_when_the_policy_is_killed(procs, eval_momentum):
     ep, robot, policy = nodes(procs)
-    assert wait_tick(ep, 1500) is not None  # past the impact (about 1.40 s)
+    seen = wait_tick(ep, 1450)  # past the impact (about 1.40 s), well before t_end = 1.9 s
+    assert seen is not None and seen.tick < 1800, seen
     assert policy is not None
     policy.popen.send_signal(signal.SIGKILL)
     out = robot.summary()
-    assert out["fell"] is False and out["ended_held"] is True
-    assert out["stale_events"] >= 1  # the watchdog saw the stream go and held the CoM
-    assert out["ball_momentum"] == pytest.approx(eval_momentum, rel=0.10)
+    why = (out, robot.lines[-8:])
+    assert out["fell"] is False and out["ended_held"] is True, why
+    assert out["stale_events"] >= 1, why  # the watchdog saw the stream go and held the CoM
+    assert out["ball_momentum"] == pytest.approx(eval_momentum, rel=0.10), why
     assert out["commands_received"] >= 15
     assert out["latency_us_p50"] > 0 and out["overruns"] >= 0
     assert robot.wait_line("holding the CoM where it is", 1) is not None
