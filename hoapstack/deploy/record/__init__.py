@@ -1,0 +1,12 @@
+"""MCAP recording of a run and the tools that read recordings back (``hoapstack log``).
+
+- :mod:`.recorder`: :class:`~.recorder.Recorder`, what the control loop calls each tick;
+- :mod:`.ring`, :mod:`.worker`, :mod:`.sink`: the shared-memory ring, the encoding
+  child process and the MCAP file;
+- :mod:`.log_messages`, :mod:`.layout`, :mod:`.channels`, :mod:`.tf`: the per-tick message
+  types, the tick row, the channel table and the link transforms;
+- :mod:`.reader`, :mod:`.info`, :mod:`.recover`, :mod:`.export`, :mod:`.plot`: reading
+  (with one-line errors for bad files), summaries and gaps, crash recovery, arrays, plots.
+
+See ``docs/recording.md``.
+"""

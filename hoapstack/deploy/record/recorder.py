@@ -1,0 +1,303 @@
+"""The recorder the control loop talks to: a few microseconds per tick, the rest elsewhere.
+
+Example::
+
+    rec = Recorder("run.mcap", model, RecorderConfig(robot_id="hoap2"),
+                   configuration={"controller": "wholebody"})
+    with rec:
+        frame = robot.read()
+        for _ in range(n):
+            sent = law(frame)
+            applied = robot.write(sent)
+            rec.tick(frame, sent, applied, wholebody_internals(law.controller))
+            robot.step()
+            frame = robot.read()
+
+Two modes (``RecorderConfig.mode``), chosen by measurement (``hoapstack bench mcap``,
+docs/recording.md):
+
+- ``process`` (default): :meth:`Recorder.tick` copies the tick into one row of a
+  shared-memory ring (:mod:`.ring`); a child process encodes, computes transforms,
+  compresses and writes. The child has its own interpreter, so it never holds the
+  control thread's GIL. A full ring drops the tick (never blocks the control thread):
+  the gap shows in the sequence numbers.
+- ``thread``: :meth:`Recorder.tick` appends references to a deque; a thread in this
+  process packs and writes. Cheaper per call, but the writer thread holds the GIL in
+  bursts that delay the control loop.
+
+The other channels (:meth:`message`, :meth:`command`, :meth:`event`) take the CDR bytes
+a node already has and go through a queue in either mode.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import pickle
+import queue
+import subprocess
+import sys
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hoapstack.deploy.messages import MESSAGE_TYPES, ComVelocityCommand, Event
+from hoapstack.deploy.record import channels as ch
+from hoapstack.deploy.record.layout import WIDTH, pack
+from hoapstack.deploy.record.log_messages import TICK_TYPES, CommandReceipt
+from hoapstack.deploy.record.metadata import collect
+from hoapstack.deploy.record.child import write_frame
+from hoapstack.deploy.record.ring import TickRing
+from hoapstack.deploy.record.sink import RecordingError, SinkConfig
+from hoapstack.deploy.record.worker import RecordingWorker, WorkerSetup
+from hoapstack.deploy.schema import Message
+from hoapstack.paths import default_calibration
+
+CLOSE_TIMEOUT = 30.0  # [s] longest wait for the writer to drain and finish the file
+FEED_PERIOD = 0.01  # [s] the feeder thread sends the low-rate messages this often
+
+
+@dataclass(frozen=True, slots=True)
+class RecorderConfig:
+    """What and how to record.
+
+    Attributes:
+        robot_id: robot id in every message header.
+        mode: "process" or "thread".
+        ring_ticks: ticks the ring holds (process mode): 2048 = 2 s of slack; small, so
+            the slots the control thread writes stay in the caches.
+        tf_rate: transforms per second [Hz] (0: none); a divisor of 1000.
+        sink: compression and chunking.
+    """
+
+    robot_id: str = "hoap2"
+    mode: str = "process"
+    ring_ticks: int = 2048
+    tf_rate: int = 100
+    sink: SinkConfig = SinkConfig()
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("process", "thread"):
+            raise RecordingError(f"recorder mode must be process or thread, got {self.mode!r}")
+        if self.tf_rate and 1000 % self.tf_rate:
+            raise RecordingError(f"tf_rate must divide 1000 Hz, got {self.tf_rate}")
+
+
+def _ns(t: float) -> int:
+    return int(round(t * 1e9))
+
+
+class Recorder:
+    """Records one run to an MCAP file; see the module docstring.
+
+    Args:
+        path: the output file.
+        model: the robot model (its URDF is recorded and hashed).
+        config: what and how.
+        configuration: the caller's full configuration (a metadata record).
+        policy: the policy file (learned.npz) when one drives the robot, for its hash.
+        calibration: the calibration file (hash); the robot's default when None.
+    """
+
+    def __init__(self, path: str | Path, model, config: RecorderConfig = RecorderConfig(),
+                 configuration: dict[str, Any] | None = None, policy: Path | None = None,
+                 calibration: Path | None = None):
+        self.path, self.config = Path(path), config
+        urdf = Path(model.urdf_path)
+        schemas = {t.NAME: t.SCHEMA_VERSION for t in (*MESSAGE_TYPES, *TICK_TYPES,
+                                                      CommandReceipt)}
+        meta = collect(config.robot_id, urdf, calibration or default_calibration(), policy,
+                       configuration, schemas)
+        self._setup = WorkerSetup(str(self.path), config.robot_id, config.sink, meta,
+                                  urdf.read_text(), str(urdf),
+                                  1000 // config.tf_rate if config.tf_rate else 0)
+        self._tick = 0
+        self.dropped = 0
+        self.stats: dict | None = None
+        self._ring: TickRing | None = None
+        self._proc: Any = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._deque: collections.deque = collections.deque()
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+
+    # -- lifecycle -----------------------------------------------------------------
+    def start(self) -> Recorder:
+        """Open the file and start the writer (child process or thread)."""
+        if self.config.mode == "process":
+            self._ring = TickRing.create(self.config.ring_ticks, WIDTH)
+            root = os.path.dirname(os.path.dirname(os.path.abspath(
+                sys.modules["hoapstack"].__file__ or "")))
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+                [root, os.environ.get("PYTHONPATH", "")]))
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "hoapstack.deploy.record.child", self._ring.name,
+                 str(self.config.ring_ticks)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                env=env)
+            assert self._proc.stdin is not None
+            write_frame(self._proc.stdin, self._setup)
+            self._thread = threading.Thread(target=self._feed, name="hoapstack-recorder-feed",
+                                            daemon=True)
+            self._thread.start()
+        else:
+            ready: queue.SimpleQueue = queue.SimpleQueue()
+            self._thread = threading.Thread(target=self._thread_main, args=(ready,),
+                                            name="hoapstack-recorder", daemon=True)
+            self._thread.start()
+            err = ready.get(timeout=CLOSE_TIMEOUT)
+            if err is not None:
+                raise err
+        return self
+
+    def __enter__(self) -> Recorder:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def pid(self) -> int | None:
+        """The child process's id (process mode), e.g. to watch it."""
+        return self._proc.pid if self._proc is not None else None
+
+    # -- the control thread ------------------------------------------------------------
+    def tick(self, frame, sent, applied, control=None) -> None:
+        """Record one control tick; only copies (process) or references (thread).
+
+        Args:
+            frame: the sensor frame the controller saw.
+            sent: the command the controller returned.
+            applied: the command the backend applied (``Backend.write``'s result).
+            control: the controller's internals, e.g. :func:`.layout.wholebody_internals`.
+        """
+        k = self._tick
+        self._tick = k + 1
+        ring = self._ring
+        if ring is not None:
+            row = ring.slot()
+            if row is None:
+                self.dropped += 1
+                return
+            pack(row, k, frame, sent, applied, control)
+            ring.commit()
+            return
+        # the internals are live controller arrays: the one copy made on this thread
+        snap = None if control is None else (*control[:3], *map(np.array, control[3:]))
+        self._deque.append((k, frame, sent, applied, snap))
+
+    # -- other channels (any thread) ---------------------------------------------------
+    def message(self, topic: str, type_name: str, data: bytes, log_time: float,
+                publish_time: float | None = None) -> None:
+        """Record a message's CDR bytes on ``topic`` at robot time ``log_time`` [s]."""
+        self._queue.put((topic, type_name, _ns(log_time),
+                         _ns(publish_time if publish_time is not None else log_time), data))
+
+    def record(self, topic: str, msg: Message, log_time: float) -> None:
+        """Record a message object (encodes it here: for low-rate channels only)."""
+        self.message(topic, msg.NAME, msg.encode(), log_time, msg.stamp)
+
+    def command(self, data: bytes, msg: ComVelocityCommand, received: float,
+                accepted: bool = True) -> None:
+        """Record a received command (its bytes as received) and its receipt and age."""
+        self.message(ch.COMMAND, msg.NAME, data, received, msg.stamp)
+        receipt = CommandReceipt(self.config.robot_id, msg.seq, received, msg.seq, received,
+                                 received - msg.stamp, accepted)
+        self.record(ch.COMMAND_RECEIPT, receipt, received)
+
+    def event(self, msg: Event, log_time: float) -> None:
+        """Record an event (``/events`` and ``/rosout``)."""
+        self.record(ch.EVENTS, msg, log_time)
+
+    # -- shutdown ------------------------------------------------------------------
+    def close(self) -> dict:
+        """Drain, finish the file and stop the writer; returns the writer's counts.
+
+        Raises:
+            RecordingError: the writer died (the file is then as it left it: see
+                ``hoapstack log recover``).
+        """
+        if self.stats is not None:
+            return self.stats
+        try:
+            if self._proc is not None:
+                self._close_process()
+            elif self._thread is not None:
+                self._stop.set()
+                self._thread.join(CLOSE_TIMEOUT)
+                if self.stats is None:
+                    raise RecordingError(f"{self.path}: the recorder thread did not finish")
+        finally:
+            if self._ring is not None:
+                self._ring.close(unlink=True)
+        stats = self.stats or {}
+        stats["dropped_ticks"] = self.dropped
+        return stats
+
+    def _close_process(self) -> None:
+        self._stop.set()
+        assert self._thread is not None
+        self._thread.join(CLOSE_TIMEOUT)  # the feeder sends the rest, then the end frame
+        proc = self._proc
+        try:
+            out, _ = proc.communicate(timeout=CLOSE_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate(timeout=5.0)
+        except (BrokenPipeError, ValueError):
+            out = b""
+        if proc.returncode != 0 or len(out) < 4:
+            raise RecordingError(f"{self.path}: the recorder process ended with code "
+                                 f"{proc.returncode} before finishing the file")
+        self.stats = pickle.loads(out[4:])
+
+    def _feed(self) -> None:
+        """Process mode: send the low-rate messages to the child in batches."""
+        stdin = self._proc.stdin
+        while True:
+            stopping = self._stop.wait(FEED_PERIOD)
+            batch = []
+            while True:
+                try:
+                    batch.append(self._queue.get_nowait())
+                except queue.Empty:
+                    break
+            try:
+                if batch:
+                    write_frame(stdin, batch)
+                if stopping:
+                    write_frame(stdin, [])
+                    return
+            except (BrokenPipeError, OSError):
+                return  # the child is gone; close() reports it
+
+    def _thread_main(self, ready: queue.SimpleQueue) -> None:
+        try:
+            worker = RecordingWorker(self._setup)
+        except Exception as err:  # reported to start(), which raises it
+            ready.put(err)
+            return
+        ready.put(None)
+        rows = np.zeros((256, WIDTH))
+        while True:
+            stopping = self._stop.is_set()
+            n = 0
+            while self._deque and n < len(rows):
+                k, frame, sent, applied, snap = self._deque.popleft()
+                pack(rows[n], k, frame, sent, applied, snap)
+                n += 1
+            if n:
+                worker.rows(rows[:n])
+            while True:
+                try:
+                    worker.payload(*self._queue.get_nowait())
+                except queue.Empty:
+                    break
+            if stopping and not self._deque:
+                break
+            if not n:
+                worker.idle()
+                self._stop.wait(0.002)
+        self.stats = worker.close()
