@@ -185,7 +185,8 @@ class Recorder:
             ring.commit()
             return
         # the internals are live controller arrays: the one copy made on this thread
-        snap = None if control is None else (*control[:3], *map(np.array, control[3:]))
+        # (one concatenate: pack takes the arrays' values in order, however they are split)
+        snap = None if control is None else (*control[:3], np.concatenate(control[3:]))
         self._deque.append((k, frame, sent, applied, snap))
 
     # -- other channels (any thread) ---------------------------------------------------
