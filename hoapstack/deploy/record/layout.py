@@ -12,8 +12,6 @@ pid_integral fist fist_target``
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
 from hoapstack.deploy.messages import N_JOINTS

@@ -158,6 +158,20 @@ class FastEncoder:
         self._conv = converters
         self.width = len(converters)
 
+    def decode(self, data: bytes) -> tuple:
+        """(seq, stamp, schema version, *body values) of a payload of this layout.
+
+        Raises:
+            ValueError: the payload is not this type's size for this robot id, or not
+                this robot id.
+        """
+        if len(data) != 4 + self._struct.size:
+            raise ValueError(f"{len(data)} bytes, expected {4 + self._struct.size}")
+        fields = self._struct.unpack_from(data, 4)
+        if fields[1] != self._head[1]:
+            raise ValueError("another robot id")
+        return fields[2:]
+
     def encode(self, seq: int, stamp: float, values: list) -> bytes:
         """The payload, encapsulation header included."""
         for i in self._ints:

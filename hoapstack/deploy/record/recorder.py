@@ -46,10 +46,10 @@ import numpy as np
 
 from hoapstack.deploy.messages import MESSAGE_TYPES, ComVelocityCommand, Event
 from hoapstack.deploy.record import channels as ch
+from hoapstack.deploy.record.child import write_frame
 from hoapstack.deploy.record.layout import WIDTH, pack
 from hoapstack.deploy.record.log_messages import TICK_TYPES, CommandReceipt
 from hoapstack.deploy.record.metadata import collect
-from hoapstack.deploy.record.child import write_frame
 from hoapstack.deploy.record.ring import TickRing
 from hoapstack.deploy.record.sink import RecordingError, SinkConfig
 from hoapstack.deploy.record.worker import RecordingWorker, WorkerSetup
