@@ -74,12 +74,12 @@ def _run(ticks: int, mode: str | None, path: Path) -> dict:
     finally:
         stats = rec.close() if rec is not None else {}
         backend.close()
-    out = {"controller_tick_us": _pct(tick)}
+    out: dict = {"controller_tick_us": _pct(tick)}
     if rec is not None:
         out["control_us"] = _pct(control)
         busy = max(stats["busy_seconds"], 1e-9)
         per_tick = stats["messages"] / ticks
-        out.update({
+        figures: dict = {
             "messages": stats["messages"], "dropped_ticks": stats["dropped_ticks"],
             "lost_ticks": stats["lost_ticks"], "chunks": stats["chunks"],
             "writer_busy_s": round(busy, 3),
@@ -88,7 +88,8 @@ def _run(ticks: int, mode: str | None, path: Path) -> dict:
             "headroom": round(stats["messages"] / busy / (per_tick * 1000), 1),
             "file_mb_per_min": round(path.stat().st_size / (ticks / 1000) * 60 / 1e6, 2),
             "payload_mb_per_min": round(stats["payload_bytes"] / (ticks / 1000) * 60 / 1e6, 2),
-        })
+        }
+        out.update(figures)
     return out
 
 

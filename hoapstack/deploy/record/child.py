@@ -7,7 +7,8 @@ runs DART and Zenoh threads). The parent writes to the child's stdin, as frames 
 :class:`~.worker.WorkerSetup`, then message tuples for
 :meth:`~.worker.RecordingWorker.payload` in batches (lists), and an empty list to finish.
 The ticks come through the shared-memory ring (:mod:`.ring`). On finishing, the child
-drains the ring, closes the file and writes the counts (a pickled dict) to stdout.
+drains the ring, closes the file and writes the counts (a pickled dict) to stdout; a
+first frame on stdout says the file is open (``{"ready": True}``) or why not.
 
 The pickles come only from the parent process that started this one.
 """
@@ -28,6 +29,30 @@ from hoapstack.deploy.record.worker import RecordingWorker
 
 POLL = 0.002  # [s] longest sleep with nothing to do: the ring is polled this often
 _LEN = struct.Struct("<I")
+
+
+def read_frame(stream: BinaryIO, timeout: float) -> object:
+    """One frame from a pipe, waiting at most ``timeout`` [s] for it to start.
+
+    Raises:
+        TimeoutError: nothing came; EOFError: the pipe closed.
+    """
+    if not _ready(stream, timeout):
+        raise TimeoutError(f"no frame within {timeout} s")
+    head = stream.read(4)
+    if len(head) < 4:
+        raise EOFError("pipe closed")
+    (n,) = _LEN.unpack(head)
+    return pickle.loads(stream.read(n))
+
+
+def _ready(stream: BinaryIO, timeout: float) -> bool:
+    sel = selectors.DefaultSelector()
+    sel.register(stream, selectors.EVENT_READ)
+    try:
+        return bool(sel.select(timeout))
+    finally:
+        sel.close()
 
 
 def write_frame(stream: BinaryIO, obj: object) -> None:
@@ -80,7 +105,12 @@ def main(argv: list[str]) -> int:
             return 1
     ring = TickRing.attach(ring_name, capacity, WIDTH)
     try:
-        worker = RecordingWorker(setup)
+        try:
+            worker = RecordingWorker(setup)
+        except Exception as err:  # e.g. the file cannot be written: start() raises it
+            write_frame(sys.stdout.buffer, {"error": str(err)})
+            return 1
+        write_frame(sys.stdout.buffer, {"ready": True})
         stopping = False
         while True:
             rows = ring.take()

@@ -44,15 +44,15 @@ from typing import Any
 
 import numpy as np
 
-from hoapstack.deploy.messages import MESSAGE_TYPES, ComVelocityCommand, Event
+from hoapstack.deploy.messages import ComVelocityCommand, Event
 from hoapstack.deploy.record import channels as ch
-from hoapstack.deploy.record.child import write_frame
+from hoapstack.deploy.record.child import read_frame, write_frame
 from hoapstack.deploy.record.layout import WIDTH, pack
-from hoapstack.deploy.record.log_messages import TICK_TYPES, CommandReceipt
+from hoapstack.deploy.record.log_messages import CommandReceipt
 from hoapstack.deploy.record.metadata import collect
 from hoapstack.deploy.record.ring import TickRing
 from hoapstack.deploy.record.sink import RecordingError, SinkConfig
-from hoapstack.deploy.record.worker import RecordingWorker, WorkerSetup
+from hoapstack.deploy.record.worker import KNOWN_TYPES, RecordingWorker, WorkerSetup
 from hoapstack.deploy.schema import Message
 from hoapstack.paths import default_calibration
 
@@ -107,8 +107,7 @@ class Recorder:
                  calibration: Path | None = None):
         self.path, self.config = Path(path), config
         urdf = Path(model.urdf_path)
-        schemas = {t.NAME: t.SCHEMA_VERSION for t in (*MESSAGE_TYPES, *TICK_TYPES,
-                                                      CommandReceipt)}
+        schemas = {name: t.SCHEMA_VERSION for name, t in KNOWN_TYPES.items()}
         meta = collect(config.robot_id, urdf, calibration or default_calibration(), policy,
                        configuration, schemas)
         self._setup = WorkerSetup(str(self.path), config.robot_id, config.sink, meta,
@@ -117,6 +116,7 @@ class Recorder:
         self._tick = 0
         self.dropped = 0
         self.stats: dict | None = None
+        self._closed = False
         self._ring: TickRing | None = None
         self._proc: Any = None
         self._thread: threading.Thread | None = None
@@ -137,8 +137,19 @@ class Recorder:
                 [sys.executable, "-m", "hoapstack.deploy.record.child", self._ring.name,
                  str(self.config.ring_ticks)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                 env=env)
-            assert self._proc.stdin is not None
+            assert self._proc.stdin is not None and self._proc.stdout is not None
             write_frame(self._proc.stdin, self._setup)
+            try:
+                ready = read_frame(self._proc.stdout, CLOSE_TIMEOUT)
+            except (TimeoutError, EOFError):
+                ready = {"error": "the recorder process did not start"}
+            if not isinstance(ready, dict) or "error" in ready:
+                self._proc.kill()
+                self._proc.wait(5.0)
+                self._ring.close(unlink=True)
+                self._ring = None
+                raise RecordingError(str(ready.get("error") if isinstance(ready, dict)
+                                         else ready))
             self._thread = threading.Thread(target=self._feed, name="hoapstack-recorder-feed",
                                             daemon=True)
             self._thread.start()
@@ -220,8 +231,9 @@ class Recorder:
             RecordingError: the writer died (the file is then as it left it: see
                 ``hoapstack log recover``).
         """
-        if self.stats is not None:
-            return self.stats
+        if self._closed:
+            return self.stats or {}
+        self._closed = True
         try:
             if self._proc is not None:
                 self._close_process()

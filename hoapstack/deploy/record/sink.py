@@ -134,17 +134,24 @@ class McapSink:
         s.messages += 1
         s.payload_bytes += len(data)
         s.per_channel[topic] += 1
-        if log_time_ns - self._chunk_start_log > self.config.chunk_seconds * 1e9:
-            self.flush()
 
     def skip(self, topic: str, n: int = 1) -> None:
         """Count ``n`` messages of ``topic`` as lost: the next one shows the gap."""
         self._channels[topic].seq += n
 
-    def maybe_flush(self) -> None:
-        """Close the chunk if it was opened more than ``chunk_seconds`` ago (wall clock)."""
-        if self._chunk_start_log is not None and \
-                time.monotonic() - self._chunk_start_wall > self.config.chunk_seconds:
+    def maybe_flush(self, log_time_ns: int | None = None) -> None:
+        """Close the chunk if it spans more than ``chunk_seconds`` up to ``log_time_ns``, or
+        was opened longer ago than that by the wall clock.
+
+        The writer calls this between ticks only, so a chunk holds whole ticks: a crash
+        loses the last ticks on every channel alike, never part of one.
+        """
+        start = self._chunk_start_log
+        if start is None:
+            return
+        span = self.config.chunk_seconds
+        if (log_time_ns is not None and log_time_ns - start > span * 1e9) \
+                or time.monotonic() - self._chunk_start_wall > span:
             self.flush()
 
     def flush(self) -> None:

@@ -20,8 +20,11 @@ from hoapstack.deploy.record.layout import OFFSETS, indices
 from hoapstack.deploy.record.log_messages import TICK_TYPES, CommandReceipt, FastEncoder
 from hoapstack.deploy.record.sink import McapSink, SinkConfig
 from hoapstack.deploy.record.tf import TF_DEFINITION, TF_NAME, LinkTransforms, encode_tf
+from hoapstack.deploy.schema import Message
 
-KNOWN_TYPES = {t.NAME: t for t in (*MESSAGE_TYPES, *TICK_TYPES, CommandReceipt)}
+_ALL: tuple[type[Message], ...] = (*MESSAGE_TYPES, *TICK_TYPES, CommandReceipt)
+KNOWN_TYPES: dict[str, type[Message]] = {t.NAME: t for t in _ALL}
+"""Every hoapstack message type a recording may hold, by ``ros2msg`` name."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,6 +85,7 @@ class RecordingWorker:
         for row in rows:
             tick = int(row[1])
             log_ns = int(round(row[0] * 1e9))
+            sink.maybe_flush(log_ns)  # between ticks: a chunk holds whole ticks
             if self._last_tick is None:
                 sink.write(ch.ROBOT_DESCRIPTION, log_ns, ch.encode_string(self.setup.urdf))
             elif tick != self._last_tick + 1:  # ticks the ring had no room for
@@ -96,7 +100,6 @@ class RecordingWorker:
                 pose = row[self._pose] if row[3] else None
                 sink.write(ch.TF, log_ns, encode_tf(log_ns, self.tf.compute(row[self._q], pose)))
             self.ticks += 1
-        sink.maybe_flush()
         self.busy_seconds += time.perf_counter() - t0
 
     def payload(self, topic: str, type_name: str, log_ns: int, publish_ns: int,
