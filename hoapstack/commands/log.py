@@ -50,7 +50,7 @@ def _no_action(args) -> int:
 
 
 def run_info(args) -> int:
-    from hoapstack.deploy.record.info import format_info, info
+    from hoapstack.deploy.record.logs.info import format_info, info
 
     out = info(args.file)
     if args.json:
@@ -61,7 +61,7 @@ def run_info(args) -> int:
 
 
 def run_recover(args) -> int:
-    from hoapstack.deploy.record.recover import recover
+    from hoapstack.deploy.record.logs.recover import recover
 
     out = recover(args.file, args.output)
     if args.json:
@@ -74,7 +74,7 @@ def run_recover(args) -> int:
 
 
 def run_export(args) -> int:
-    from hoapstack.deploy.record.export import export_npz
+    from hoapstack.deploy.record.logs.export import export_npz
 
     if not args.npz:
         raise UsageError("hoapstack log export: choose a format: --npz")
@@ -85,7 +85,7 @@ def run_export(args) -> int:
 
 
 def run_plot(args) -> int:
-    from hoapstack.deploy.record.plot import plot
+    from hoapstack.deploy.record.logs.plot import plot
 
     output = args.output or str(Path(args.file).with_suffix(".png"))
     out = plot(args.file, output)

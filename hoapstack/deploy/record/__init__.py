@@ -5,8 +5,8 @@
   child process and the MCAP file;
 - :mod:`.log_messages`, :mod:`.layout`, :mod:`.channels`, :mod:`.tf`: the per-tick message
   types, the tick row, the channel table and the link transforms;
-- :mod:`.reader`, :mod:`.info`, :mod:`.recover`, :mod:`.export`, :mod:`.plot`: reading
-  (with one-line errors for bad files), summaries and gaps, crash recovery, arrays, plots.
+- :mod:`.logs`: reading back (one-line errors for bad files), summaries and gaps, crash
+  recovery, arrays, plots.
 
 See ``docs/recording.md``.
 """

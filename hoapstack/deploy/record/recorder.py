@@ -140,16 +140,16 @@ class Recorder:
             assert self._proc.stdin is not None and self._proc.stdout is not None
             write_frame(self._proc.stdin, self._setup)
             try:
-                ready = read_frame(self._proc.stdout, CLOSE_TIMEOUT)
+                hello = read_frame(self._proc.stdout, CLOSE_TIMEOUT)
             except (TimeoutError, EOFError):
-                ready = {"error": "the recorder process did not start"}
-            if not isinstance(ready, dict) or "error" in ready:
+                hello = {"error": f"{self.path}: the recorder process did not start"}
+            if not isinstance(hello, dict) or "error" in hello:
                 self._proc.kill()
                 self._proc.wait(5.0)
                 self._ring.close(unlink=True)
                 self._ring = None
-                raise RecordingError(str(ready.get("error") if isinstance(ready, dict)
-                                         else ready))
+                why = hello.get("error") if isinstance(hello, dict) else hello
+                raise RecordingError(str(why))
             self._thread = threading.Thread(target=self._feed, name="hoapstack-recorder-feed",
                                             daemon=True)
             self._thread.start()

@@ -13,8 +13,8 @@ from mcap.reader import NonSeekingReader, make_reader
 
 from hoapstack.commands import log as log_command
 from hoapstack.deploy.record import channels as ch
-from hoapstack.deploy.record.info import info
-from hoapstack.deploy.record.reader import TruncatedRecording
+from hoapstack.deploy.record.logs.info import info
+from hoapstack.deploy.record.logs.reader import TruncatedRecording
 from hoapstack.deploy.record.recorder import Recorder, RecorderConfig
 from hoapstack.deploy.record.sink import RecordingError, SinkConfig
 

@@ -12,8 +12,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from hoapstack.deploy.record import channels as ch
-from hoapstack.deploy.record.export import load_arrays
-from hoapstack.deploy.record.info import info
+from hoapstack.deploy.record.logs.export import load_arrays
+from hoapstack.deploy.record.logs.info import info
 from hoapstack.geometry import polygon_margin
 from hoapstack.paths import default_urdf, description_hash
 
@@ -77,7 +77,7 @@ def test_recorded_values_are_what_the_loop_saw(recorded, decoded):
 def test_the_recording_shows_the_robot_standing(recorded):
     """The physics in the file: ZMP inside the polygon, CoM height held, feet loaded."""
     a = load_arrays(recorded.path)
-    from hoapstack.deploy.record.plot import support_polygon
+    from hoapstack.deploy.record.logs.plot import support_polygon
 
     polygon = support_polygon(a["joints.position"][0])
     margins = np.array([polygon_margin(z, polygon) for z in a["control.zmp"][::50]])

@@ -15,7 +15,7 @@ from pathlib import Path
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
-from hoapstack.deploy.record.reader import check_magic, scan
+from hoapstack.deploy.record.logs.reader import check_magic, scan
 from hoapstack.deploy.record.sink import RecordingError
 
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hoapstack.deploy.record.export import load_arrays
-from hoapstack.deploy.record.reader import RecordingError
+from hoapstack.deploy.record.logs.export import load_arrays
+from hoapstack.deploy.record.logs.reader import RecordingError
 
 
 def support_polygon(q0: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ from mcap.records import Message
 
 from hoapstack.deploy.errors import PayloadRejected
 from hoapstack.deploy.record.log_messages import TICK_TYPES, FastEncoder, field_sizes
-from hoapstack.deploy.record.reader import CorruptRecording, check_model, scan
+from hoapstack.deploy.record.logs.reader import CorruptRecording, check_model, scan
 from hoapstack.deploy.record.worker import KNOWN_TYPES
 
 _TICK = {cls.NAME: cls for cls in TICK_TYPES}

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from mcap.records import Message
 
-from hoapstack.deploy.record.reader import scan
+from hoapstack.deploy.record.logs.reader import scan
 
 
 @dataclass
