@@ -5,8 +5,9 @@ Example::
     from hoapstack.deploy.record.bench import format_report, measure
     print(format_report(measure(ticks=3000)))
 
-Runs the DART robot lock-stepped under the whole-body controller three times: without
-recording (the baseline), and recording in each mode (``process``, ``thread``). It times
+Runs the DART robot lock-stepped under the whole-body controller without recording (the
+baseline), then recording in each mode (``process``, ``feeder``, ``thread``;
+:mod:`.recorder`). It times
 with ``time.perf_counter_ns``:
 
 - ``control_us_*``: the :meth:`~.recorder.Recorder.tick` call on the control thread;
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 GOAL_P50_US, GOAL_P99_US = 10.0, 30.0
-MODES = ("process", "thread")
+MODES = ("process", "feeder", "thread")
 
 
 def _pct(a: list[int]) -> dict[str, float]:
@@ -100,7 +101,7 @@ def measure(ticks: int = 3000, modes: tuple[str, ...] = MODES) -> dict:
         out["baseline"] = _run(ticks, None, Path(tmp) / "none.mcap")
         for mode in modes:
             out[mode] = _run(ticks, mode, Path(tmp) / f"{mode}.mcap")
-    first = out[modes[0]]
+    first = out["feeder"] if "feeder" in out else out[modes[0]]  # the default mode
     out["control_us_p50"] = first["control_us"]["p50"]
     out["control_us_p99"] = first["control_us"]["p99"]
     out["load_average"] = [round(x, 2) for x in os.getloadavg()]

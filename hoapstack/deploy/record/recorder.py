@@ -13,20 +13,23 @@ Example::
             robot.step()
             frame = robot.read()
 
-Two modes (``RecorderConfig.mode``), chosen by measurement (``hoapstack bench mcap``,
+Three modes (``RecorderConfig.mode``), chosen by measurement (``hoapstack bench mcap``,
 docs/recording.md):
 
-- ``process`` (default): :meth:`Recorder.tick` copies the tick into one row of a
+- ``process``: :meth:`Recorder.tick` copies the tick into one row of a
   shared-memory ring (:mod:`.ring`); a child process encodes, computes transforms,
   compresses and writes. The child has its own interpreter, so it never holds the
   control thread's GIL. A full ring drops the tick (never blocks the control thread):
   the gap shows in the sequence numbers.
-- ``thread``: :meth:`Recorder.tick` appends references to a deque; a thread in this
-  process packs and writes. Cheaper per call, but the writer thread holds the GIL in
-  bursts that delay the control loop.
+- ``feeder`` (default): :meth:`Recorder.tick` queues references (and one copy of the controller's
+  internals); a thread in this process copies them into the ring every 2 ms, the child
+  does the rest. The cheapest call, at the price of the feeder's short GIL bursts.
+- ``thread``: :meth:`Recorder.tick` queues references; a thread in this process packs,
+  encodes and writes. No child process, but the writer holds the GIL for most of the
+  ~0.2 ms of work per tick, which delays the control loop.
 
 The other channels (:meth:`message`, :meth:`command`, :meth:`event`) take the CDR bytes
-a node already has and go through a queue in either mode.
+a node already has and go through a queue in every mode.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ import queue
 import subprocess
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -57,7 +61,8 @@ from hoapstack.deploy.schema import Message
 from hoapstack.paths import default_calibration
 
 CLOSE_TIMEOUT = 30.0  # [s] longest wait for the writer to drain and finish the file
-FEED_PERIOD = 0.01  # [s] the feeder thread sends the low-rate messages this often
+FEED_PERIOD = 0.002  # [s] the feeder thread's period: short, so each GIL burst is short
+MODES = ("process", "feeder", "thread")
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,22 +71,23 @@ class RecorderConfig:
 
     Attributes:
         robot_id: robot id in every message header.
-        mode: "process" or "thread".
-        ring_ticks: ticks the ring holds (process mode): 2048 = 2 s of slack; small, so
+        mode: "process", "feeder" or "thread" (module docstring).
+        ring_ticks: ticks the ring holds (process and feeder modes): 2048 = 2 s of slack; small, so
             the slots the control thread writes stay in the caches.
         tf_rate: transforms per second [Hz] (0: none); a divisor of 1000.
         sink: compression and chunking.
     """
 
     robot_id: str = "hoap2"
-    mode: str = "process"
+    mode: str = "feeder"
     ring_ticks: int = 2048
     tf_rate: int = 100
     sink: SinkConfig = SinkConfig()
 
     def __post_init__(self) -> None:
-        if self.mode not in ("process", "thread"):
-            raise RecordingError(f"recorder mode must be process or thread, got {self.mode!r}")
+        if self.mode not in MODES:
+            raise RecordingError(f"recorder mode must be one of {', '.join(MODES)}, "
+                                 f"got {self.mode!r}")
         if self.tf_rate and 1000 % self.tf_rate:
             raise RecordingError(f"tf_rate must divide 1000 Hz, got {self.tf_rate}")
 
@@ -118,6 +124,7 @@ class Recorder:
         self.stats: dict | None = None
         self._closed = False
         self._ring: TickRing | None = None
+        self._direct: TickRing | None = None  # the ring tick() writes itself (process mode)
         self._proc: Any = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -127,7 +134,7 @@ class Recorder:
     # -- lifecycle -----------------------------------------------------------------
     def start(self) -> Recorder:
         """Open the file and start the writer (child process or thread)."""
-        if self.config.mode == "process":
+        if self.config.mode in ("process", "feeder"):
             self._ring = TickRing.create(self.config.ring_ticks, WIDTH)
             root = os.path.dirname(os.path.dirname(os.path.abspath(
                 sys.modules["hoapstack"].__file__ or "")))
@@ -139,6 +146,8 @@ class Recorder:
                 env=env)
             assert self._proc.stdin is not None and self._proc.stdout is not None
             write_frame(self._proc.stdin, self._setup)
+            if self.config.mode == "process":
+                self._direct = self._ring
             try:
                 hello = read_frame(self._proc.stdout, CLOSE_TIMEOUT)
             except (TimeoutError, EOFError):
@@ -186,7 +195,7 @@ class Recorder:
         """
         k = self._tick
         self._tick = k + 1
-        ring = self._ring
+        ring = self._direct
         if ring is not None:
             row = ring.slot()
             if row is None:
@@ -267,10 +276,14 @@ class Recorder:
         self.stats = pickle.loads(out[4:])
 
     def _feed(self) -> None:
-        """Process mode: send the low-rate messages to the child in batches."""
+        """Process and feeder modes: send the low-rate messages to the child in batches;
+        feeder mode: also copy the queued ticks into the ring."""
         stdin = self._proc.stdin
+        ring = self._ring if self.config.mode == "feeder" else None
         while True:
             stopping = self._stop.wait(FEED_PERIOD)
+            if ring is not None:
+                self._pack_queued(ring, wait=stopping)
             batch = []
             while True:
                 try:
@@ -285,6 +298,22 @@ class Recorder:
                     return
             except (BrokenPipeError, OSError):
                 return  # the child is gone; close() reports it
+
+    def _pack_queued(self, ring: TickRing, wait: bool) -> None:
+        """Copy the ticks tick() queued into the ring; a full ring drops them, unless
+        closing (``wait``), when the child is given time to make room."""
+        deadline = time.monotonic() + CLOSE_TIMEOUT
+        while self._deque:
+            row = ring.slot()
+            if row is None:
+                if wait and time.monotonic() < deadline and self._proc.poll() is None:
+                    time.sleep(0.001)
+                    continue
+                self._deque.popleft()
+                self.dropped += 1
+                continue
+            pack(row, *self._deque.popleft())
+            ring.commit()
 
     def _thread_main(self, ready: queue.SimpleQueue) -> None:
         try:

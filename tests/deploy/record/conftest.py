@@ -1,7 +1,7 @@
 """A recorded DART run shared by the recording tests, and helpers, as fixtures.
 
 The run: the whole-body controller (``hoapstack.runtime`` scenario, through the
-controller table) on the lock-stepped DART backend, recorded in process mode, with the
+controller table) on the lock-stepped DART backend, recorded in the default mode, with the
 lower-rate channels a robot node would add (state at 50 Hz, commands with receipts,
 status, events).
 """
@@ -35,7 +35,7 @@ class RecordedRun:
     commands: int
 
 
-def record_run(path: Path, ticks: int = TICKS, mode: str = "process") -> RecordedRun:
+def record_run(path: Path, ticks: int = TICKS, mode: str = "feeder") -> RecordedRun:
     backend = make_backend("dart")
     backend.configure()
     backend.activate()
@@ -78,7 +78,7 @@ def record_run(path: Path, ticks: int = TICKS, mode: str = "process") -> Recorde
 
 @pytest.fixture(scope="session")
 def recorded(tmp_path_factory) -> RecordedRun:
-    """A few seconds of the whole-body controller on DART, recorded (process mode)."""
+    """A few seconds of the whole-body controller on DART, recorded (default mode)."""
     return record_run(tmp_path_factory.mktemp("rec") / "run.mcap")
 
 

@@ -119,7 +119,7 @@ def test_ticks_the_ring_had_no_room_for_are_counted_and_show_as_gaps(tmp_path, m
     """A tiny ring filled faster than the child drains it: the control thread never
     waits, it drops; the file shows exactly the dropped ticks as gaps."""
     path = tmp_path / "drops.mcap"
-    rec = Recorder(path, model, RecorderConfig(ring_ticks=4, tf_rate=0))
+    rec = Recorder(path, model, RecorderConfig(mode="process", ring_ticks=4, tf_rate=0))
     ticks = mock_ticks(400)
     with rec:
         for frame, cmd, applied in ticks:

@@ -35,12 +35,13 @@ def _read_until_the_end(path):
     return counts, "complete"
 
 
-@pytest.fixture
-def killed(tmp_path, model, mock_ticks):
-    """A process-mode recording whose child was SIGKILLed after some chunks were written."""
+@pytest.fixture(params=["process", "feeder"])
+def killed(request, tmp_path, model, mock_ticks):
+    """A recording whose child was SIGKILLed after some chunks were written."""
     path = tmp_path / "killed.mcap"
     ticks = mock_ticks(TICKS)
-    rec = Recorder(path, model, RecorderConfig(sink=SinkConfig(chunk_seconds=0.2)))
+    config = RecorderConfig(mode=request.param, sink=SinkConfig(chunk_seconds=0.2))
+    rec = Recorder(path, model, config)
     rec.start()
     try:
         for frame, cmd, applied in ticks[:1500]:

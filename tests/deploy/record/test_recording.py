@@ -14,6 +14,7 @@ from mcap_ros2.decoder import DecoderFactory
 from hoapstack.deploy.record import channels as ch
 from hoapstack.deploy.record.logs.export import load_arrays
 from hoapstack.deploy.record.logs.info import info
+from hoapstack.deploy.record.recorder import MODES, Recorder, RecorderConfig
 from hoapstack.geometry import polygon_margin
 from hoapstack.paths import default_urdf, description_hash
 
@@ -140,3 +141,18 @@ def test_transforms_place_the_soles_on_the_floor(recorded, decoded, model):
                                    model.frame_placement(sole, q, placed).homogeneous,
                                    atol=1e-9)
         assert abs(got.translation[2]) < 0.01  # on the floor
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_every_mode_records_every_tick_as_given(mode, tmp_path, model, mock_ticks):
+    ticks = mock_ticks(1500)
+    path = tmp_path / f"{mode}.mcap"
+    with Recorder(path, model, RecorderConfig(mode=mode)) as rec:
+        for frame, cmd, applied in ticks:
+            rec.tick(frame, cmd, applied)
+    assert rec.close()["dropped_ticks"] == 0
+    a = load_arrays(path)
+    assert a["joints.seq"].tolist() == list(range(1500))
+    np.testing.assert_array_equal(a["joints.position"], [f.q for f, _, _ in ticks])
+    np.testing.assert_array_equal(a["sensors.accel"], [f.accel for f, _, _ in ticks])
+    assert info(path)["gaps"] == 0
