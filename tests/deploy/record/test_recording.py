@@ -156,3 +156,17 @@ def test_every_mode_records_every_tick_as_given(mode, tmp_path, model, mock_tick
     np.testing.assert_array_equal(a["joints.position"], [f.q for f, _, _ in ticks])
     np.testing.assert_array_equal(a["sensors.accel"], [f.accel for f, _, _ in ticks])
     assert info(path)["gaps"] == 0
+
+
+def test_plot_and_export_commands(recorded, tmp_path):
+    from hoapstack.deploy.record.logs.export import export_npz
+    from hoapstack.deploy.record.logs.plot import plot
+
+    out = plot(recorded.path, tmp_path / "run.png")
+    assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert out["ticks"] == recorded.ticks and out["zmp_min_margin_m"] > 0.005
+    shapes = export_npz(recorded.path, tmp_path / "run.npz")
+    with np.load(tmp_path / "run.npz") as data:
+        assert data["joints.position"].shape == (recorded.ticks, 21) == tuple(
+            shapes["joints.position"])
+        assert json.loads(str(data["metadata"]))["recording"]["robot_id"] == "hoap2"
