@@ -170,3 +170,27 @@ def test_plot_and_export_commands(recorded, tmp_path):
         assert data["joints.position"].shape == (recorded.ticks, 21) == tuple(
             shapes["joints.position"])
         assert json.loads(str(data["metadata"]))["recording"]["robot_id"] == "hoap2"
+
+
+@pytest.mark.parametrize("robot_id", ["hoap2", "a", "x" * 32])
+def test_fast_encoder_gives_the_wire_bytes(robot_id):
+    """The recorder's one-struct encoder and the wire codec agree, byte for byte."""
+    from hoapstack.deploy.record.log_messages import TICK_TYPES, FastEncoder, field_sizes
+
+    rng = np.random.default_rng(len(robot_id))
+    for cls in TICK_TYPES:
+        enc = FastEncoder(cls, robot_id)
+        values, kwargs = [], {}
+        for name, kind, count in field_sizes(cls):
+            if kind == "float64":
+                v = rng.normal(size=count).tolist()
+                kwargs[name] = tuple(v) if count > 1 else v[0]
+            else:
+                v = [int(rng.integers(0, 2 if kind == "bool" else 2 ** 16))]
+                kwargs[name] = bool(v[0]) if kind == "bool" else v[0]
+            values += v
+        msg = cls(robot_id, 12345, 6.5, **kwargs)
+        data = enc.encode(12345, 6.5, list(values))
+        assert data == msg.encode(), cls.NAME
+        assert cls.decode(data) == msg
+        assert enc.decode(data)[3:] == pytest.approx(values)
