@@ -20,7 +20,7 @@ from hoapstack.commands.common import UsageError
 from hoapstack.exceptions import HoapError
 
 SUBCOMMANDS = ("info", "sim", "bench", "plot", "emulate", "train", "eval", "deploy", "estop",
-               "status", "replay", "certs")
+               "status", "replay", "certs", "log")
 EXIT_USAGE, EXIT_ERROR = 2, 1
 
 

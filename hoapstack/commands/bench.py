@@ -29,6 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _register_sim(inner)
     _register_serial(inner)
     _register_controller(inner)
+    _register_mcap(inner)
     p.set_defaults(func=lambda args: _missing(p))
 
 
@@ -118,4 +119,31 @@ def run_controller(args: argparse.Namespace) -> int:
         print_json(out)
     else:
         print(controller.format_report(out))
+    return 0
+
+
+# -- bench mcap -------------------------------------------------------------------------
+def _register_mcap(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("mcap", help="what recording costs the control thread (p50/p99 us)",
+                       description="Run the whole-body controller on DART without and with the "
+                                   "MCAP recorder (each mode) and time the control thread's "
+                                   "cost per tick, the writer's throughput and the file size.")
+    p.add_argument("--ticks", type=positive_int, default=3000,
+                   help="ticks per run (default 3000)")
+    p.add_argument("--mode", choices=("process", "feeder", "thread", "all"), default="all",
+                   help="recorder mode(s) to time (default all)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_mcap)
+
+
+def run_mcap(args: argparse.Namespace) -> int:
+    """``hoapstack bench mcap``: :func:`hoapstack.bench.mcap.measure`, printed."""
+    from hoapstack.bench import mcap
+
+    modes = mcap.MODES if args.mode == "all" else (args.mode,)
+    out = mcap.measure(args.ticks, modes)
+    if args.json:
+        print_json(out)
+    else:
+        print(mcap.format_report(out))
     return 0

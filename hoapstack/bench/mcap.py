@@ -2,7 +2,7 @@
 
 Example::
 
-    from hoapstack.deploy.record.bench import format_report, measure
+    from hoapstack.bench.mcap import format_report, measure
     print(format_report(measure(ticks=3000)))
 
 Runs the DART robot lock-stepped under the whole-body controller without recording (the
