@@ -19,8 +19,13 @@ import sys
 from hoapstack.commands.common import UsageError
 from hoapstack.exceptions import HoapError
 
-SUBCOMMANDS = ("info", "sim", "bench", "plot", "emulate", "train", "eval", "deploy", "estop",
-               "status", "replay", "certs", "log")
+SUBCOMMANDS: dict[str, str] = {
+    name: f"hoapstack.commands.{name}"
+    for name in ("info", "sim", "bench", "plot", "emulate", "train", "eval", "deploy", "replay")
+} | {
+    name: f"hoapstack.commands.deployment.{name}" for name in ("estop", "status", "certs", "log")
+}
+"""Subcommand name -> the module that provides ``register(subparsers)``."""
 EXIT_USAGE, EXIT_ERROR = 2, 1
 
 
@@ -37,11 +42,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser.add_argument("--version", action="version", version=f"hoapstack {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in SUBCOMMANDS:
+    for where in SUBCOMMANDS.values():
         try:
-            module = importlib.import_module(f"hoapstack.commands.{name}")
+            module = importlib.import_module(where)
         except ModuleNotFoundError as err:
-            if err.name == f"hoapstack.commands.{name}":
+            if err.name == where:
                 continue  # not built yet
             raise
         module.register(sub)

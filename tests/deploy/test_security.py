@@ -154,7 +154,8 @@ def _send(session: zenoh.Session, seq: int, source: str) -> None:
     from hoapstack.deploy.messages import ComVelocityCommand, EStop
 
     k = Keys(ROBOT)
-    session.put(k.cmd_com_velocity, ComVelocityCommand(ROBOT, seq, 0.0, 0.05, 0.001).encode())
+    command = ComVelocityCommand(ROBOT, seq, 0.0, 0.05, 0.001, 0, 0.0)
+    session.put(k.cmd_com_velocity, command.encode())
     session.put(k.estop, EStop(ROBOT, seq, 0.0, source, "test").encode())
 
 
@@ -320,7 +321,7 @@ def test_acl_names_only_policy_cns_for_commands():
 
 
 def test_refuses_to_overwrite_without_force(tmp_path, capsys):
-    from hoapstack.commands import certs
+    from hoapstack.commands.deployment import certs
     from hoapstack.deploy.security.certs import CertificateError
 
     parser = argparse.ArgumentParser()

@@ -1,6 +1,6 @@
 """Security for a lab network: certificates for mutual TLS, Zenoh configs with access control.
 
-``hoapstack certs`` (:mod:`hoapstack.commands.certs`) makes everything with one command;
+``hoapstack certs`` (:mod:`hoapstack.commands.deployment.certs`) makes everything with one command;
 docs/security.md says which file goes where.
 """
 

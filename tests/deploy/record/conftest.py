@@ -61,7 +61,7 @@ def record_run(path: Path, ticks: int = TICKS, mode: str = "feeder") -> Recorded
                            frame.t)
                 states += 1
             if k % 50 == 25:
-                cmd = ComVelocityCommand("hoap2", commands, frame.t - 0.003, 0.0, 0.001)
+                cmd = ComVelocityCommand("hoap2", commands, frame.t - 0.003, 0.0, 0.001, k, frame.t)
                 rec.command(cmd.encode(), cmd, frame.t)
                 commands += 1
             if k == 1000:

@@ -8,7 +8,7 @@ import shutil
 import pytest
 
 from hoapstack.cli import _Parser
-from hoapstack.commands import log as log_command
+from hoapstack.commands.deployment import log as log_command
 from hoapstack.deploy.record import channels as ch
 from hoapstack.deploy.record.log_messages import JointTick
 from hoapstack.deploy.record.logs.export import load_arrays

@@ -11,7 +11,7 @@ import pytest
 from mcap.exceptions import EndOfFile
 from mcap.reader import NonSeekingReader, make_reader
 
-from hoapstack.commands import log as log_command
+from hoapstack.commands.deployment import log as log_command
 from hoapstack.deploy.record import channels as ch
 from hoapstack.deploy.record.logs.info import info
 from hoapstack.deploy.record.logs.reader import TruncatedRecording

@@ -1,0 +1,1 @@
+"""Subcommands that work with deployed robots: e-stop, status, certificates, recordings."""
