@@ -4,6 +4,7 @@ Example::
 
     hoapstack deploy --backend dart --policy examples/learned.npz --json
     hoapstack deploy --backend dart --policy learned.npz --clock lockstep
+    hoapstack deploy --backend hoap2 --port /tmp/hoap2 --yes --json   # against the emulator
     hoapstack deploy --role robot --backend hoap2 --port /dev/ttyUSB0 --listen tcp/0.0.0.0:7447
     hoapstack deploy --role policy --policy learned.npz --connect tcp/192.168.1.10:7447
 
@@ -14,7 +15,9 @@ this host, connected over loopback. See docs/deploy.md.
 from __future__ import annotations
 
 import json
+import os
 import sys
+import tomllib
 from pathlib import Path
 
 from hoapstack.commands.common import (
@@ -34,10 +37,12 @@ from hoapstack.deploy.nodes.launch import (
     run_robot,
 )
 from hoapstack.deploy.nodes.policy import POLICY_MODES
-from hoapstack.deploy.nodes.robot import CLOCKS, RobotNodeConfig
+from hoapstack.deploy.nodes.robot import CLOCKS, TASKS, RobotNodeConfig
+from hoapstack.paths import default_calibration
 
-SUMMARY = ("fell", "ticks", "overruns", "tick_rate", "commands_received", "commands_rejected",
-           "stale_events", "ball_momentum", "latency_us_p50", "latency_us_p99", "stopped_by")
+SUMMARY = ("fell", "ticks", "overruns", "tick_rate", "rate_fraction", "commands_received",
+           "commands_rejected", "stale_events", "ball_momentum", "handover_max_force_step_n",
+           "latency_us_p50", "latency_us_p99", "stopped_by")
 
 
 def register(sub) -> None:
@@ -54,6 +59,11 @@ def register(sub) -> None:
     p.add_argument("--clock", choices=CLOCKS, default="realtime",
                    help="realtime (the backend paces) or lockstep (simulation: wait for "
                         "each decision's command)")
+    p.add_argument("--task", choices=TASKS, default="auto",
+                   help="punch (a simulated ball), no-ball, or auto (default: punch where "
+                        "the backend has a ball, else no-ball)")
+    p.add_argument("--ramp", type=positive_float, default=3.0,
+                   help="realtime: ramp from the measured posture to the stance [s] (default 3)")
     p.add_argument("--lease", type=positive_float, default=DEFAULT_LEASE,
                    help=f"Zenoh transport lease [s] (default {DEFAULT_LEASE})")
     p.add_argument("--no-listen", action="store_true", help="listen on no endpoint")
@@ -71,11 +81,28 @@ def _confirm(args) -> None:
         return
     if not sys.stdin.isatty():
         raise UsageError("--backend hoap2 switches the servos on: confirm on a terminal "
-                         "or pass --yes")
+                         "or pass --yes (no terminal here)")
     answer = input(f"switch on the servos of robot {args.robot_id!r} and run "
                    f"{args.policy}? [y/N] ")
     if answer.strip().lower() not in ("y", "yes"):
         raise UsageError("not confirmed: servos stay off")
+
+
+def _device(args, options: dict) -> dict:
+    """hoap2: the port given, else the calibration file's ``device``; it must exist."""
+    if args.backend != "hoap2" or args.role == "policy":
+        return options
+    port = options.get("port")
+    if not port:
+        path = default_calibration()
+        with open(path, "rb") as fh:
+            port = tomllib.load(fh).get("device")
+        if not port:
+            raise UsageError(f"--backend hoap2 needs --port PATH: no 'device' in {path}")
+        options = options | {"port": str(port)}
+    if "://" not in str(port) and not os.path.exists(str(port)):
+        raise UsageError(f"serial device {port} does not exist (robot unplugged? wrong --port?)")
+    return options
 
 
 def _plan(args) -> DeployPlan:
@@ -86,11 +113,12 @@ def _plan(args) -> DeployPlan:
         raise UsageError("--clock lockstep needs a simulated robot (--backend dart)")
     options = json.loads(args.backend_options_json) | backend_options(args)
     options = {k: tuple(v) if isinstance(v, list) else v for k, v in options.items()}
+    options = _device(args, options)
     listen = () if args.no_listen else (tuple(args.listen) if args.listen else None)
     bus = BusOptions(listen=listen, connect=tuple(args.connect), zenoh_config=args.zenoh_config,
                      lease=args.lease)
     robot = RobotNodeConfig(backend=args.backend, backend_options=options, clock=args.clock,
-                            duration=args.duration)
+                            task=args.task, ramp=args.ramp, duration=args.duration)
     return DeployPlan(args.policy, args.robot_id, robot, args.mode, bus)
 
 

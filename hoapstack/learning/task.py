@@ -204,6 +204,7 @@ class PunchEnv(gym.Env):
                                                 np.array([0.2, T.t_end + 1.0]), dtype=np.float64)
         self.action_space = gym.spaces.Box(-T.v_max, T.v_max, shape=(1,), dtype=np.float64)
         self.backend: Backend | None = None
+        self._q_in_force: np.ndarray | None = None
 
     # -- setup ----------------------------------------------------------------------
     def _place_ball(self) -> tuple[float, float, float]:
@@ -255,6 +256,7 @@ class PunchEnv(gym.Env):
         self._falls = FallDetector(fall_criteria(T), self.model, polygon=self.polygon)
         self._ended: str | None = None
         self._offset = float(offset)
+        self._q_in_force = self.before_start()
         self._tick(None)  # the first tick fixes the controller's origin
         target = self.controller.com_origin[:2] + self._offset * PSI_DIR
         hold = ComReference.hold(target)
@@ -288,19 +290,60 @@ class PunchEnv(gym.Env):
             self.backend.close()
             self.backend = None
 
+    # -- hooks: a node that runs the episode tick by tick overrides these ---------------
+    def before_start(self) -> np.ndarray | None:
+        """After ``activate``, before the controller's first tick (e.g. a start-up ramp):
+        the servo targets in force [rad], (21,), for :meth:`Controller.take_over`, or None
+        (the default) to start from the measured posture."""
+        return None
+
+    def before_tick(self, ref: ComReference | None) -> ComReference | None:
+        """The reference to use for the next tick (default: the task's ``ref``)."""
+        return ref
+
+    def after_tick(self) -> None:
+        """Called after each tick (default: nothing)."""
+
+    def advance(self, ref: ComReference | None) -> float:
+        """One tick outside :meth:`step` (through the hooks), e.g. a hold after the task."""
+        return self._tick(ref)
+
+    @property
+    def ticks(self) -> int:
+        """Ticks since the reset; the next observation's time is ``ticks * TICK`` [s]."""
+        return int(self._k)
+
+    @property
+    def ended(self) -> str | None:
+        """Why the episode terminated (a fall), or None."""
+        return self._ended
+
+    def final_info(self) -> dict:
+        """The episode's info so far (``momentum``, ``fell``, ``end_reason``, ...)."""
+        return self._final_info()
+
     # -- internals ---------------------------------------------------------------------
     def _obs(self) -> np.ndarray:
         x = float(np.clip(self.controller.state.com[0], -0.2, 0.2))
         return np.array([x, self._k * TICK])
 
     def _tick(self, ref: ComReference | None) -> float:
-        """One 1 ms tick; returns its reward share (before k)."""
+        """One 1 ms tick through the hooks; returns its reward share (before k)."""
+        reward = self._tick_task(self.before_tick(ref))
+        self.after_tick()
+        return reward
+
+    def _tick_task(self, ref: ComReference | None) -> float:
         b, T = self.backend, self.task
         if b is None:
             raise HalError("PunchEnv.step before reset: no backend")
         try:
             frame = b.read()
-            applied = b.write(self.controller.tick(frame, ref))
+            if self._k == 0 and self._q_in_force is not None:
+                command = self.controller.take_over(frame, self._q_in_force, ref)
+            else:
+                command = self.controller.tick(frame, ref)
+            applied = b.write(command)
             b.step()
         except HalError as err:
             self._ended = f"simulation: {err}"

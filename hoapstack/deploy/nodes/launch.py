@@ -100,6 +100,7 @@ def node_argv(plan: DeployPlan, role: str) -> list[str]:
     argv = [sys.executable, "-m", "hoapstack.cli", "deploy", "--role", role, "--json", "--yes",
             "--policy", str(plan.policy), "--robot-id", plan.robot_id, "--mode", plan.mode,
             "--backend", r.backend, "--clock", r.clock, "--lease", repr(b.lease),
+            "--task", r.task, "--ramp", repr(r.ramp),
             "--backend-options-json", json.dumps(r.backend_options)]
     if r.duration is not None:
         argv += ["--duration", repr(r.duration)]

@@ -1,21 +1,30 @@
 """The robot node: HAL backend + whole-body controller at 1 kHz in one process, over Zenoh.
 
-The loop runs the learned task's scenario (:mod:`.scenario`) tick by tick and never waits
-on the network: received commands and stops arrive in an :class:`~.inbox.Inbox` from
-Zenoh's threads. Time is the robot's clock, the sensor frames' stamps.
+The loop never waits on the network: received commands and stops arrive in an
+:class:`~.inbox.Inbox` from Zenoh's threads. Time is the robot's clock, the frames' stamps;
+the state it publishes carries the *task* clock (``tick`` = ticks since the controller
+took over), which is what the policy's decisions are timed by.
 
-In the decision window [t_start, t_end) the controller follows the policy's CoM velocity:
+Lifecycle (every phase change an Event; docs/deploy.md):
 
-- ``clock="realtime"``: the backend paces the loop (``realtime=True``); every tick uses
-  the newest valid command while it is fresh (:class:`~hoapstack.deploy.watchdog.
-  StalenessWatchdog`, 100 ms of robot clock); a stale stream makes the controller hold the
-  CoM where it is (an Event; fresh commands resume).
-- ``clock="lockstep"`` (simulation): at each decision the node waits for the command that
-  answers that decision's state (matched by tick), so the run is ``hoapstack eval``'s.
-  While no policy token is alive, or after ``lockstep_timeout``, the decision holds instead.
+1. configure (the device; the learned file's URDF/calibration hash was checked on load);
+2. ``clock="realtime"`` (default): activate, ramp from the targets in force to the stance
+   over ``ramp`` seconds, settle, wait (bounded) for a policy node, hand over bumplessly to
+   the controller (``Controller.take_over``); ``clock="lockstep"`` keeps PunchEnv's start
+   (waits for the policy first, then the controller starts on the first frame), because
+   that is the start ``hoapstack eval`` measured and the run must equal it to 1e-9;
+3. the task: the ball punch (:mod:`.scenario`, a backend that can hold a ball) or, on a
+   robot without one (``hoap2``), the no-ball task (:mod:`.noball`, on
+   :class:`~hoapstack.runtime.sequence.RobotSequence`): hold until ``t_start``, the policy's
+   CoM velocity along psi every 50 ms until ``t_end``, then hold;
+4. stop: decelerate the CoM to rest, hold, freeze the targets, deactivate.
 
-An estop or SIGINT/SIGTERM ends the run between two ticks: a controlled hold of the CoM
-where it is for ``stop_hold`` seconds, then ``deactivate``. Never a jump.
+In the decision window the newest valid command is used while fresh
+(:class:`~hoapstack.deploy.watchdog.StalenessWatchdog`, 100 ms of robot clock); a stale
+stream decelerates to a hold (:class:`~hoapstack.runtime.blend.HoldBlend`), fresh commands
+fade back in. Lockstep waits at each decision for the command answering it. An estop ends
+the run between two ticks (hold ``stop_hold``, deactivate: within 50 ms); SIGINT/SIGTERM
+stop it as the end does (decelerate, hold, deactivate). Never a jump.
 """
 
 from __future__ import annotations
@@ -30,21 +39,15 @@ from typing import Any
 
 from hoapstack.constants import TICK
 from hoapstack.deploy.bus import Bus
+from hoapstack.deploy.nodes.handovers import ForceSteps
 from hoapstack.deploy.nodes.inbox import Inbox
-from hoapstack.deploy.nodes.robot_wire import (
-    SAFE_HOLD,
-    TRACKING,
-    LoopFigures,
-    RobotWire,
-    lifecycle_code,
-)
-from hoapstack.deploy.nodes.scenario import DeployedPunch, StopRun
+from hoapstack.deploy.nodes.robot_wire import LoopFigures, RobotWire
 from hoapstack.deploy.watchdog import StalenessWatchdog
-from hoapstack.hal.capabilities import Paced
-from hoapstack.hal.lifecycle import State
-from hoapstack.wholebody.references import ComReference
+from hoapstack.hal.capabilities import HasBall
+from hoapstack.hal.registry import backend_class
 
 CLOCKS = ("realtime", "lockstep")
+TASKS = ("auto", "punch", "no-ball")
 
 
 @dataclass(frozen=True)
@@ -54,18 +57,26 @@ class RobotNodeConfig:
     Attributes:
         backend: registered backend name; backend_options: its config fields.
         clock: "realtime" (the backend paces) or "lockstep" (wait for each decision).
+        task: "punch" (needs a ball), "no-ball", or "auto" (punch where there is a ball).
+        ramp: start-up ramp to the stance (robot clock); settle: the stance held after it.
         state_rate: RobotState publication rate [Hz] of robot clock.
         stale_timeout: a command older than this (robot clock) is stale.
         lockstep_timeout: longest wait for a decision's command (wall clock).
-        wait_policy: longest wait for a policy node's token before activating (wall).
-        duration: robot-clock run length; None: the task's t_end + ``hold_after``.
+        wait_policy: longest wait for a policy node's token (wall).
+        duration: task-clock run length before the stop; None: t_end + ``hold_after``.
         hold_after: hold after the task ends.
-        stop_hold: controlled hold before deactivating on an estop or a signal.
+        stop_hold: hold before deactivating on an estop.
+        blend: CoM reference blends (stale, resume, stop) [s].
+        stop_time: decelerate and hold before freezing the targets (end, signal).
+        held_time: frozen targets before deactivating.
     """
 
     backend: str = "dart"
     backend_options: dict[str, Any] = field(default_factory=dict)
     clock: str = "realtime"
+    task: str = "auto"
+    ramp: float = 3.0
+    settle: float = 0.5
     state_rate: float = 100.0
     stale_timeout: float = 0.1
     lockstep_timeout: float = 2.0
@@ -73,10 +84,21 @@ class RobotNodeConfig:
     duration: float | None = None
     hold_after: float = 0.5
     stop_hold: float = 0.01
+    blend: float = 0.2
+    stop_time: float = 0.5
+    held_time: float = 0.2
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
             raise ValueError(f"clock must be one of {CLOCKS}, got {self.clock!r}")
+        if self.task not in TASKS:
+            raise ValueError(f"task must be one of {TASKS}, got {self.task!r}")
+
+    def resolved_task(self) -> str:
+        """"punch" or "no-ball" for this backend."""
+        if self.task != "auto":
+            return self.task
+        return "punch" if issubclass(backend_class(self.backend), HasBall) else "no-ball"
 
 
 @contextlib.contextmanager
@@ -109,90 +131,41 @@ class RobotNode:
         self.figures = LoopFigures()
         self.wire = RobotWire(bus, self.inbox, self.figures)
         self.watchdog = StalenessWatchdog(config.stale_timeout)
-        self._every = max(1, round(1.0 / (config.state_rate * TICK)))
+        self.forces = ForceSteps()
+        self.phases: list[dict[str, Any]] = []
+        self.every = max(1, round(1.0 / (config.state_rate * TICK)))
         self._seen_seq: tuple[int, int] | None = None
-        self._hold: ComReference | None = None  # set while the command stream is stale
-        self._decision: tuple[int, float | None] | None = None  # lockstep: tick, velocity
-        self._t0_wall = 0.0
+        self.t0_wall = 0.0
         self._last_progress = -1.0
 
-    # -- the tick hook ------------------------------------------------------------------
-    def before_tick(self, env: DeployedPunch, ref: ComReference | None) -> ComReference | None:
-        reason = self.inbox.stop_reason()
-        if reason is not None:
-            raise StopRun(reason)
-        if not env.in_decisions():
-            return ref
-        if self.config.clock == "lockstep":
-            fresh = self._decision is not None and self._decision[1] is not None
-        else:
-            cmd = self.inbox.latest
-            frame = env.robot.last_frame
-            now = frame.t if frame is not None else env.t
-            if cmd is not None and (cmd.seq, cmd.observed_tick) != self._seen_seq:
-                self._seen_seq = (cmd.seq, cmd.observed_tick)
-                self.watchdog.feed(now)  # receipt on the robot's clock (this tick)
-            fresh = self.watchdog.check(now)
-            if fresh and cmd is not None:
-                ref = ComReference.along_psi(cmd.velocity)
-        return self._fresh_or_hold(env, fresh, ref)
+    # -- shared by both tasks -------------------------------------------------------------
+    def phase(self, name: str, t: float, detail: str = "", level: str = "INFO") -> None:
+        """Record and publish a phase change (robot-clock ``t`` [s]); hand-overs are marked
+        for the force-step figures."""
+        self.phases.append({"phase": name, "t": round(t, 4), "detail": detail})
+        self.wire.event(level, f"phase {name} at t={t:.3f} s" + (f": {detail}" if detail else ""))
+        if name in ("start", "stale", "resume", "stop"):
+            self.forces.mark(name)
 
-    def _fresh_or_hold(self, env: DeployedPunch, fresh: bool,
-                       ref: ComReference | None) -> ComReference | None:
-        if fresh:
-            if self._hold is not None:
-                self._hold = None
-                self.wire.event("INFO", f"commands at t={env.t:.3f} s: tracking the policy")
-            return ref
-        if self._hold is None:
-            self._hold = env.hold_here()
-            started = self.watchdog.last is not None or self.config.clock == "lockstep"
-            if started:
-                self.figures.stale_events += 1
-                self.wire.event("WARN", f"no valid command for {self.config.stale_timeout:g} s "
-                                        f"at t={env.t:.3f} s: holding the CoM where it is")
-        return self._hold
+    def fresh_velocity(self, now: float) -> float | None:
+        """Realtime: the newest valid command's velocity [m/s] while fresh at robot time
+        ``now`` [s], else None."""
+        cmd = self.inbox.latest
+        if cmd is not None and (cmd.seq, cmd.observed_tick) != self._seen_seq:
+            self._seen_seq = (cmd.seq, cmd.observed_tick)
+            self.watchdog.feed(now)  # receipt on the robot's clock (this tick)
+        if cmd is not None and self.watchdog.check(now):
+            return float(cmd.velocity)
+        return None
 
-    def after_tick(self, env: DeployedPunch) -> None:
-        f, tick = self.figures, env.tick
-        frame = env.robot.last_frame
-        if frame is None:  # a tick always reads a frame first
-            return
-        f.health, f.link = int(frame.health), frame.link
-        held = self._hold is not None or env.ctrl.tripped is not None
-        f.mode = SAFE_HOLD if held else TRACKING
-        if tick % self._every == 0 or self._is_decision(env, tick):
-            s = env.ctrl.state
-            self.wire.publish_state(frame.t, tick, s.com, s.com_velocity, s.zmp, frame.q)
-        if tick % 100 == 0:
-            wall = time.monotonic() - self._t0_wall
-            f.tick_rate = tick / wall if wall > 0 else 0.0
-            robot = env.robot
-            f.overruns = robot.late_tick_count() if isinstance(robot, Paced) else 0
-            if env.t - self._last_progress >= 0.5 - 1e-9:
-                self._last_progress = env.t
-                self.wire.event("DEBUG", f"t={env.t:.2f} s, {f.tick_rate:.0f} ticks/s, "
-                                         f"commands {self.inbox.received}, rejected "
-                                         f"{sum(self.inbox.rejected.values())}, stale "
-                                         f"{f.stale_events}")
-
-    def _is_decision(self, env: DeployedPunch, tick: int) -> bool:
-        T = env.task
-        first, every = round(T.t_start / TICK), round(T.decision_dt / TICK)
-        return first <= tick < round(T.t_end / TICK) and (tick - first) % every == 0
-
-    # -- the run --------------------------------------------------------------------------
-    def _decide(self, env: DeployedPunch) -> float:
-        """Lockstep: wait for the command answering this decision; its velocity (0 held)."""
-        tick = env.tick
+    def decide(self, tick: int) -> float | None:
+        """Lockstep: wait for the command answering task tick ``tick``; its velocity or None."""
         policies = self.wire.policies
         cmd = self.inbox.wait_for_tick(tick, self.config.lockstep_timeout,
                                        give_up=lambda: not policies.alive)
-        velocity = cmd.velocity if cmd is not None and cmd.observed_tick == tick else None
-        self._decision = (tick, velocity)
-        return 0.0 if velocity is None else velocity
+        return cmd.velocity if cmd is not None and cmd.observed_tick == tick else None
 
-    def _wait_policy(self) -> bool:
+    def wait_policy(self) -> bool:
         """Wait (wall clock, bounded) for a policy node's token; False if none came."""
         deadline = time.monotonic() + self.config.wait_policy
         while time.monotonic() < deadline and self.inbox.stop_reason() is None:
@@ -200,82 +173,45 @@ class RobotNode:
                 return True
         return False
 
-    def _controlled_stop(self, env: DeployedPunch, reason: str) -> float | None:
-        """Hold the CoM where it is for ``stop_hold``, then deactivate; receipt -> stop [ms]."""
-        self.wire.event("WARN", f"{reason}: controlled hold, then deactivate")
-        hold = env.hold_here()
-        for _ in range(max(1, round(self.config.stop_hold / TICK))):
-            env.plain_tick(hold)
-        env.robot.deactivate()
-        received = self.inbox.estop_received_at
-        stop_ms = None if received is None else (time.monotonic() - received) * 1e3
-        self.figures.lifecycle = lifecycle_code(State.INACTIVE)
-        self.wire.event("WARN", f"stopped ({reason}) at t={env.t:.3f} s")
-        return stop_ms
+    def progress(self, t: float, ticks: int, overruns: int) -> None:
+        """Every 100 ticks: the status figures; every 0.5 s of task clock a DEBUG Event."""
+        f = self.figures
+        wall = time.monotonic() - self.t0_wall
+        f.tick_rate = ticks / wall if wall > 0 else 0.0
+        f.overruns = overruns
+        if t - self._last_progress >= 0.5 - 1e-9:
+            self._last_progress = t
+            self.wire.event("DEBUG", f"t={t:.2f} s, {f.tick_rate:.0f} ticks/s, commands "
+                                     f"{self.inbox.received}, rejected "
+                                     f"{sum(self.inbox.rejected.values())}, stale "
+                                     f"{f.stale_events}")
 
-    def run(self) -> dict[str, Any]:
-        """Run the task, then hold; return the summary (``fell``, ``ticks``, ``overruns``,
-        ``commands_received``, ``commands_rejected``, ``stale_events``, ``ball_momentum``,
-        ``latency_us_p50``/``p99``, ...). SIGINT/SIGTERM stop it as an estop does."""
-        with _signals(self.inbox):
-            return self._run()
-
-    def _run(self) -> dict[str, Any]:
-        cfg, f = self.config, self.figures
-        options = dict(cfg.backend_options)
-        if cfg.clock == "realtime":
-            options["realtime"] = True
-        env = DeployedPunch(self, self.task_dict, cfg.backend, options)
-        T = env.task
-        duration = cfg.duration if cfg.duration is not None else T.t_end + cfg.hold_after
-        self.wire.event("INFO", f"waiting up to {cfg.wait_policy:g} s for a policy node")
-        if not self._wait_policy():
-            self.wire.event("WARN", "no policy node: the robot will hold its CoM")
-        result: dict[str, Any] = {}
-        stopped_by, stop_ms, fell = None, None, None
-        self._t0_wall = time.monotonic()
-        try:
-            f.lifecycle = lifecycle_code(State.ACTIVE)
-            self.wire.event("INFO", f"active ({cfg.backend}, clock {cfg.clock})")
-            env.reset(options={"com_offset": 0.0})
-            after: ComReference | None = None  # the hold after the task
-            while env.t < duration - 1e-9:
-                if after is None:
-                    a = self._decide(env) if cfg.clock == "lockstep" else 0.0
-                    _, _, terminated, truncated, _ = env.step([a])
-                    if terminated or truncated:
-                        result, after = env.result(), env.hold_here()
-                        self.wire.event("INFO", f"task ended at t={env.t:.3f} s "
-                                                f"({result['end_reason']}): holding")
-                else:
-                    env.hold_tick(after)
-        except StopRun as stop:
-            stopped_by = stop.reason
-            stop_ms = self._controlled_stop(env, stop.reason)
-        finally:
-            wall = time.monotonic() - self._t0_wall
-            robot = env.backend
-            overruns = robot.late_tick_count() if isinstance(robot, Paced) else 0
-            if robot is not None:
-                fell = env.ended is not None
-            env.close()
-            f.lifecycle = lifecycle_code(State.FINALIZED)
-            self.wire.event("INFO", "finalized")
-        if not result and env.tick:
-            result = env.result()
+    def summary(self, **run: Any) -> dict[str, Any]:
+        """The run's JSON summary: ``run``'s figures plus the node's counters."""
         p50, p99 = self.inbox.latency_us()
-        rate = env.tick / wall if wall > 0 else 0.0
-        return {
-            "fell": fell, "ticks": env.tick, "t": env.t, "overruns": overruns,
+        wall = run.pop("wall")
+        rate = run["robot_ticks"] / wall if wall > 0 else 0.0
+        return run | {
             "tick_rate": rate, "rate_fraction": rate * TICK,
             "commands_received": self.inbox.received,
             "commands_rejected": sum(self.inbox.rejected.values()),
             "commands_rejected_by": dict(self.inbox.rejected),
             "estops_rejected_by": dict(self.inbox.estop_rejected),
-            "stale_events": f.stale_events, "ball_momentum": result.get("ball_momentum"),
-            "end_reason": result.get("end_reason"), "stopped_by": stopped_by,
-            "estop_receipt_to_stop_ms": stop_ms,
-            "ended_held": fell is False,
-            "latency_us_p50": p50, "latency_us_p99": p99, "clock": cfg.clock,
-            "backend": cfg.backend, "robot_id": self.wire.robot_id,
+            "stale_events": self.figures.stale_events,
+            "handover_max_force_step_n": self.forces.summary(),
+            "phases": self.phases,
+            "latency_us_p50": p50, "latency_us_p99": p99, "clock": self.config.clock,
+            "backend": self.config.backend, "robot_id": self.wire.robot_id,
         }
+
+    # -- the run --------------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        """Run the task, then stop; return the summary (``fell``, ``ticks``, ``overruns``,
+        ``commands_received``, ``commands_rejected``, ``stale_events``, ``ball_momentum``,
+        ``handover_max_force_step_n``, ``latency_us_p50``/``p99``, ...)."""
+        with _signals(self.inbox):
+            if self.config.resolved_task() == "punch":
+                from hoapstack.deploy.nodes.punch import run_punch
+                return run_punch(self)
+            from hoapstack.deploy.nodes.noball import run_no_ball
+            return run_no_ball(self)

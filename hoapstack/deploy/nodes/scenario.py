@@ -2,13 +2,11 @@
 
 The scenario is :class:`hoapstack.learning.task.PunchEnv`'s, not a copy: settle and hold
 until ``t_start``, CoM velocity commands every 50 ms until ``t_end``, the ball's momentum
-and the fall criteria as ``hoapstack eval`` computes them. :class:`DeployedPunch` only adds
-a per-tick hook, so the robot node can publish state, follow the newest command, fall back
-to a hold and stop between any two ticks (``PunchEnv.step`` runs 50 ticks at once).
-
-Seam: ``PunchEnv`` builds the controller right after ``activate`` (a simple start). The
-start-up ramp and bumpless hand-over (``hoapstack.runtime.sequence``) will plug in at
-:meth:`DeployedPunch.reset`; nothing else here depends on how the controller started.
+and the fall criteria as ``hoapstack eval`` computes them. :class:`DeployedPunch` plugs
+the robot node into PunchEnv's public hooks (``before_start``, ``before_tick``,
+``after_tick``), so the node can ramp to the stance before the controller takes over,
+publish state, follow the newest command, fall back to a hold and stop between any two
+ticks (``PunchEnv.step`` runs 50 ticks at once).
 """
 
 from __future__ import annotations
@@ -39,6 +37,9 @@ class StopRun(Exception):
 class TickHook(Protocol):
     """What the robot node does around each 1 ms tick of the scenario."""
 
+    def before_start(self, env: DeployedPunch) -> np.ndarray | None:
+        """Before the controller's first tick: the targets in force [rad] (or None)."""
+
     def before_tick(self, env: DeployedPunch, ref: ComReference | None) -> ComReference | None:
         """The reference to use this tick (``ref`` is the scenario's); may raise StopRun."""
 
@@ -47,7 +48,7 @@ class TickHook(Protocol):
 
 
 class DeployedPunch(PunchEnv):
-    """:class:`PunchEnv` whose every tick goes through a :class:`TickHook`.
+    """:class:`PunchEnv` whose start and every tick go through a :class:`TickHook`.
 
     Args:
         hook: the robot node.
@@ -60,32 +61,32 @@ class DeployedPunch(PunchEnv):
                  backend_options: dict | None = None):
         super().__init__(**env_options(task_dict, "nominal", backend_options), backend=backend)
         self.hook = hook
+        self._hooked = True
 
-    # PunchEnv keeps its tick private; this is the one place deploy reaches into it.
-    def _tick(self, ref: ComReference | None) -> float:
-        ref = self.hook.before_tick(self, ref)
-        reward = super()._tick(ref)
-        self.hook.after_tick(self)
-        return reward
+    # PunchEnv's public hooks
+    def before_start(self) -> np.ndarray | None:
+        return self.hook.before_start(self)
 
-    def hold_tick(self, ref: ComReference) -> None:
-        """One tick through the hook (the hold after the task)."""
-        self._tick(ref)
+    def before_tick(self, ref: ComReference | None) -> ComReference | None:
+        return self.hook.before_tick(self, ref) if self._hooked else ref
+
+    def after_tick(self) -> None:
+        if self._hooked:
+            self.hook.after_tick(self)
 
     def plain_tick(self, ref: ComReference | None) -> None:
         """One tick without the hook (the controlled stop after StopRun)."""
-        super()._tick(ref)
+        self._hooked = False
+        try:
+            self.advance(ref)
+        finally:
+            self._hooked = True
 
     # -- read-only views for the node ---------------------------------------------
     @property
-    def tick(self) -> int:
-        """Ticks since the reset (the observation's time is ``tick * TICK``)."""
-        return int(self._k)
-
-    @property
     def t(self) -> float:
-        """Task time [s] of the next tick, ``tick * TICK`` (the policy's observation time)."""
-        return self._k * TICK
+        """Task time [s] of the next tick, ``ticks * TICK`` (the policy's observation time)."""
+        return self.ticks * TICK
 
     @property
     def robot(self) -> Backend:
@@ -98,9 +99,9 @@ class DeployedPunch(PunchEnv):
         return self.controller
 
     @property
-    def ended(self) -> str | None:
-        """Why the episode terminated (a fall), or None."""
-        return self._ended
+    def started(self) -> bool:
+        """Whether the controller has taken over."""
+        return getattr(self, "controller", None) is not None and self.controller.start is not None
 
     def hold_here(self) -> ComReference:
         """Hold the CoM where the controller estimates it now."""
@@ -113,6 +114,6 @@ class DeployedPunch(PunchEnv):
 
     def result(self) -> dict[str, Any]:
         """Momentum [kg m/s] and fall of the run so far, as ``PunchEnv`` reports them."""
-        info = self._final_info()
+        info = self.final_info()
         return {"ball_momentum": info["momentum"], "fell": info["fell"],
                 "end_reason": info["end_reason"]}

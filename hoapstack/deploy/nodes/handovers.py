@@ -1,0 +1,60 @@
+"""How much the sole force jumps when the robot node hands over from one law to the next.
+
+A hand-over (ramp -> controller, tracking -> stale hold, hold -> resumed commands,
+tracking -> stop) must be bumpless: the total sole force, which a jump in the servo
+targets or the CoM reference shows at once, may change by a few percent of the weight
+between two ticks. :class:`ForceSteps` keeps the largest change in the ticks after each
+hand-over, by name, for the summary (``handover_max_force_step_n``).
+"""
+
+from __future__ import annotations
+
+import math
+
+from hoapstack.hal.types import SensorFrame
+
+WINDOW = 100
+"""Ticks after a hand-over that count for it (the blends take 200 ms; most of a jump shows
+in the first few ticks)."""
+
+
+class ForceSteps:
+    """The largest tick-to-tick change of the total sole force [N] after each hand-over.
+
+    Args:
+        window: ticks after a hand-over that count for it.
+    """
+
+    def __init__(self, window: int = WINDOW):
+        self.window = window
+        self.worst: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
+        self._open: dict[str, int] = {}  # hand-over name -> ticks left in its window
+        self._last: float | None = None
+
+    def mark(self, name: str) -> None:
+        """A hand-over named ``name`` happens at the next tick (the step into it counts)."""
+        self._open[name] = self.window
+        self.counts[name] = self.counts.get(name, 0) + 1
+        self.worst.setdefault(name, 0.0)
+
+    def see(self, frame: SensorFrame) -> None:
+        """This tick's frame (call once per tick, in order)."""
+        total = float(frame.sole_forces.sum())
+        if self._last is not None and math.isfinite(total):
+            step = abs(total - self._last)
+            for name in list(self._open):
+                self.worst[name] = max(self.worst[name], step)
+                self._open[name] -= 1
+                if self._open[name] <= 0:
+                    del self._open[name]
+        self._last = total
+
+    def forget(self) -> None:
+        """The next frame follows a gap (e.g. a deactivate): do not difference across it."""
+        self._last = None
+        self._open.clear()
+
+    def summary(self) -> dict[str, float]:
+        """Hand-over name -> the largest force step seen after it [N]."""
+        return {k: round(v, 4) for k, v in self.worst.items()}

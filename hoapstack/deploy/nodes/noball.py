@@ -1,0 +1,149 @@
+"""The robot node's no-ball task on :class:`~hoapstack.runtime.sequence.RobotSequence`.
+
+A robot without a ball in it (the serial ``hoap2``, or ``--task no-ball`` in simulation)
+runs what the learned task asks of the CoM: the sequence ramps to the stance, settles and
+hands over to the controller (``take_over``), which holds; once a policy node is there
+(bounded wait) the task clock starts at 0: hold until ``t_start``, the policy's CoM velocity
+along psi every 50 ms until ``t_end``, hold ``hold_after``, then the sequence's stop
+(decelerate, hold, freeze, deactivate). No punch: the arm holds the fist.
+
+There is no ground truth: ``fell`` comes from the fall detector on what the robot senses
+(sole load below 10 % of the weight for 50 ms, the torso below 70 % of its start height by
+the joint angles) and the controller's safety monitor; ``ball_momentum`` is None.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+from hoapstack.constants import TICK
+from hoapstack.deploy.nodes.robot_wire import IDLE, SAFE_HOLD, TRACKING, lifecycle_code
+from hoapstack.hal.capabilities import Paced
+from hoapstack.hal.lifecycle import State
+from hoapstack.hal.registry import make_backend
+from hoapstack.model import Hoap2Model
+from hoapstack.runtime.falls import FallDetector, run_criteria
+from hoapstack.runtime.sequence import PhaseEvent, RobotSequence, SequenceConfig
+
+if TYPE_CHECKING:
+    from hoapstack.deploy.nodes.robot import RobotNode
+
+# sequence event -> the node's hand-over name (force steps) or phase name
+_NAMES = {"handover": "start", "stale": "stale", "resume": "resume", "stop": "stop"}
+
+
+def run_no_ball(node: RobotNode) -> dict[str, Any]:
+    """Run the no-ball task on the node's backend; the summary (``ball_momentum`` None)."""
+    cfg, f = node.config, node.figures
+    T = node.task_dict["task"]
+    first, every = round(T["t_start"] / TICK), round(T["decision_dt"] / TICK)
+    end = round(T["t_end"] / TICK)
+    duration = cfg.duration if cfg.duration is not None else T["t_end"] + cfg.hold_after
+    options = dict(cfg.backend_options) | ({"realtime": True} if cfg.clock == "realtime" else {})
+    model = Hoap2Model()
+    robot = make_backend(cfg.backend, model, **options)
+    seq_cfg = SequenceConfig(ramp_time=cfg.ramp, settle_time=cfg.settle, blend_time=cfg.blend,
+                             stop_time=cfg.stop_time, held_time=cfg.held_time,
+                             v_max=float(T["v_max"]))
+    state: dict[str, Any] = {"k0": None, "fell": None, "falls": None, "stop": None}
+
+    def on_event(ev: PhaseEvent) -> None:
+        t = ev.t
+        name = _NAMES.get(ev.name, ev.phase)
+        if ev.name == "stale":
+            f.stale_events += 1
+        level = "WARN" if ev.name in ("stale", "fault") else "INFO"
+        node.phase(name, t, ev.detail or f"{ev.previous} -> {ev.phase}", level)
+        if ev.name == "handover":
+            state["falls"] = FallDetector(run_criteria(model), model, first=robot.last_frame)
+        if ev.name == "done":
+            node.forces.forget()
+
+    stopped_by, stop_ms, a = None, None, None
+    seq = RobotSequence(robot, seq_cfg, on_event=on_event)
+    node.t0_wall = time.monotonic()
+    try:
+        robot.configure()
+        f.lifecycle = lifecycle_code(State.ACTIVE)
+        node.wire.event("INFO", f"active ({cfg.backend}, clock {cfg.clock}, no-ball task)")
+        seq.begin()
+        waited: float | None = None
+        while not seq.done:
+            reason = node.inbox.stop_reason()
+            if reason is not None and state["stop"] is None:
+                state["stop"], stopped_by = reason, reason
+                seq.stop()
+            k0 = state["k0"]
+            if k0 is None and seq.phase == "hold":  # the controller holds: wait for a policy
+                waited = time.monotonic() if waited is None else waited
+                if node.wire.policies.alive or time.monotonic() - waited > cfg.wait_policy:
+                    if not node.wire.policies.alive:
+                        node.wire.event("WARN", "no policy node: the robot will hold its CoM")
+                    state["k0"] = k0 = seq.ticks
+                    node.phase("task", _t(robot), "the task clock starts")
+            k = seq.ticks - k0 if k0 is not None else -1
+            if not (first <= k < end and state["stop"] is None):
+                a = None
+            elif cfg.clock == "lockstep":  # held for the decision interval
+                if (k - first) % every == 0:
+                    a = node.decide(k)
+            else:
+                a = node.fresh_velocity(_t(robot))
+            if k == end and seq.phase in ("task", "stale", "hold"):
+                seq.hold()
+            if k >= round(duration / TICK) and state["stop"] is None:
+                state["stop"] = "end"
+                seq.stop()
+            seq.tick(a)
+            _after(node, seq, robot, state, max(k + 1, 0), first, end, every)
+        received = node.inbox.estop_received_at
+        stop_ms = None if received is None else (time.monotonic() - received) * 1e3
+    finally:
+        wall = time.monotonic() - node.t0_wall
+        overruns = robot.late_tick_count() if isinstance(robot, Paced) else 0
+        robot_ticks = robot.ticks
+        robot.close()
+        f.lifecycle = lifecycle_code(State.FINALIZED)
+        node.wire.event("INFO", "finalized")
+    k_task = seq.ticks - state["k0"] if state["k0"] is not None else 0
+    fell = state["fell"] if state["falls"] is not None else None
+    return node.summary(
+        fell=fell is not None if state["falls"] is not None else None, fall_reason=fell,
+        ticks=k_task, t=k_task * TICK, robot_ticks=robot_ticks, wall=wall, overruns=overruns,
+        task="no-ball", ball_momentum=None,
+        end_reason=fell or ("time" if state["stop"] == "end" else stopped_by),
+        stopped_by=stopped_by, estop_receipt_to_stop_ms=stop_ms,
+        ended_held=fell is None and seq.done, commands_refused=seq.rejected)
+
+
+def _t(robot) -> float:
+    frame = robot.last_frame
+    return frame.t if frame is not None else 0.0
+
+
+def _after(node: RobotNode, seq: RobotSequence, robot, state: dict, k: int, first: int,
+           end: int, every: int) -> None:
+    """After a tick: falls, force steps, status figures, the state at the state rate."""
+    frame, f = robot.last_frame, node.figures
+    if frame is None:
+        return
+    node.forces.see(frame)
+    f.health, f.link = int(frame.health), frame.link
+    c = seq.controller
+    if state["falls"] is not None and state["fell"] is None and seq.phase != "done":
+        state["fell"] = state["falls"].see(frame, c.tripped if c is not None else None)
+    f.mode = {"task": TRACKING, "stale": SAFE_HOLD, "fault": SAFE_HOLD}.get(seq.phase, IDLE)
+    if seq.done:
+        f.lifecycle = lifecycle_code(State.INACTIVE)
+    if c is None or c.start is None or seq.phase in ("held", "done"):
+        return  # no CoM estimate before the hand-over; the frozen targets after it
+    started = state["k0"] is not None
+    task_k = k if started else 0  # before the task clock: tick 0, no decision answered
+    decision = started and first <= task_k < end and (task_k - first) % every == 0
+    if (seq.ticks if not started else task_k) % node.every == 0 or decision:
+        s = c.state
+        node.wire.publish_state(task_k * TICK, task_k, s.com, s.com_velocity, s.zmp, frame.q)
+    if seq.ticks % 100 == 0:
+        node.progress(task_k * TICK, robot.ticks,
+                      robot.late_tick_count() if isinstance(robot, Paced) else 0)
