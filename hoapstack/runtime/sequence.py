@@ -102,11 +102,16 @@ class RobotSequence:
         backend: a configured backend (INACTIVE, or ACTIVE with nothing written yet).
         config: the sequence's numbers.
         on_event: called with every :class:`PhaseEvent` (log it, publish it).
+        controller: a fresh controller to hand over to, built now (default: the sequence
+            builds it here). Building one loads the model and compiles the IK kernels,
+            hundreds of ms on a cold process: a hardware loop cannot spend that in a tick.
     """
 
     def __init__(self, backend: Backend, config: SequenceConfig = SequenceConfig(),
-                 on_event: Callable[[PhaseEvent], None] | None = None):
+                 on_event: Callable[[PhaseEvent], None] | None = None,
+                 controller: Controller | None = None):
         self.backend, self.config, self.on_event = backend, config, on_event
+        self._fresh = controller or Controller(backend.model, config.controller)
         self.phase = "idle"
         self.events: list[PhaseEvent] = []
         self.ticks = 0
@@ -214,7 +219,7 @@ class RobotSequence:
 
     def _handover(self, frame: SensorFrame) -> JointCommand:
         """The controller's first tick from the targets in force (the last applied ones)."""
-        c = self.controller = Controller(self.backend.model, self.config.controller)
+        c = self.controller = self._fresh
         q_in_force = self.last.q_target if self.last is not None else targets_in_force(
             self.backend)
         command = c.take_over(frame, q_in_force)

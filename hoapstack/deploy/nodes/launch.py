@@ -97,11 +97,15 @@ def free_port() -> int:
 def node_argv(plan: DeployPlan, role: str) -> list[str]:
     """The ``hoapstack deploy`` command line of one node of ``plan``."""
     r, b = plan.robot, plan.bus
+    options = dict(r.backend_options)
+    port = options.pop("port", None)  # the serial config refuses a command line without it
     argv = [sys.executable, "-m", "hoapstack.cli", "deploy", "--role", role, "--json", "--yes",
             "--policy", str(plan.policy), "--robot-id", plan.robot_id, "--mode", plan.mode,
             "--backend", r.backend, "--clock", r.clock, "--lease", repr(b.lease),
             "--task", r.task, "--ramp", repr(r.ramp),
-            "--backend-options-json", json.dumps(r.backend_options)]
+            "--backend-options-json", json.dumps(options)]
+    if port is not None:
+        argv += ["--port", str(port)]
     if r.duration is not None:
         argv += ["--duration", repr(r.duration)]
     for e in b.listen if b.listen is not None else ():

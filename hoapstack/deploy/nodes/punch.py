@@ -106,8 +106,9 @@ class PunchHooks:
             if started:
                 self.stale = True
                 node.figures.stale_events += 1
-                node.phase("stale", _frame_t(env), f"no valid command for {node.config.stale_timeout:g}"
-                           " s: holding the CoM where it is", "WARN")
+                node.phase("stale", _frame_t(env), f"no valid command for "
+                           f"{node.config.stale_timeout:g} s: holding the CoM where it is",
+                           "WARN")
         k0, blend = self.hold
         return blend.at((k - k0) * TICK)
 
