@@ -21,6 +21,8 @@ nominal_t               (N,)          time of the nominal run [s], 1 ms steps fr
 nominal_com             (N, 3)        CoM of the deterministic policy's run [m], world
 nominal_q               (N, 21)       measured joint angles of that run [rad], canonical order
 nominal_q_target        (N, 21)       joint targets sent in that run [rad], after the HAL clamps
+nominal_command         (N,)          optional: CoM velocity command along psi applied at
+                                      each tick of that run [m/s], 0 outside the decisions
 joint_names             (21,)         str, the canonical joint order
 task_json               ()            str, JSON of the task parameters
 meta_json               ()            str, JSON of how it was made (algo, seed, ...)
@@ -30,6 +32,9 @@ description_hash        ()            str, SHA-256 (hex) of URDF + calibration b
 :func:`load_learned` checks every key, dtype, shape and finiteness, that the table
 is the policy mean on its axes, and that the hash matches the robot description
 in use; it raises a :class:`LearnedFileError` subclass naming the problem.
+
+``nominal_command`` came later: a file without it still loads (``Learned.nominal_command``
+is None) and a deployment reconstructs the commands with :func:`decision_commands`.
 """
 
 from __future__ import annotations
@@ -96,6 +101,7 @@ class Learned:
     task: dict
     meta: dict
     description_hash: str
+    nominal_command: np.ndarray | None = None
 
     def policy(self) -> GaussianPolicy:
         """The Gaussian policy; its ``mean`` is the deterministic feedback law."""
@@ -118,10 +124,38 @@ def feedback_table(policy: GaussianPolicy, n_com: int = 41, n_t: int = 71,
     return com, t, np.asarray(policy.mean(grid)).reshape(n_com, n_t)
 
 
+def decision_commands(policy: GaussianPolicy, com_x, task: dict) -> np.ndarray:
+    """The CoM velocity command [m/s] of each tick of a run, from its CoM x per tick.
+
+    The punching task's law (:class:`hoapstack.learning.task.PunchEnv`): at each decision
+    tick k (``t_start`` every ``decision_dt`` until ``t_end``) the command is mu(x, k * TICK),
+    x the CoM x after tick k - 1 clipped to the observation box, clipped to ``v_max``, and it
+    holds for the decision's ticks; 0 outside the window.
+
+    Args:
+        policy: the policy (its mean is used).
+        com_x: (N,) CoM x [m] after each tick; the controller's estimate gives the run's
+            exact commands, the true CoM an approximation.
+        task: the learned file's task dict (``task["task"]`` holds the times).
+    """
+    com_x = np.asarray(com_x, dtype=float).reshape(-1)
+    T = task["task"]
+    first, every = round(T["t_start"] / TICK), round(T["decision_dt"] / TICK)
+    end = min(round(T["t_end"] / TICK), com_x.size)
+    out = np.zeros(com_x.size)
+    for k in range(max(first, 1), end, every):
+        x = float(np.clip(com_x[k - 1], -0.2, 0.2))  # the task's observation box
+        a = float(np.asarray(policy.mean(np.array([x, k * TICK]))).reshape(-1)[0])
+        out[k:min(k + every, end)] = min(max(a, -T["v_max"]), T["v_max"])
+    return out
+
+
 def save_learned(path, policy: GaussianPolicy, *, nominal_t, nominal_com, nominal_q,
                  nominal_q_target, joint_names, task: dict, meta: dict,
-                 desc_hash: str | None = None) -> Path:
-    """Write a learned.npz atomically (temporary file, then rename). Returns the path."""
+                 desc_hash: str | None = None, nominal_command=None) -> Path:
+    """Write a learned.npz atomically (temporary file, then rename). Returns the path.
+
+    ``nominal_command`` (N,) [m/s] is optional (see :func:`decision_commands`)."""
     path = Path(path)
     com, t, table = feedback_table(policy)
     arrays = {
@@ -140,6 +174,8 @@ def save_learned(path, policy: GaussianPolicy, *, nominal_t, nominal_com, nomina
         "meta_json": np.array(json.dumps(meta, sort_keys=True)),
         "description_hash": np.array(desc_hash or current_description_hash()),
     }
+    if nominal_command is not None:
+        arrays["nominal_command"] = np.asarray(nominal_command, dtype=float)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as fh:
         np.savez(fh, **arrays)  # type: ignore[arg-type]  # numpy's stub: allow_pickle
@@ -159,6 +195,7 @@ _SPEC = {
     "joint_names": ("U", (N_JOINTS,)), "task_json": ("U", ()), "meta_json": ("U", ()),
     "description_hash": ("U", ()),
 }
+_OPTIONAL = {"nominal_command": ("f", ("N",))}  # later additions: absent in older files
 
 
 def _read(path: Path) -> dict[str, np.ndarray]:
@@ -178,7 +215,8 @@ def _read(path: Path) -> dict[str, np.ndarray]:
 
 def _check_shapes(path: Path, data: dict[str, np.ndarray]) -> None:
     sizes: dict[str, int] = {}
-    for key, (kind, shape) in _SPEC.items():
+    optional = {k: v for k, v in _OPTIONAL.items() if k in data}
+    for key, (kind, shape) in (_SPEC | optional).items():
         if key not in data:
             raise MalformedLearnedFile(path, f"missing key {key!r}")
         a = data[key]
@@ -255,7 +293,9 @@ def load_learned(path, *, expected_hash: str | None = None, check_hash: bool = T
                    nominal_com=_ro(data["nominal_com"]), nominal_q=_ro(data["nominal_q"]),
                    nominal_q_target=_ro(data["nominal_q_target"]),
                    joint_names=tuple(str(n) for n in data["joint_names"]), task=task, meta=meta,
-                   description_hash=got)
+                   description_hash=got,
+                   nominal_command=(_ro(data["nominal_command"]) if "nominal_command" in data
+                                    else None))
 
 
 def _ro(a: np.ndarray) -> np.ndarray:

@@ -1,7 +1,8 @@
 """The end of a training run: nominal trajectories, the pictures, and learned.npz.
 
-- the deterministic policy's nominal run, recorded at 1 ms (CoM and joints), goes
-  into learned.npz with the feedback table (:mod:`.export`);
+- the deterministic policy's nominal run, recorded at 1 ms (CoM, joints and the CoM
+  velocity commands, from the controller's CoM estimate the policy saw), goes into
+  learned.npz with the feedback table (:mod:`.export`);
 - ``learning_curve.png`` (reward) and ``momentum_curve.png`` (ball momentum), as
   the paper's Fig. 5: mean over runs of a 50-episode moving average;
 - ``policy.png``, the mean policy over (CoM x, t), as Fig. 6;
@@ -17,7 +18,7 @@ import numpy as np
 
 from hoapstack.learning import plots
 from hoapstack.learning.evaluate import initial_policy
-from hoapstack.learning.export import feedback_table, save_learned
+from hoapstack.learning.export import decision_commands, feedback_table, save_learned
 from hoapstack.learning.policy import GaussianPolicy
 from hoapstack.learning.rollout import EnvSpec, Job, RolloutPool
 
@@ -42,6 +43,7 @@ def finish(out, run_dir, policy: GaussianPolicy, spec: EnvSpec, runs_returns: li
     path = save_learned(out, policy, nominal_t=trace["t"], nominal_com=trace["com"],
                         nominal_q=trace["q"], nominal_q_target=trace["q_target"],
                         joint_names=trace["joint_names"], task=task,
+                        nominal_command=decision_commands(policy, trace["com_x"], task),
                         meta=meta | {"momentum_initial": base.momentum,
                                      "momentum_nominal": nominal.momentum})
     plots.learning_curve(run_dir / "learning_curve.png", runs_returns, baseline=base.ret,

@@ -11,8 +11,13 @@ Modes:
 - ``feedback``: the paper's policy, mu(x, t) = theta^T phi(x, t) on the live CoM estimate
   x (clipped to the observation box) and t = tick * 1 ms, clipped to ``v_max``. This is
   exactly what ``hoapstack eval`` computes, so a lock-stepped run reproduces it.
-- ``com-trajectory``: open loop, the nominal run's CoM velocity along psi over each
-  decision interval (from its recorded CoM), streamed by the robot's time.
+- ``com-trajectory``: open loop, the nominal run's CoM velocity commands streamed by the
+  robot's time: a decision at tick k gets the command the nominal run applied at tick k,
+  whatever the state. The learned file's ``nominal_command`` column holds them; a file made
+  before the column has them reconstructed from the recorded true CoM through the policy
+  (:func:`~hoapstack.learning.export.decision_commands`; within 1.1e-5 m/s of the exact ones
+  for examples/learned.npz). (Differences of the recorded CoM, used before, are the CoM's
+  true velocity, not the commands: replayed open loop they tipped the robot over.)
 
 (``joint-trajectory``, the nominal joint targets played without the controller, is not
 built yet.) The node follows the robot node's liveliness token and says on stderr when
@@ -33,8 +38,7 @@ from hoapstack.constants import TICK
 from hoapstack.deploy.bus import Bus
 from hoapstack.deploy.errors import PayloadRejected
 from hoapstack.deploy.messages import ComVelocityCommand, RobotState
-from hoapstack.learning.export import Learned
-from hoapstack.wholebody.references import PSI_DIR
+from hoapstack.learning.export import Learned, decision_commands
 
 POLICY_MODES = ("feedback", "com-trajectory")
 
@@ -60,6 +64,9 @@ class PolicyNode:
         self.every = round(T["decision_dt"] / TICK)
         self.end = round(T["t_end"] / TICK)
         self.policy = learned.policy()
+        self.commands = (learned.nominal_command if learned.nominal_command is not None
+                         else decision_commands(self.policy, learned.nominal_com[:, 0],
+                                                learned.task))
         self._lock = threading.Lock()
         self._next, self._last_tick = self.first, -1
         self.sent = self.states = 0
@@ -78,11 +85,8 @@ class PolicyNode:
         if self.mode == "feedback":
             x = float(np.clip(state.com[0], -0.2, 0.2))  # the task's observation box
             a = float(self.policy.mean(np.array([x, state.tick * TICK])))
-        else:
-            com, n = self.learned.nominal_com, len(self.learned.nominal_com)
-            i = min(state.tick, n - 1)
-            j = min(i + self.every, n - 1)
-            a = 0.0 if j <= i else float((com[j, :2] - com[i, :2]) @ PSI_DIR / ((j - i) * TICK))
+        else:  # open loop: by the robot's time only
+            a = float(self.commands[state.tick]) if state.tick < len(self.commands) else 0.0
         return min(max(a, -self.v_max), self.v_max)
 
     # -- Zenoh threads ------------------------------------------------------------------
