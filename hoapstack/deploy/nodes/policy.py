@@ -19,8 +19,13 @@ Modes:
   for examples/learned.npz). (Differences of the recorded CoM, used before, are the CoM's
   true velocity, not the commands: replayed open loop they tipped the robot over.)
 
-(``joint-trajectory``, the nominal joint targets played without the controller, is not
-built yet.) The node follows the robot node's liveliness token and says on stderr when
+- ``joint-trajectory``: the nominal run's joint targets, checked against the joint limits
+  and speeds here (:func:`~hoapstack.deploy.trajectory.check_trajectory`: a bad one is
+  refused before the node starts, one line naming the joint and the tick) and served once
+  to the robot, which checks them again and plays them without the whole-body controller
+  (:mod:`.playback`). No CoM commands are sent in this mode.
+
+The node follows the robot node's liveliness token and says on stderr when
 the robot goes (within the transport lease, at once for a killed process) and comes back;
 a restarted robot (its tick goes back) is answered from its first decision again.
 """
@@ -33,14 +38,16 @@ import time
 from typing import Any
 
 import numpy as np
+import zenoh
 
 from hoapstack.constants import TICK
 from hoapstack.deploy.bus import Bus
 from hoapstack.deploy.errors import PayloadRejected
 from hoapstack.deploy.messages import ComVelocityCommand, RobotState
+from hoapstack.deploy.trajectory import JointTrajectoryChunk, chunks, trajectory_key
 from hoapstack.learning.export import Learned, decision_commands
 
-POLICY_MODES = ("feedback", "com-trajectory")
+POLICY_MODES = ("feedback", "com-trajectory", "joint-trajectory")
 
 
 class PolicyNode:
@@ -77,6 +84,9 @@ class PolicyNode:
         self._pub = bus.publisher(k.cmd_com_velocity, ComVelocityCommand)
         self._sub = bus.subscribe(k.state, RobotState, self._on_state, self._on_reject)
         self.robot = bus.watch(k.alive_robot, self._on_robot)
+        self.served = 0
+        self._queryable = self._serve_trajectory(bus) if mode == "joint-trajectory" else None
+        # Declared last (after the trajectory's queryable): a robot that sees it can fetch.
         # Kept for the node's lifetime: Zenoh undeclares a token whose object is dropped.
         self._token = bus.token(k.alive_policy(name))
 
@@ -89,6 +99,28 @@ class PolicyNode:
             a = float(self.commands[state.tick]) if state.tick < len(self.commands) else 0.0
         return min(max(a, -self.v_max), self.v_max)
 
+    def _serve_trajectory(self, bus: Bus) -> Any:
+        """Check the nominal joint targets, then serve them in chunks to the robot's get."""
+        from hoapstack.deploy.trajectory import check_trajectory
+        from hoapstack.model import Hoap2Model  # only this mode needs the limits
+
+        model = Hoap2Model()
+        q = np.asarray(self.learned.nominal_q_target)
+        check_trajectory(q, tuple(model.joint_names), model.lower, model.upper,
+                         model.velocity_limit)
+        key = trajectory_key(bus.keys.prefix)
+        payloads = [c.encode() for c in chunks(self.robot_id, q, stamp=time.time())]
+        encoding = zenoh.Encoding.APPLICATION_CDR.with_schema(JointTrajectoryChunk.NAME)
+
+        def reply(query: zenoh.Query) -> None:
+            for data in payloads:
+                query.reply(key, data, encoding=encoding)
+            with self._lock:
+                self.served += 1
+            _say(f"joint trajectory of {len(q)} ticks served ({len(payloads)} chunks)")
+
+        return bus.session.declare_queryable(key, reply)
+
     # -- Zenoh threads ------------------------------------------------------------------
     def _on_state(self, state: RobotState) -> None:
         t0 = time.perf_counter()
@@ -97,7 +129,7 @@ class PolicyNode:
             if state.tick < self._last_tick:  # a restarted robot node counts from 0 again
                 self._next = self.first
             self._last_tick = state.tick
-            if not self._next <= state.tick < self.end:
+            if self.mode == "joint-trajectory" or not self._next <= state.tick < self.end:
                 return
             self._next = self.first + ((state.tick - self.first) // self.every + 1) * self.every
             v = self.velocity(state)
@@ -137,7 +169,8 @@ class PolicyNode:
         with self._lock:
             return {"mode": self.mode, "commands_sent": self.sent, "states_received": self.states,
                     "states_rejected": dict(self.rejected), "robot_lost": self.robot_lost,
-                    "robot_found": self.robot_found, "lost_at": list(self.lost_at)}
+                    "robot_found": self.robot_found, "lost_at": list(self.lost_at),
+                    "trajectories_served": self.served}
 
 
 def _say(text: str) -> None:

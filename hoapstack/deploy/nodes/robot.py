@@ -231,6 +231,11 @@ class RobotNode:
         self.wire.event("INFO", f"waiting up to {cfg.wait_policy:g} s for a policy node")
         if not self._wait_policy():
             self.wire.event("WARN", "no policy node: the robot will hold its CoM")
+        from hoapstack.deploy.nodes.playback import TrajectoryPlayer  # joint-trajectory mode
+
+        player = TrajectoryPlayer(self)
+        if player.fetch():  # a policy node serves joint targets: play them, no controller
+            return player.play(env)
         result: dict[str, Any] = {}
         stopped_by, stop_ms, fell = None, None, None
         self._t0_wall = time.monotonic()

@@ -1,0 +1,186 @@
+"""The robot-side joint-trajectory player (``--mode joint-trajectory``).
+
+When a policy node serves a joint trajectory (:mod:`hoapstack.deploy.trajectory`), the
+robot node fetches it before activating, checks it (every target inside its joint's
+limits, every step within its speed limit, the first row where the robot stands) and
+plays it one row per 1 ms tick *without* the whole-body controller: the recorded targets
+go to the servos as they are, open loop. After the last row it holds that row.
+
+A refused trajectory (a limit, a speed, a gap, chunks missing or foreign) is refused
+before anything moves: an ERROR Event names the joint and the tick, the servos are never
+written, and the summary says ``trajectory_refused``. Estop and signals stop the play as
+they stop the controller: hold the last target for ``stop_hold``, then deactivate.
+
+The run is judged as the task's (ball momentum from the fist's contacts, the same fall
+criteria and the capture point at ``t_end``), so it compares with the nominal run.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import zenoh
+
+from hoapstack.constants import TICK
+from hoapstack.deploy.errors import PayloadRejected
+from hoapstack.deploy.nodes.robot_wire import TRACKING, lifecycle_code
+from hoapstack.deploy.trajectory import (
+    JointTrajectoryChunk,
+    TrajectoryRefused,
+    assemble,
+    check_trajectory,
+    trajectory_key,
+)
+from hoapstack.deploy.validate import receive
+from hoapstack.hal.capabilities import HasBall, Paced, require
+from hoapstack.hal.lifecycle import State
+from hoapstack.hal.registry import make_backend
+from hoapstack.hal.types import JointCommand
+from hoapstack.learning.task import fall_criteria
+from hoapstack.runtime.falls import FallDetector
+
+if TYPE_CHECKING:
+    from hoapstack.deploy.nodes.robot import RobotNode
+    from hoapstack.deploy.nodes.scenario import DeployedPunch
+
+FETCH_TIMEOUT = 2.0
+"""Longest wait for the served trajectory's replies [s, wall]."""
+
+
+class TrajectoryPlayer:
+    """Fetches and plays a served joint trajectory for one robot node.
+
+    Args:
+        node: the robot node (its bus, inbox, Events and figures).
+    """
+
+    def __init__(self, node: RobotNode):
+        self.node = node
+        self.q: np.ndarray | None = None
+        self.refused: str | None = None
+
+    def fetch(self, timeout: float = FETCH_TIMEOUT) -> bool:
+        """Ask the policy nodes for a trajectory; True if one was served (even a bad one)."""
+        bus = self.node.wire.bus
+        replies = bus.session.get(trajectory_key(bus.keys.prefix), timeout=timeout,
+                                  consolidation=zenoh.ConsolidationMode.NONE)
+        parts, served = [], False
+        try:
+            for reply in replies:
+                if reply.ok is None:
+                    continue
+                served = True
+                parts.append(receive(JointTrajectoryChunk, reply.ok.payload.to_bytes(),
+                                     robot_id=bus.keys.robot_id))
+            if served:
+                self.q = assemble(parts)
+        except PayloadRejected as err:
+            self.refused = f"joint trajectory refused: {err.reason} ({err.code})"
+        return served
+
+    def play(self, env: DeployedPunch) -> dict[str, Any]:
+        """Check, then play the fetched trajectory on a fresh backend; the node's summary."""
+        node, cfg = self.node, self.node.config
+        wire, model, T = node.wire, env.model, env.task
+        names = tuple(model.joint_names)
+        if self.refused is None and self.q is not None:
+            try:
+                check_trajectory(self.q, names, model.lower, model.upper, model.velocity_limit)
+            except TrajectoryRefused as err:
+                self.refused = str(err)
+        if self.refused is not None or self.q is None:
+            return self._refused(env, 0)
+        q = self.q
+        duration = cfg.duration if cfg.duration is not None else T.t_end + cfg.hold_after
+        b = make_backend(env.backend_name, model, **env.backend_fields)
+        falls = FallDetector(fall_criteria(T), model, polygon=env.polygon)
+        figures, ended, stopped_by, stop_ms = node.figures, None, None, None
+        s_max, touching, k, t0 = 0.0, False, 0, time.monotonic()
+        try:
+            b.configure()
+            b.activate()
+            mass = require(b, HasBall, "hold a ball").ball_mass()
+            frame = b.read()
+            try:  # nothing has been written yet: a refusal here moves nothing
+                check_trajectory(q, names, model.lower, model.upper, model.velocity_limit,
+                                 start=frame.q)
+            except TrajectoryRefused as err:
+                self.refused = str(err)
+                return self._refused(env, 0)
+            figures.lifecycle, figures.mode = lifecycle_code(State.ACTIVE), TRACKING
+            wire.event("INFO", f"playing a joint trajectory of {len(q)} ticks without the "
+                               "whole-body controller")
+            end_tick = round(T.t_end / TICK)
+            while k * TICK < duration - 1e-9:
+                reason = node.inbox.stop_reason()
+                if reason is not None:
+                    stopped_by, stop_ms = reason, self._stop(b, q[min(k, len(q) - 1)], reason)
+                    break
+                if k:
+                    frame = b.read()
+                b.write(JointCommand(q[min(k, len(q) - 1)].copy()))
+                b.step()
+                if ended is None:
+                    ended = falls.see(frame)
+                truth = frame.truth
+                if truth is not None:  # the task's rule: only speed the fist gives
+                    now_touching = "ball" in truth.contacts
+                    if now_touching or touching:
+                        s_max = max(s_max, float(truth.ball_velocity[0] ** 2
+                                                 + truth.ball_velocity[1] ** 2))
+                    touching = now_touching
+                k += 1
+                if k == end_tick and ended is None:
+                    ended = falls.cannot_stop()
+                if k % node._every == 0:
+                    com = model.com(frame.q, model.standing_base(frame.q))  # feet flat
+                    wire.publish_state(frame.t, k, com, np.zeros(3), np.zeros(2), frame.q)
+        finally:
+            wall = time.monotonic() - t0
+            overruns = b.late_tick_count() if isinstance(b, Paced) else 0
+            b.close()
+            figures.lifecycle = lifecycle_code(State.FINALIZED)
+            wire.event("INFO", "finalized")
+        rate = k / wall if wall > 0 else 0.0
+        return self._summary(env, k) | {
+            "fell": ended is not None, "ended_held": ended is None, "overruns": overruns,
+            "tick_rate": rate, "rate_fraction": rate * TICK, "t": k * TICK,
+            "ball_momentum": mass * math.sqrt(s_max), "end_reason": ended or "time",
+            "stopped_by": stopped_by, "estop_receipt_to_stop_ms": stop_ms}
+
+    def _stop(self, b, hold: np.ndarray, reason: str) -> float | None:
+        """Hold the last target for ``stop_hold``, then deactivate; receipt -> stop [ms]."""
+        node = self.node
+        node.wire.event("WARN", f"{reason}: holding the last target, then deactivate")
+        for _ in range(max(1, round(node.config.stop_hold / TICK))):
+            b.read()
+            b.write(JointCommand(hold.copy()))
+            b.step()
+        b.deactivate()
+        node.figures.lifecycle = lifecycle_code(State.INACTIVE)
+        received = node.inbox.estop_received_at
+        return None if received is None else (time.monotonic() - received) * 1e3
+
+    def _refused(self, env: DeployedPunch, ticks: int) -> dict[str, Any]:
+        self.node.wire.event("ERROR", f"{self.refused}; nothing moved")
+        return self._summary(env, ticks) | {"fell": None, "ended_held": False}
+
+    def _summary(self, env: DeployedPunch, ticks: int) -> dict[str, Any]:
+        node, cfg = self.node, self.node.config
+        p50, p99 = node.inbox.latency_us()
+        return {"fell": None, "ticks": ticks, "t": ticks * TICK, "overruns": 0,
+                "tick_rate": 0.0, "rate_fraction": 0.0,
+                "commands_received": node.inbox.received,
+                "commands_rejected": sum(node.inbox.rejected.values()),
+                "commands_rejected_by": dict(node.inbox.rejected),
+                "estops_rejected_by": dict(node.inbox.estop_rejected),
+                "stale_events": 0, "ball_momentum": None, "end_reason": None,
+                "stopped_by": None, "estop_receipt_to_stop_ms": None,
+                "latency_us_p50": p50, "latency_us_p99": p99, "clock": cfg.clock,
+                "backend": cfg.backend, "robot_id": node.wire.robot_id,
+                "mode": "joint-trajectory",
+                "trajectory_ticks": 0 if self.q is None else len(self.q),
+                "trajectory_refused": self.refused}
