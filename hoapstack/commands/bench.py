@@ -5,6 +5,7 @@ Example::
     hoapstack bench sim --json
     hoapstack bench serial --ticks 5000 --plot rtt.png
     hoapstack bench controller --no-punch
+    hoapstack bench zenoh --json
 
 The measuring lives in :mod:`hoapstack.bench` (``measure`` / ``bench_serial``
 and ``format_report``); this module only parses the options, shows progress on
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from hoapstack.commands.common import positive_float, positive_int, print_json
 
@@ -30,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _register_serial(inner)
     _register_controller(inner)
     _register_mcap(inner)
+    _register_zenoh(inner)
     p.set_defaults(func=lambda args: _missing(p))
 
 
@@ -146,4 +149,33 @@ def run_mcap(args: argparse.Namespace) -> int:
         print_json(out)
     else:
         print(mcap.format_report(out))
+    return 0
+
+
+# -- bench zenoh ------------------------------------------------------------------------
+def _register_zenoh(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("zenoh", help="command latency, 1 kHz state loss, node overruns",
+                       description="Time the Zenoh bus between two processes on this host: "
+                                   "command latency policy -> robot (p50/p99/max), states "
+                                   "published at 1 kHz and lost, loop overruns; then the robot "
+                                   "node's overruns with both deploy nodes running on DART.")
+    p.add_argument("--states", type=positive_int, default=5000,
+                   help="states published at 1 kHz (default 5000)")
+    p.add_argument("--deploy-seconds", type=float, default=3.0, metavar="S",
+                   help="robot-clock seconds of the deploy part (default 3; 0 skips it)")
+    p.add_argument("--policy", type=Path, default=Path("examples/learned.npz"),
+                   help="learned.npz of the deploy part (default examples/learned.npz)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_zenoh)
+
+
+def run_zenoh(args: argparse.Namespace) -> int:
+    """``hoapstack bench zenoh``: :func:`hoapstack.bench.zenoh.measure`, printed."""
+    from hoapstack.bench import zenoh
+
+    out = zenoh.measure(args.states, args.deploy_seconds, args.policy)
+    if args.json:
+        print_json(out)
+    else:
+        print(zenoh.format_report(out))
     return 0
