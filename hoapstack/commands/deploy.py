@@ -51,7 +51,7 @@ def register(sub) -> None:
     p.add_argument("--policy", type=Path, required=True, help="learned.npz")
     p.add_argument("--role", choices=["robot", "policy", "both"], default="both",
                    help="which node(s) to run here (default both, as two processes)")
-    p.add_argument("--mode", choices=[*POLICY_MODES, "joint-trajectory"], default="feedback",
+    p.add_argument("--mode", choices=POLICY_MODES, default="feedback",
                    help="policy node: feedback (default) or com-trajectory")
     p.add_argument("--robot-id", default="hoap2", help="robot id, scopes every key")
     p.add_argument("--duration", type=positive_float,
@@ -106,9 +106,6 @@ def _device(args, options: dict) -> dict:
 
 
 def _plan(args) -> DeployPlan:
-    if args.mode == "joint-trajectory":
-        raise UsageError("--mode joint-trajectory is not built yet (use feedback or "
-                         "com-trajectory)")
     if args.clock == "lockstep" and args.backend != "dart":
         raise UsageError("--clock lockstep needs a simulated robot (--backend dart)")
     options = json.loads(args.backend_options_json) | backend_options(args)

@@ -11,11 +11,21 @@ Modes:
 - ``feedback``: the paper's policy, mu(x, t) = theta^T phi(x, t) on the live CoM estimate
   x (clipped to the observation box) and t = tick * 1 ms, clipped to ``v_max``. This is
   exactly what ``hoapstack eval`` computes, so a lock-stepped run reproduces it.
-- ``com-trajectory``: open loop, the nominal run's CoM velocity along psi over each
-  decision interval (from its recorded CoM), streamed by the robot's time.
+- ``com-trajectory``: open loop, the nominal run's CoM velocity commands streamed by the
+  robot's time: a decision at tick k gets the command the nominal run applied at tick k,
+  whatever the state. The learned file's ``nominal_command`` column holds them; a file made
+  before the column has them reconstructed from the recorded true CoM through the policy
+  (:func:`~hoapstack.learning.export.decision_commands`; within 1.1e-5 m/s of the exact ones
+  for examples/learned.npz). (Differences of the recorded CoM, used before, are the CoM's
+  true velocity, not the commands: replayed open loop they tipped the robot over.)
 
-(``joint-trajectory``, the nominal joint targets played without the controller, is not
-built yet.) The node follows the robot node's liveliness token and says on stderr when
+- ``joint-trajectory``: the nominal run's joint targets, checked against the joint limits
+  and speeds here (:func:`~hoapstack.deploy.trajectory.check_trajectory`: a bad one is
+  refused before the node starts, one line naming the joint and the tick) and served once
+  to the robot, which checks them again and plays them without the whole-body controller
+  (:mod:`.playback`). No CoM commands are sent in this mode.
+
+The node follows the robot node's liveliness token and says on stderr when
 the robot goes (within the transport lease, at once for a killed process) and comes back;
 a restarted robot (its tick goes back) is answered from its first decision again.
 """
@@ -28,15 +38,16 @@ import time
 from typing import Any
 
 import numpy as np
+import zenoh
 
 from hoapstack.constants import TICK
 from hoapstack.deploy.bus import Bus
 from hoapstack.deploy.errors import PayloadRejected
 from hoapstack.deploy.messages import ComVelocityCommand, RobotState
-from hoapstack.learning.export import Learned
-from hoapstack.wholebody.references import PSI_DIR
+from hoapstack.deploy.trajectory import JointTrajectoryChunk, chunks, trajectory_key
+from hoapstack.learning.export import Learned, decision_commands
 
-POLICY_MODES = ("feedback", "com-trajectory")
+POLICY_MODES = ("feedback", "com-trajectory", "joint-trajectory")
 
 
 class PolicyNode:
@@ -60,6 +71,9 @@ class PolicyNode:
         self.every = round(T["decision_dt"] / TICK)
         self.end = round(T["t_end"] / TICK)
         self.policy = learned.policy()
+        self.commands = (learned.nominal_command if learned.nominal_command is not None
+                         else decision_commands(self.policy, learned.nominal_com[:, 0],
+                                                learned.task))
         self._lock = threading.Lock()
         self._next, self._last_tick = self.first, -1
         self.sent = self.states = 0
@@ -70,6 +84,9 @@ class PolicyNode:
         self._pub = bus.publisher(k.cmd_com_velocity, ComVelocityCommand)
         self._sub = bus.subscribe(k.state, RobotState, self._on_state, self._on_reject)
         self.robot = bus.watch(k.alive_robot, self._on_robot)
+        self.served = 0
+        self._queryable = self._serve_trajectory(bus) if mode == "joint-trajectory" else None
+        # Declared last (after the trajectory's queryable): a robot that sees it can fetch.
         # Kept for the node's lifetime: Zenoh undeclares a token whose object is dropped.
         self._token = bus.token(k.alive_policy(name))
 
@@ -78,12 +95,31 @@ class PolicyNode:
         if self.mode == "feedback":
             x = float(np.clip(state.com[0], -0.2, 0.2))  # the task's observation box
             a = float(self.policy.mean(np.array([x, state.tick * TICK])))
-        else:
-            com, n = self.learned.nominal_com, len(self.learned.nominal_com)
-            i = min(state.tick, n - 1)
-            j = min(i + self.every, n - 1)
-            a = 0.0 if j <= i else float((com[j, :2] - com[i, :2]) @ PSI_DIR / ((j - i) * TICK))
+        else:  # open loop: by the robot's time only
+            a = float(self.commands[state.tick]) if state.tick < len(self.commands) else 0.0
         return min(max(a, -self.v_max), self.v_max)
+
+    def _serve_trajectory(self, bus: Bus) -> Any:
+        """Check the nominal joint targets, then serve them in chunks to the robot's get."""
+        from hoapstack.deploy.trajectory import check_trajectory
+        from hoapstack.model import Hoap2Model  # only this mode needs the limits
+
+        model = Hoap2Model()
+        q = np.asarray(self.learned.nominal_q_target)
+        check_trajectory(q, tuple(model.joint_names), model.lower, model.upper,
+                         model.velocity_limit)
+        key = trajectory_key(bus.keys.prefix)
+        payloads = [c.encode() for c in chunks(self.robot_id, q, stamp=time.time())]
+        encoding = zenoh.Encoding.APPLICATION_CDR.with_schema(JointTrajectoryChunk.NAME)
+
+        def reply(query: zenoh.Query) -> None:
+            for data in payloads:
+                query.reply(key, data, encoding=encoding)
+            with self._lock:
+                self.served += 1
+            _say(f"joint trajectory of {len(q)} ticks served ({len(payloads)} chunks)")
+
+        return bus.session.declare_queryable(key, reply)
 
     # -- Zenoh threads ------------------------------------------------------------------
     def _on_state(self, state: RobotState) -> None:
@@ -93,7 +129,7 @@ class PolicyNode:
             if state.tick < self._last_tick:  # a restarted robot node counts from 0 again
                 self._next = self.first
             self._last_tick = state.tick
-            if not self._next <= state.tick < self.end:
+            if self.mode == "joint-trajectory" or not self._next <= state.tick < self.end:
                 return
             self._next = self.first + ((state.tick - self.first) // self.every + 1) * self.every
             v = self.velocity(state)
@@ -133,7 +169,8 @@ class PolicyNode:
         with self._lock:
             return {"mode": self.mode, "commands_sent": self.sent, "states_received": self.states,
                     "states_rejected": dict(self.rejected), "robot_lost": self.robot_lost,
-                    "robot_found": self.robot_found, "lost_at": list(self.lost_at)}
+                    "robot_found": self.robot_found, "lost_at": list(self.lost_at),
+                    "trajectories_served": self.served}
 
 
 def _say(text: str) -> None:

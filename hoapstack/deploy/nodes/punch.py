@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hoapstack.constants import TICK
+from hoapstack.deploy.nodes.playback import TrajectoryPlayer
 from hoapstack.deploy.nodes.robot_wire import SAFE_HOLD, TRACKING, lifecycle_code
 from hoapstack.deploy.nodes.scenario import DeployedPunch, StopRun
 from hoapstack.deploy.nodes.startup import StartUp, freeze_then_deactivate, ramp_to_stance
@@ -160,6 +161,9 @@ def run_punch(node: RobotNode) -> dict[str, Any]:
         node.wire.event("INFO", f"waiting up to {cfg.wait_policy:g} s for a policy node")
         if not node.wait_policy():
             node.wire.event("WARN", "no policy node: the robot will hold its CoM")
+    player = TrajectoryPlayer(node)
+    if node.wire.policies.alive and player.fetch():  # joint targets served: no controller
+        return player.play(env)
     result: dict[str, Any] = {}
     stopped_by, stop_ms, fell = None, None, None
     node.t0_wall = time.monotonic()
