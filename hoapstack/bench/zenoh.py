@@ -94,9 +94,10 @@ def measure_deploy(policy: Path, seconds: float = 3.0) -> dict:
     from hoapstack.deploy.nodes.robot import RobotNodeConfig
 
     out = run_both(DeployPlan(Path(policy), robot=RobotNodeConfig(duration=seconds)))
-    ticks = max(1, int(out["ticks"]))
-    return {"ticks": int(out["ticks"]), "overruns": int(out["overruns"]),
-            "overrun_fraction": out["overruns"] / ticks, "tick_rate": out["tick_rate"],
+    robot_ticks = max(1, int(out["robot_ticks"]))  # ramp, settle, task and stop
+    return {"ticks": int(out["ticks"]), "robot_ticks": robot_ticks,
+            "overruns": int(out["overruns"]),
+            "overrun_fraction": out["overruns"] / robot_ticks, "tick_rate": out["tick_rate"],
             "commands_received": out["commands_received"], "fell": out["fell"]}
 
 

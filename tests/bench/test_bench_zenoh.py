@@ -45,5 +45,5 @@ def test_bench_zenoh_json_has_finite_figures():
     assert w["states_published"] == 300 and 0 <= w["lost"] <= 300
     assert w["states_received"] + w["lost"] == 300 and w["commands"] >= 10
     assert 0 < w["command_latency_us"]["p50"] <= w["command_latency_us"]["max"]
-    assert dep["ticks"] >= 300 and 0 <= dep["overruns"] <= dep["ticks"]  # settles to 0.5 s
+    assert dep["ticks"] >= 300 and 0 <= dep["overruns"] <= dep["robot_ticks"]  # settles to 0.5 s
     assert set(d["goals"]) == {"command_latency_p99_us", "lost", "overrun_fraction"}

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import queue
-import re
 import socket
 import subprocess
 import sys
@@ -214,10 +213,10 @@ def test_delay_stall_and_cut_hold_the_robot_up_and_control_resumes(proxy_and_nod
     assert out["fell"] is False and out["ended_held"] is True, why
     assert out["stale_events"] >= 2, why  # the stall and the cut each made the robot hold
     assert proxy.connections >= 2, why    # the policy's session came back through the proxy
-    # control resumed after the cut healed: a "tracking the policy" Event after the last
-    # stale WARN, while still in the decision window (t < 1.9 s)
-    t_heal = next(t for what, t in log if what == "heal") * 1e-3
-    resumed = [float(m) for m in re.findall(r"commands at t=([0-9.]+) s: tracking", err)]
-    assert any(t > t_heal for t in resumed), why
+    # control resumed after the cut healed: the robot's phases go back from the last stale
+    # hold to tracking the policy
+    phases = [p["phase"] for p in out["phases"]]
+    last_stale = max((i for i, name in enumerate(phases) if name == "stale"), default=None)
+    assert last_stale is not None and "resume" in phases[last_stale:], why
     assert out["commands_received"] >= 10, why
     assert out["latency_us_p99"] > 30e3, why  # the 30 ms delay is in the command stamps
