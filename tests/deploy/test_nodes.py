@@ -156,7 +156,8 @@ def test_realtime_punches_and_holds_when_the_policy_is_killed(procs, eval_moment
     assert out["ball_momentum"] == pytest.approx(eval_momentum, rel=0.10), why
     assert out["commands_received"] >= 15
     assert out["latency_us_p50"] > 0 and out["overruns"] >= 0
-    assert robot.wait_line("holding the CoM where it is", 1) is not None
+    held = [p["detail"] for p in out["phases"] if p["phase"] == "stale"]
+    assert any("holding the CoM where it is" in d for d in held), why
 
 
 def test_estop_from_another_process_stops_within_50ms(procs):

@@ -94,16 +94,19 @@ def scan(path: str | Path, on_message: Callable[[Message], None] | None = None, 
     with open(p, "rb") as f:
         out = Contents()
         records = StreamReader(f, emit_chunks=True, validate_crcs=True).records
+        size = p.stat().st_size
         try:
             for record in records:
                 _take(record, out, on_message, on_record, p)
-        except EndOfFile:
-            if not allow_truncated:
+        except (EndOfFile, McapError, struct.error, UnicodeDecodeError) as err:
+            # a record cut by the end of the file is a truncation, whatever the reader
+            # raised on its short read; bad bytes before the end are corruption
+            truncated = isinstance(err, EndOfFile) or f.tell() >= size
+            if truncated and not allow_truncated:
                 raise TruncatedRecording(f"{p}: truncated after {out.chunks} complete chunks "
                                          "(the recorder did not finish it; "
                                          "try hoapstack log recover)") from None
-        except (McapError, struct.error, UnicodeDecodeError) as err:
-            if not allow_truncated:
+            if not truncated and not allow_truncated:
                 raise CorruptRecording(f"{p}: corrupt at byte {f.tell()}: {err}") from None
     if not out.complete and not allow_truncated:
         raise TruncatedRecording(f"{p}: no footer (the recorder did not finish it; "
