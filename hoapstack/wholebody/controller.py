@@ -46,6 +46,7 @@ from hoapstack.constants import GRAVITY, TICK
 from hoapstack.exceptions import HoapError
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
+from hoapstack.wholebody import estimator, ip_pid, zmp, zmp_compensation
 from hoapstack.wholebody.estimator import FlatFeetEstimator
 from hoapstack.wholebody.ik.com_ik import LEFT, ComIk, IkWeights
 from hoapstack.wholebody.ip_pid import InvertedPendulumPid, PidGains
@@ -136,6 +137,8 @@ class Controller:
         self._t_prev = 0.0
         self._punch: PunchTrajectory | None = None
         self._q_from: np.ndarray | None = None  # set by take_over for the first tick
+        for module in (estimator, ip_pid, zmp, zmp_compensation):  # compile (or load) the
+            module.warm_up()  # compiled kernels now, not on the first tick (ComIk: its own)
 
     # -- public ------------------------------------------------------------------
     @property

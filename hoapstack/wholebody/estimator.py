@@ -17,7 +17,7 @@ foot's angular velocity relative to the torso, torso axes).
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
+from numba import njit
 
 from hoapstack.model import Hoap2Model
 from hoapstack.wholebody.kinematics import Kinematics
@@ -37,6 +37,31 @@ def flat_feet_base(kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
     return R_wb, p_wb
 
 
+@njit(cache=True)
+def flat_feet_com(R_bl: np.ndarray, p_l: np.ndarray, c_b: np.ndarray, J_all: np.ndarray,
+                  dq: np.ndarray, p_wl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """R_wb, the CoM c and its velocity c' in the world (:meth:`FlatFeetEstimator.update_from`).
+
+    Compiled (numba): the 3-vector algebra of one tick in one call instead of one
+    interpreter dispatch per product; ``tests/wholebody`` checks it against numpy.
+    """
+    R_wb = np.ascontiguousarray(R_bl.T)
+    v = J_all[0:12] @ dq                    # CoM, fist, left sole [v; w] (rows of J_all)
+    v_C, v_l, w_l = v[0:3], v[6:9], v[9:12]
+    c_rel = c_b - p_l                       # c_b - p_l
+    com = R_wb @ c_rel + p_wl
+    com_velocity = R_wb @ ((v_C - v_l) + np.cross(c_rel, w_l))
+    return R_wb, com, com_velocity
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`flat_feet_com` before a controller's loop."""
+    H, x, dq = np.zeros((2, 4, 4)), np.zeros(18), np.zeros(21)
+    for writeable in (True, False):  # start-up passes q' = 0; a sensor frame's q' is read-only
+        dq.setflags(write=writeable)
+        flat_feet_com(H[0, :3, :3], x[6:9].copy(), x[0:3], np.zeros((18, 21)), dq, np.zeros(3))
+
+
 class FlatFeetEstimator:
     """Torso placement and CoM state in the world from measured q, q'.
 
@@ -45,7 +70,8 @@ class FlatFeetEstimator:
 
     Attributes (after :meth:`update`):
         R_wb: torso rotation in the world, (3, 3).
-        p_wb: torso position in the world [m], (3,).
+        p_wb: torso position in the world [m], (3,) (computed when read: only the start
+            needs it).
         com: CoM in the world [m], (3,).
         com_velocity: CoM velocity in the world [m/s], (3,).
         left_sole_world: the left sole's (fixed) position in the world [m], (3,).
@@ -55,9 +81,14 @@ class FlatFeetEstimator:
         self.kin = Kinematics(model)
         self.left_sole_world = np.zeros(3)
         self.R_wb = np.eye(3)
-        self.p_wb = np.zeros(3)
+        self._p_l = np.zeros(3)  # the left sole in the torso frame at the last update
         self.com = np.zeros(3)
         self.com_velocity = np.zeros(3)
+
+    @property
+    def p_wb(self) -> np.ndarray:
+        """Torso position in the world [m], (3,): p_wb = p_wl - R_wb p_l."""
+        return self.left_sole_world - self.R_wb @ self._p_l
 
     def start(self, q: np.ndarray) -> None:
         """Fix the world frame from the first posture (feet flat, soles' midpoint at x = y = 0)."""
@@ -84,12 +115,6 @@ class FlatFeetEstimator:
             \\dot c = R_{wb} [(J_C - J_{l,v}) \\dot q + (c_b - p_l) \\times w_l]
         """
         L = k.LEFT
-        p_l = k.sole_pos[L]
-        R_wb = k.sole_rot[L].T.copy()  # the kinematics' buffers change with the next update
-        v = k.J_all @ dq               # every velocity at once (rows of J_all), torso axes
-        v_C, v_l, w_l = v[0:3], v[6:9], v[9:12]
-        c_rel = k.com - p_l            # c_b - p_l, (3,)
-        self.R_wb = R_wb
-        self.p_wb = self.left_sole_world - R_wb @ p_l
-        self.com = R_wb @ c_rel + self.left_sole_world
-        self.com_velocity = R_wb @ ((v_C - v_l) + pin.skew(c_rel) @ w_l)
+        self._p_l = k.sole_pos[L].copy()  # the kinematics' buffers change with the next update
+        self.R_wb, self.com, self.com_velocity = flat_feet_com(
+            k.sole_rot[L], self._p_l, k.com, k.J_all, dq, self.left_sole_world)

@@ -33,6 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from hoapstack.constants import TICK
 from hoapstack.wholebody.zmp import SupportPolygon
@@ -91,13 +92,32 @@ class InvertedPendulumPid:
             polygon: a support polygon to keep p_o in; while p_o is held at its edge
                 the integral E stays (anti-windup).
         """
-        g, dt = self.gains, self.dt
-        e = v - v_ref
-        integral = self.integral + e * dt
-        p_o = self.zmp_objective + dt * (g.kp * e + g.ki * integral + g.kd * (a - a_ref))
+        g = self.gains
+        integral, p_o = pid_step(self.zmp_objective, self.integral, v, a, v_ref, a_ref,
+                                 g.kp, g.ki, g.kd, self.dt)
         if polygon is not None and polygon.margin(p_o) < 0.0:
             p_o = polygon.project(p_o)
         else:
             self.integral = integral
         self.zmp_objective = p_o
         return p_o
+
+
+@njit(cache=True)
+def pid_step(p_o: np.ndarray, E: np.ndarray, v: np.ndarray, a: np.ndarray, v_ref: np.ndarray,
+             a_ref: np.ndarray, kp: float, ki: float, kd: float,
+             dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """E_{i+1} and p_{o,i+1} of :meth:`InvertedPendulumPid.step` (before the polygon).
+
+    Compiled (numba): a handful of 2-vector operations in one call instead of one
+    interpreter dispatch each; ``tests/wholebody`` checks it against numpy.
+    """
+    e = v - v_ref
+    E_next = E + e * dt
+    return E_next, p_o + dt * (kp * e + ki * E_next + kd * (a - a_ref))
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`pid_step` before a controller's loop."""
+    z = np.zeros(2)
+    pid_step(z, z, z, z, z, z, 1.0, 1.0, 1.0, 1e-3)

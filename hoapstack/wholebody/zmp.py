@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from hoapstack.geometry import convex_hull
 from hoapstack.hal.types import SOLE_FORCE_ORDER
@@ -44,7 +45,7 @@ class SupportPolygon:
     def margin(self, p: np.ndarray) -> float:
         """Signed distance [m] from p (2,) to the nearest edge line, min_k (b_k - n_k . p);
         positive inside."""
-        return float((self.offsets - self.normals @ p[:2]).min())
+        return polygon_margin(self.normals, self.offsets, p)
 
     def shrunk(self, by: float) -> SupportPolygon:
         """The polygon with every edge moved inwards by ``by`` [m] (stays convex)."""
@@ -113,8 +114,34 @@ def zmp_from_forces(forces: np.ndarray, points: np.ndarray,
     Returns:
         (p, f_total): ZMP [m], (2,), or None without contact; total normal force [N].
     """
+    p, total = centre_of_pressure(forces, points, min_force)
+    return (p if total >= min_force else None), total
+
+
+# Compiled (numba) forms of the two per-tick formulas above: each is a few operations on
+# small arrays, one call instead of one interpreter dispatch per operation;
+# tests/wholebody checks them against numpy.
+@njit(cache=True)
+def polygon_margin(normals: np.ndarray, offsets: np.ndarray, p: np.ndarray) -> float:
+    """min_k (b_k - n_k . p) of a point p, (2,) or (3,) (x-y used)."""
+    return (offsets - normals @ p[:2]).min()
+
+
+@njit(cache=True)
+def centre_of_pressure(forces: np.ndarray, points: np.ndarray,
+                       min_force: float) -> tuple[np.ndarray, float]:
+    """p = sum f_i s_i / sum f_i with f_i = max(f_i, 0), and sum f_i; p = 0 below min_force."""
     f = np.maximum(forces, 0.0)
-    total = float(f.sum())
-    if total < min_force:
-        return None, total
+    total = f.sum()
+    if not total >= min_force:
+        return np.zeros(2), total
     return (f @ points) / total, total
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernels before a controller's loop."""
+    forces, points = np.ones(8), np.zeros((8, 2))
+    forces.setflags(write=False)  # a sensor frame's arrays are read-only (another numba type)
+    points.setflags(write=False)  # as SoleGeometry keeps them
+    centre_of_pressure(forces, points, 1e-6)
+    polygon_margin(np.ones((4, 2)), np.ones(4), np.zeros(2))

@@ -54,6 +54,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from hoapstack.constants import TICK
 
@@ -106,16 +107,14 @@ class ZmpCompensator:
                 pure law (beta = 1).
         """
         K = self.gain * omega2 * self.dt * self.dt  # k K of the docstring
-        beta = self.beta if com is not None else 1.0
-        acc = self.delta - self.delta_prev           # a_i dt^2, (2,)
-        delta = self.delta + acc + beta * K * (zmp - zmp_objective)
-        if com is not None and beta < 1.0:
-            delta += (1.0 - beta) * (K * (com[:2] - zmp_objective) - self.gain * acc)
         cap = self.max_speed * self.dt
-        length = math.hypot(*delta)
-        if length > cap:
-            delta = delta * cap / length
-            self.saturations += 1
+        if com is None:  # the pure law: beta = 1, no model share
+            delta, saturated = compensation_step(self.delta, self.delta_prev, zmp, zmp_objective,
+                                                 zmp_objective, K, self.gain, 1.0, cap)
+        else:
+            delta, saturated = compensation_step(self.delta, self.delta_prev, zmp, zmp_objective,
+                                                 com[:2], K, self.gain, self.beta, cap)
+        self.saturations += saturated
         self.delta_prev = self.delta
         self.delta = delta
         return delta
@@ -129,3 +128,29 @@ class ZmpCompensator:
     def velocity(self) -> np.ndarray:
         """Commanded CoM velocity Delta r_{i+1} / dt [m/s], (2,)."""
         return self.delta / self.dt
+
+
+@njit(cache=True)
+def compensation_step(delta: np.ndarray, delta_prev: np.ndarray, zmp: np.ndarray,
+                      zmp_objective: np.ndarray, com: np.ndarray, K: float, k: float,
+                      beta: float, cap: float) -> tuple[np.ndarray, bool]:
+    """Delta r_{i+1} of :meth:`ZmpCompensator.step` (K here is k K), capped at ``cap`` [m];
+    and whether the cap applied.
+
+    Compiled (numba): a handful of 2-vector operations in one call instead of one
+    interpreter dispatch each; ``tests/wholebody`` checks it against numpy.
+    """
+    acc = delta - delta_prev                         # a_i dt^2, (2,)
+    out = delta + acc + beta * K * (zmp - zmp_objective)
+    if beta < 1.0:
+        out += (1.0 - beta) * (K * (com - zmp_objective) - k * acc)
+    length = math.hypot(out[0], out[1])
+    if length > cap:
+        return out * cap / length, True
+    return out, False
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`compensation_step` before the loop."""
+    z = np.zeros(2)
+    compensation_step(z, z, z, z, z, 1.0, 0.05, 0.25, 3e-4)

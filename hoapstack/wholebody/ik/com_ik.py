@@ -242,28 +242,27 @@ class ComIk:
         """r' of the module docstring, (12,), from the target positions and the held feet."""
         K, t, held = self.feedback, self.target, self.held
         v_com = np.asarray(v_com, dtype=float)
-        e_p = 0.5 * K * ((t.sole_pos[LEFT] - t.sole_pos[RIGHT]) - held.rel)  # (3,)
         # orientation errors e_f = log(R_f R_f,held^T) in torso axes at the kinematics'
         # posture (both feet in one product), shifted to the target
         R_err = self.kin.sole_rot @ held.rot_T  # (2, 3, 3)
         e_r = pin.log3(R_err[RIGHT]) + t.sole_rot_shift[RIGHT]
         e_l = pin.log3(R_err[LEFT]) + t.sole_rot_shift[LEFT]
-        self.r = np.concatenate([v_com - e_p, v_com + e_p, -K * e_r, -K * e_l])
+        self.r = kernels.task_velocity(v_com, t.sole_pos, held.rel, e_r, e_l, K)
 
     def _solve_weighted(self, W: InverseWeights, v_fist: np.ndarray | None) -> np.ndarray:
         """q' = q'_1 + N k of the module docstring with the inverse weights W.
 
         The two halves are the compiled kernels of :mod:`.kernels` (the same formulas).
         """
-        J_pinv, q1, self.min_eig = kernels.primary_solve(self.J, self.r, W.com, self.eps2,
-                                                         self.lam2_max)
         if v_fist is None:
+            _, q1, self.min_eig = kernels.primary_solve(self.J, self.r, W.com, self.eps2,
+                                                        self.lam2_max)
             self._q1 = None
             return q1
-        self._q1 = q1
-        return kernels.null_space_solve(self.J, J_pinv, q1, self.kin.J_fist, W.arm,
-                                        np.asarray(v_fist, dtype=float), self.eps2,
-                                        self.lam2_max)
+        self._q1, qd, self.min_eig = kernels.arm_solve(self.J, self.r, W.com, self.kin.J_fist,
+                                                       W.arm, np.asarray(v_fist, dtype=float),
+                                                       self.eps2, self.lam2_max)
+        return qd
 
     def _outward(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
         """Joints whose next target q + q' dt enters the limit band while moving outwards.

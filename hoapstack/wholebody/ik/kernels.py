@@ -70,6 +70,27 @@ def null_space_solve(J: np.ndarray, J_pinv: np.ndarray, q1: np.ndarray, J_a: np.
     return q1 + (k - J_pinv @ (J @ k))                  # q'_1 + N k
 
 
+@njit(cache=True)
+def arm_solve(J: np.ndarray, r: np.ndarray, w: np.ndarray, J_a: np.ndarray, w_a: np.ndarray,
+              v_fist: np.ndarray, eps2: float,
+              lam2_max: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Both halves in one call: q'_1, q' = q'_1 + N k and s of the primary task."""
+    J_pinv, q1, s = primary_solve(J, r, w, eps2, lam2_max)
+    return q1, null_space_solve(J, J_pinv, q1, J_a, w_a, v_fist, eps2, lam2_max), s
+
+
+@njit(cache=True)
+def task_velocity(v_com: np.ndarray, sole_pos: np.ndarray, held_rel: np.ndarray,
+                  e_r: np.ndarray, e_l: np.ndarray, K: float) -> np.ndarray:
+    """r' of :mod:`.com_ik`, (12,), from the target's sole positions (2, 3) (left, right),
+    the held p_l - p_r and the feet's orientation errors e_r, e_l:
+
+    r' = [v_C - e_p; v_C + e_p; -K e_r; -K e_l],  e_p = K/2 [(p_l - p_r) - (p_l - p_r)_held]
+    """
+    e_p = 0.5 * K * ((sole_pos[0] - sole_pos[1]) - held_rel)
+    return np.concatenate((v_com - e_p, v_com + e_p, -K * e_r, -K * e_l))
+
+
 def warm_up(J: np.ndarray, r: np.ndarray, w: np.ndarray, J_a: np.ndarray,
             w_a: np.ndarray) -> None:
     """Compile (or load from the cache) the kernels for arrays like these, before the loop.
@@ -79,3 +100,7 @@ def warm_up(J: np.ndarray, r: np.ndarray, w: np.ndarray, J_a: np.ndarray,
     """
     J_pinv, q1, _ = primary_solve(J, r, w, 1e-4, 1e-4)
     null_space_solve(J, J_pinv, q1, J_a, w_a, np.zeros(len(J_a)), 1e-4, 1e-4)
+    arm_solve(J, r, w, J_a, w_a, np.zeros(len(J_a)), 1e-4, 1e-4)
+    x = np.zeros(18)
+    sole_pos = x[6:18].reshape(2, 6)[:, :3]  # as TargetPositions holds them: strided views
+    task_velocity(np.zeros(3), sole_pos, np.zeros(3), np.zeros(3), np.zeros(3), 1.0)
