@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from hoapstack.constants import GRAVITY, TICK
 from hoapstack.exceptions import HoapError
@@ -55,6 +56,25 @@ from hoapstack.wholebody.references import ComReference
 from hoapstack.wholebody.safety import SafetyLimits, SafetyMonitor
 from hoapstack.wholebody.zmp import SoleGeometry, SupportPolygon, zmp_from_forces
 from hoapstack.wholebody.zmp_compensation import ZmpCompensator
+
+
+@njit(cache=True)
+def com_velocity_command(R_wb: np.ndarray, delta: np.ndarray, dt: float, k_height: float,
+                         height: float, com_t: np.ndarray, sole_t: np.ndarray) -> np.ndarray:
+    """v_C = R_wb^T [Delta r / dt; K_z (z_0 - z)], torso axes, z = e_z . R_wb (c_t - p_l,t):
+    the commanded posture's CoM height over the left sole, world axes (compiled: one call)."""
+    z_cmd = R_wb[2] @ (com_t - sole_t)
+    v_world = np.array([delta[0] / dt, delta[1] / dt, k_height * (height - z_cmd)])
+    return R_wb.T @ v_world
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the controller's kernels before its loop."""
+    for module in (estimator, ip_pid, zmp, zmp_compensation):
+        module.warm_up()
+    x = np.zeros(18)  # the IK's target positions: views of one stacked buffer
+    com_velocity_command(np.eye(3), np.zeros(2), 1e-3, 1.0, 0.2, x[0:3],
+                         x[6:18].reshape(2, 6)[0, :3])
 
 
 class StartError(HoapError):
@@ -137,8 +157,7 @@ class Controller:
         self._t_prev = 0.0
         self._punch: PunchTrajectory | None = None
         self._q_from: np.ndarray | None = None  # set by take_over for the first tick
-        for module in (estimator, ip_pid, zmp, zmp_compensation):  # compile (or load) the
-            module.warm_up()  # compiled kernels now, not on the first tick (ComIk: its own)
+        warm_up()  # compile (or load) the kernels now, not on the first tick (ComIk: its own)
 
     # -- public ------------------------------------------------------------------
     @property
@@ -316,10 +335,8 @@ class Controller:
         delta = self.compensator.step(zmp, p_o, omega2, com)  # Delta r_{i+1} [m], world x-y
         # CoM velocity in the world: x-y from the compensation, z holds the height z_0 of
         # the commanded posture's CoM over the left sole (world axes); then torso axes
-        z_cmd = start.R_wb[2] @ (ik.com_t - ik.sole_pos_t[LEFT])
-        v_world = np.array([delta[0] / cfg.dt, delta[1] / cfg.dt,
-                            cfg.k_height * (start.height - z_cmd)])
-        v_com = start.R_wb.T @ v_world
+        v_com = com_velocity_command(start.R_wb, delta, cfg.dt, cfg.k_height, start.height,
+                                     ik.com_t, ik.sole_pos_t[LEFT])
         v_fist = None
         if self._punch is not None or cfg.fist_hold:
             if self._punch is not None:

@@ -11,7 +11,7 @@ import pytest
 
 from hoapstack.hal.types import SensorFrame
 from hoapstack.wholebody import estimator, ip_pid, zmp, zmp_compensation
-from hoapstack.wholebody.controller import Controller, ControllerConfig
+from hoapstack.wholebody.controller import Controller, ControllerConfig, com_velocity_command
 from hoapstack.wholebody.ik import kernels
 from hoapstack.wholebody.punch import PunchParams
 
@@ -100,12 +100,23 @@ def test_ik_kernels_are_the_numpy_formulas():
         assert _close(qd, kernels.null_space_solve(J, J_pinv, q1, J_a, w_a, v_fist, 1e-4, 1e-4))
 
 
+def test_com_velocity_command_is_the_numpy_formula():
+    """v_C = R_wb^T [Delta r / dt; K_z (z_0 - e_z . R_wb (c_t - p_l,t))]."""
+    for _ in range(10):
+        R_wb, delta = pin.exp3(RNG.normal(size=3)), RNG.normal(size=2) * 1e-4
+        com_t, sole_t = RNG.normal(size=3), RNG.normal(size=3)
+        v = com_velocity_command(R_wb, delta, 1e-3, 10.0, 0.2, com_t, sole_t)
+        z = R_wb[2] @ (com_t - sole_t)
+        assert _close(v, R_wb.T @ np.array([delta[0] / 1e-3, delta[1] / 1e-3, 10.0 * (0.2 - z)]))
+
+
 def test_a_built_controller_compiles_nothing_in_its_loop(model, crouched):
     """Every kernel's signatures are compiled by the constructors: ticks add none."""
     c = Controller(model, ControllerConfig(punch=PunchParams(t_raise=0.0, raise_duration=0.05)))
     compiled = [estimator.flat_feet_com, ip_pid.pid_step, zmp.polygon_margin,
                 zmp.centre_of_pressure, zmp_compensation.compensation_step, kernels.primary_solve,
-                kernels.null_space_solve, kernels.arm_solve, kernels.task_velocity]
+                kernels.null_space_solve, kernels.arm_solve, kernels.task_velocity,
+                com_velocity_command]
     before = [len(f.signatures) for f in compiled]
     forces = np.full(8, 7.16 * 9.81 / 8)
     for k in range(30):

@@ -136,7 +136,7 @@ class ComIk:
                                               np.asarray(model.velocity_limit) * 0.98)
         self.kin = Kinematics(model)
         self.held = HeldFeet()
-        self.target = TargetPositions()
+        self.target = TargetPositions.from_stacked(np.zeros(18))
         self.counters = IkCounters(np.zeros(len(model.joint_names), dtype=int))
         self.J = np.zeros((12, len(model.joint_names)))
         self.r = np.zeros(12)
@@ -211,8 +211,9 @@ class ComIk:
         if q_kin is None:
             k.update(q)
             q_kin = q
-        # every position (and each sole's rotation from q_kin) at once, in J_all's rows
-        self.target = TargetPositions.from_stacked(k.x_all + k.J_all @ (q - q_kin))
+        # every position (and each sole's rotation from q_kin) at once, in J_all's rows,
+        # into the target's stacked buffer (its fields are views of it)
+        np.add(k.x_all, k.J_all @ (q - q_kin), out=self.target.x)
         self.J = task_jacobian(k)
 
     def solve_prepared(self, q: np.ndarray, v_com: np.ndarray,

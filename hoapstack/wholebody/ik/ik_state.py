@@ -79,20 +79,25 @@ class HeldFeet:
 
 @dataclass(slots=True)
 class TargetPositions:
-    """Positions at the target posture (torso frame), set by :meth:`ComIk.prepare`."""
+    """Positions at the target posture (torso frame), set by :meth:`ComIk.prepare`.
+
+    Made by :meth:`from_stacked`, the fields are views into one stacked buffer ``x``.
+    """
 
     com: np.ndarray = field(default_factory=lambda: np.zeros(3))             # [m], (3,)
     fist: np.ndarray = field(default_factory=lambda: np.zeros(3))            # [m], (3,)
     sole_pos: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))   # [m], (2, 3)
     # first-order rotation of each sole from the kinematics' posture to the target [rad]
     sole_rot_shift: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+    x: np.ndarray = field(default_factory=lambda: np.zeros(18))  # stacked as J_all's rows
 
     @classmethod
     def from_stacked(cls, x: np.ndarray) -> TargetPositions:
         """From the quantities stacked as the rows of ``Kinematics.J_all``, (18,): CoM, fist,
         [p; rotation] of the left and of the right sole; the fields are views into x."""
         soles = x[6:18].reshape(2, 6)
-        return cls(com=x[0:3], fist=x[3:6], sole_pos=soles[:, :3], sole_rot_shift=soles[:, 3:])
+        return cls(com=x[0:3], fist=x[3:6], sole_pos=soles[:, :3], sole_rot_shift=soles[:, 3:],
+                   x=x)
 
 
 @dataclass(slots=True)
