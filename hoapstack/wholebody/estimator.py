@@ -39,8 +39,10 @@ def flat_feet_base(kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
 
 @njit(cache=True)
 def flat_feet_com(R_bl: np.ndarray, p_l: np.ndarray, c_b: np.ndarray, J_all: np.ndarray,
-                  dq: np.ndarray, p_wl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """R_wb, the CoM c and its velocity c' in the world (:meth:`FlatFeetEstimator.update_from`).
+                  dq: np.ndarray, p_wl: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """R_wb, p_wb, the CoM c and its velocity c' in the world
+    (:meth:`FlatFeetEstimator.update_from`).
 
     Compiled (numba): the 3-vector algebra of one tick in one call instead of one
     interpreter dispatch per product; ``tests/wholebody`` checks it against numpy.
@@ -51,7 +53,7 @@ def flat_feet_com(R_bl: np.ndarray, p_l: np.ndarray, c_b: np.ndarray, J_all: np.
     c_rel = c_b - p_l                       # c_b - p_l
     com = R_wb @ c_rel + p_wl
     com_velocity = R_wb @ ((v_C - v_l) + np.cross(c_rel, w_l))
-    return R_wb, com, com_velocity
+    return R_wb, p_wl - R_wb @ p_l, com, com_velocity
 
 
 def warm_up() -> None:
@@ -59,7 +61,7 @@ def warm_up() -> None:
     H, x, dq = np.zeros((2, 4, 4)), np.zeros(18), np.zeros(21)
     for writeable in (True, False):  # start-up passes q' = 0; a sensor frame's q' is read-only
         dq.setflags(write=writeable)
-        flat_feet_com(H[0, :3, :3], x[6:9].copy(), x[0:3], np.zeros((18, 21)), dq, np.zeros(3))
+        flat_feet_com(H[0, :3, :3], x[6:9], x[0:3], np.zeros((18, 21)), dq, np.zeros(3))
 
 
 class FlatFeetEstimator:
@@ -70,8 +72,7 @@ class FlatFeetEstimator:
 
     Attributes (after :meth:`update`):
         R_wb: torso rotation in the world, (3, 3).
-        p_wb: torso position in the world [m], (3,) (computed when read: only the start
-            needs it).
+        p_wb: torso position in the world [m], (3,).
         com: CoM in the world [m], (3,).
         com_velocity: CoM velocity in the world [m/s], (3,).
         left_sole_world: the left sole's (fixed) position in the world [m], (3,).
@@ -81,14 +82,9 @@ class FlatFeetEstimator:
         self.kin = Kinematics(model)
         self.left_sole_world = np.zeros(3)
         self.R_wb = np.eye(3)
-        self._p_l = np.zeros(3)  # the left sole in the torso frame at the last update
+        self.p_wb = np.zeros(3)
         self.com = np.zeros(3)
         self.com_velocity = np.zeros(3)
-
-    @property
-    def p_wb(self) -> np.ndarray:
-        """Torso position in the world [m], (3,): p_wb = p_wl - R_wb p_l."""
-        return self.left_sole_world - self.R_wb @ self._p_l
 
     def start(self, q: np.ndarray) -> None:
         """Fix the world frame from the first posture (feet flat, soles' midpoint at x = y = 0)."""
@@ -115,6 +111,5 @@ class FlatFeetEstimator:
             \\dot c = R_{wb} [(J_C - J_{l,v}) \\dot q + (c_b - p_l) \\times w_l]
         """
         L = k.LEFT
-        self._p_l = k.sole_pos[L].copy()  # the kinematics' buffers change with the next update
-        self.R_wb, self.com, self.com_velocity = flat_feet_com(
-            k.sole_rot[L], self._p_l, k.com, k.J_all, dq, self.left_sole_world)
+        self.R_wb, self.p_wb, self.com, self.com_velocity = flat_feet_com(
+            k.sole_rot[L], k.sole_pos[L], k.com, k.J_all, dq, self.left_sole_world)

@@ -25,15 +25,18 @@ def _close(actual, expected) -> bool:
 
 
 def test_flat_feet_com_is_the_numpy_formula():
-    """c = R_wb (c_b - p_l) + p_wl, c' = R_wb [(J_C - J_l,v) q' + (c_b - p_l) x J_l,w q']."""
+    """p_wb = p_wl - R_wb p_l, c = R_wb (c_b - p_l) + p_wl,
+    c' = R_wb [(J_C - J_l,v) q' + (c_b - p_l) x J_l,w q']."""
     for _ in range(20):
         R_bl = pin.exp3(RNG.normal(size=3))
         p_l, c_b, p_wl = RNG.normal(size=3), RNG.normal(size=3), RNG.normal(size=3)
         J_all, dq = RNG.normal(size=(18, 21)), RNG.normal(size=21)
-        R_wb, com, com_velocity = estimator.flat_feet_com(R_bl, p_l, c_b, J_all, dq, p_wl)
+        R_wb, p_wb, com, com_velocity = estimator.flat_feet_com(R_bl, p_l, c_b, J_all, dq,
+                                                                p_wl)
         c_rel = c_b - p_l
         v = J_all @ dq
         assert _close(R_wb, R_bl.T)
+        assert _close(p_wb, p_wl - R_bl.T @ p_l)
         assert _close(com, R_bl.T @ c_rel + p_wl)
         assert _close(com_velocity, R_bl.T @ ((v[0:3] - v[6:9]) + pin.skew(c_rel) @ v[9:12]))
 
@@ -100,6 +103,29 @@ def test_ik_kernels_are_the_numpy_formulas():
         assert _close(qd, kernels.null_space_solve(J, J_pinv, q1, J_a, w_a, v_fist, 1e-4, 1e-4))
 
 
+def test_limit_kernels_are_the_numpy_formulas():
+    """Outward in the band: |q + q' dt - mid| > half and (q + q' dt - mid) q' > 0; the speed
+    fit: q'_1 + s N k, s the largest in [0, 1] keeping every joint over its limit within."""
+    mid, half, v_max = np.zeros(21), np.full(21, 1.0), np.full(21, 2.0)
+    for _ in range(20):
+        q, qd, q1 = RNG.normal(size=21), RNG.normal(size=21) * 2.0, RNG.normal(size=21)
+        out, any_out = kernels.outward(q, qd, 0.1, mid, half)
+        off = q + qd * 0.1 - mid
+        ref = (np.abs(off) > half) & (off * qd > 0)
+        assert np.array_equal(out, ref) and any_out == ref.any()
+        fitted, scaled = kernels.fit_speed(q1, qd, v_max)
+        over = np.abs(qd) > v_max
+        assert scaled == over.any()
+        if scaled:
+            arm = qd - q1
+            i = over & (arm != 0.0)
+            s_i = (np.sign(arm[i]) * v_max[i] - q1[i]) / arm[i]
+            s = min(1.0, max(0.0, float(s_i.min()))) if s_i.size else 1.0
+            assert _close(fitted, q1 + s * arm)
+        else:
+            assert np.array_equal(fitted, qd)
+
+
 def test_com_velocity_command_is_the_numpy_formula():
     """v_C = R_wb^T [Delta r / dt; K_z (z_0 - e_z . R_wb (c_t - p_l,t))]."""
     for _ in range(10):
@@ -116,7 +142,7 @@ def test_a_built_controller_compiles_nothing_in_its_loop(model, crouched):
     compiled = [estimator.flat_feet_com, ip_pid.pid_step, zmp.polygon_margin,
                 zmp.centre_of_pressure, zmp_compensation.compensation_step, kernels.primary_solve,
                 kernels.null_space_solve, kernels.arm_solve, kernels.task_velocity,
-                com_velocity_command]
+                com_velocity_command, kernels.outward, kernels.fit_speed]
     before = [len(f.signatures) for f in compiled]
     forces = np.full(8, 7.16 * 9.81 / 8)
     for k in range(30):

@@ -270,12 +270,8 @@ class ComIk:
 
         In the band iff |q + q' dt - mid| > half; None when no joint is (the usual case).
         """
-        off = q + qd * self.dt - self.bounds.mid
-        in_band = np.abs(off) > self.bounds.half
-        if not in_band.any():  # the usual tick: no joint near a limit
-            return None
-        out = in_band & (off * qd > 0)
-        return out if out.any() else None
+        out, any_out = kernels.outward(q, qd, self.dt, self.bounds.mid, self.bounds.half)
+        return out if any_out else None
 
     def _fit_speed(self, qd: np.ndarray) -> np.ndarray:
         """Scale the null-space (arm) part so that |q'_i| <= the velocity limit.
@@ -284,14 +280,8 @@ class ComIk:
         and the arm part N k = q' - q'_1: q'_1 + s N k with the largest s in [0, 1] such
         that |q'_1,i + s (N k)_i| <= v_max,i for every joint i over its limit.
         """
-        v_max = self.bounds.v_max
-        over = np.abs(qd) > v_max
-        if self._q1 is None or not over.any():
+        if self._q1 is None:
             return qd
-        q1 = self._q1
-        arm = qd - q1
-        i = over & (arm != 0.0)
-        s_i = (np.sign(arm[i]) * v_max[i] - q1[i]) / arm[i]  # where each joint hits its limit
-        s = min(1.0, max(0.0, float(s_i.min()))) if s_i.size else 1.0
-        self.counters.speed_scalings += 1
-        return q1 + s * arm
+        qd, scaled = kernels.fit_speed(self._q1, qd, self.bounds.v_max)
+        self.counters.speed_scalings += scaled
+        return qd

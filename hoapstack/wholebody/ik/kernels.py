@@ -91,6 +91,32 @@ def task_velocity(v_com: np.ndarray, sole_pos: np.ndarray, held_rel: np.ndarray,
     return np.concatenate((v_com - e_p, v_com + e_p, -K * e_r, -K * e_l))
 
 
+@njit(cache=True)
+def outward(q: np.ndarray, qd: np.ndarray, dt: float, mid: np.ndarray,
+            half: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Joints whose next target q + q' dt is in the limit band, |q + q' dt - mid| > half,
+    while moving outwards, (21,) bool; and whether there is any."""
+    off = q + qd * dt - mid
+    out = (np.abs(off) > half) & (off * qd > 0.0)
+    return out, out.any()
+
+
+@njit(cache=True)
+def fit_speed(q1: np.ndarray, qd: np.ndarray, v_max: np.ndarray) -> tuple[np.ndarray, bool]:
+    """q'_1 + s N k with N k = q' - q'_1 and the largest s in [0, 1] such that
+    |q'_1,i + s (N k)_i| <= v_max,i for every joint i over its limit; and whether any was."""
+    over = np.abs(qd) > v_max
+    if not over.any():
+        return qd, False
+    arm = qd - q1
+    i = over & (arm != 0.0)
+    s = 1.0
+    if i.any():
+        s_i = (np.sign(arm[i]) * v_max[i] - q1[i]) / arm[i]  # where each joint hits its limit
+        s = min(1.0, max(0.0, s_i.min()))
+    return q1 + s * arm, True
+
+
 def warm_up(J: np.ndarray, r: np.ndarray, w: np.ndarray, J_a: np.ndarray,
             w_a: np.ndarray) -> None:
     """Compile (or load from the cache) the kernels for arrays like these, before the loop.
@@ -101,6 +127,8 @@ def warm_up(J: np.ndarray, r: np.ndarray, w: np.ndarray, J_a: np.ndarray,
     J_pinv, q1, _ = primary_solve(J, r, w, 1e-4, 1e-4)
     null_space_solve(J, J_pinv, q1, J_a, w_a, np.zeros(len(J_a)), 1e-4, 1e-4)
     arm_solve(J, r, w, J_a, w_a, np.zeros(len(J_a)), 1e-4, 1e-4)
+    outward(q1, q1, 1e-3, q1, q1)
+    fit_speed(q1, q1, q1)
     x = np.zeros(18)
     sole_pos = x[6:18].reshape(2, 6)[:, :3]  # as TargetPositions holds them: strided views
     task_velocity(np.zeros(3), sole_pos, np.zeros(3), np.zeros(3), np.zeros(3), 1.0)
