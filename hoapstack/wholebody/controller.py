@@ -72,9 +72,25 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) the controller's kernels before its loop."""
     for module in (estimator, ip_pid, zmp, zmp_compensation):
         module.warm_up()
+    forces, com = np.zeros(8), np.zeros(3)
+    forces.setflags(write=False)  # a sensor frame's arrays are read-only (another numba type)
+    all_finite(com, forces)
+    planar_distance(com[:2], com)
     x = np.zeros(18)  # the IK's target positions: views of one stacked buffer
     com_velocity_command(np.eye(3), np.zeros(2), 1e-3, 1.0, 0.2, x[0:3],
                          x[6:18].reshape(2, 6)[0, :3])
+
+
+@njit(cache=True)
+def all_finite(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether every element of both arrays is finite (one call for the tick's check)."""
+    return bool(np.isfinite(a).all() and np.isfinite(b).all())
+
+
+@njit(cache=True)
+def planar_distance(x_r: np.ndarray, x: np.ndarray) -> float:
+    """|x_r - x| in x-y [m] of two points, (2,) or (3,) each (x-y used)."""
+    return float(np.linalg.norm(x_r[:2] - x[:2]))
 
 
 class StartError(HoapError):
@@ -233,7 +249,7 @@ class Controller:
         s.com[:] = est.com
         s.com_velocity[:] = est.com_velocity
         zmp, s.force_total = zmp_from_forces(frame.sole_forces, start.soles.points)
-        if not (np.isfinite(est.com).all() and np.isfinite(frame.sole_forces).all()):
+        if not all_finite(est.com, frame.sole_forces):
             self.safety.trip(t, "non-finite sensor data")
             return self._hold()
         if zmp is not None:  # without contact keep the last ZMP; the monitor counts the ticks
@@ -301,7 +317,7 @@ class Controller:
         s, (_, pid, _) = self.state, self._running()
         if ref.mode == "position":
             s.com_ref[:] = ref.position
-            return math.hypot(*(ref.position - s.com[:2]))
+            return planar_distance(ref.position, s.com)
         # velocity mode: the PID's integral is the deviation from the integrated reference
         s.com_ref[:] = s.com[:2] - pid.integral
         return math.hypot(*pid.integral)

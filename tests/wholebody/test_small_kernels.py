@@ -11,7 +11,13 @@ import pytest
 
 from hoapstack.hal.types import SensorFrame
 from hoapstack.wholebody import estimator, ip_pid, zmp, zmp_compensation
-from hoapstack.wholebody.controller import Controller, ControllerConfig, com_velocity_command
+from hoapstack.wholebody.controller import (
+    Controller,
+    ControllerConfig,
+    all_finite,
+    com_velocity_command,
+    planar_distance,
+)
 from hoapstack.wholebody.ik import kernels
 from hoapstack.wholebody.punch import PunchParams
 
@@ -136,13 +142,26 @@ def test_com_velocity_command_is_the_numpy_formula():
         assert _close(v, R_wb.T @ np.array([delta[0] / 1e-3, delta[1] / 1e-3, 10.0 * (0.2 - z)]))
 
 
+def test_the_tick_checks_are_the_numpy_ones():
+    """all_finite is np.isfinite(...).all() of both; planar_distance is |x_r - x| in x-y."""
+    a, b = RNG.normal(size=3), RNG.normal(size=8)
+    assert all_finite(a, b)
+    for bad in (np.nan, np.inf, -np.inf):
+        c = b.copy()
+        c[3] = bad
+        assert not all_finite(a, c) and not all_finite(c, a)
+    x_r, x = RNG.normal(size=2), RNG.normal(size=3)
+    assert planar_distance(x_r, x) == pytest.approx(math.hypot(*(x_r - x[:2])), rel=1e-12)
+
+
 def test_a_built_controller_compiles_nothing_in_its_loop(model, crouched):
     """Every kernel's signatures are compiled by the constructors: ticks add none."""
     c = Controller(model, ControllerConfig(punch=PunchParams(t_raise=0.0, raise_duration=0.05)))
     compiled = [estimator.flat_feet_com, ip_pid.pid_step, zmp.polygon_margin,
                 zmp.centre_of_pressure, zmp_compensation.compensation_step, kernels.primary_solve,
                 kernels.null_space_solve, kernels.arm_solve, kernels.task_velocity,
-                com_velocity_command, kernels.outward, kernels.fit_speed]
+                com_velocity_command, kernels.outward, kernels.fit_speed, all_finite,
+                planar_distance]
     before = [len(f.signatures) for f in compiled]
     forces = np.full(8, 7.16 * 9.81 / 8)
     for k in range(30):
