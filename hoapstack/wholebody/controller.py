@@ -68,6 +68,18 @@ def com_velocity_command(R_wb: np.ndarray, delta: np.ndarray, dt: float, k_heigh
     return R_wb.T @ v_world
 
 
+@njit(cache=True)
+def all_finite(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether every element of both arrays is finite (one call for the tick's check)."""
+    return bool(np.isfinite(a).all() and np.isfinite(b).all())
+
+
+@njit(cache=True)
+def planar_distance(x_r: np.ndarray, x: np.ndarray) -> float:
+    """|x_r - x| in x-y [m] of two points, (2,) or (3,) each (x-y used)."""
+    return float(np.linalg.norm(x_r[:2] - x[:2]))
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the controller's kernels before its loop."""
     for module in (estimator, ip_pid, zmp, zmp_compensation):
@@ -79,18 +91,6 @@ def warm_up() -> None:
     x = np.zeros(18)  # the IK's target positions: views of one stacked buffer
     com_velocity_command(np.eye(3), np.zeros(2), 1e-3, 1.0, 0.2, x[0:3],
                          x[6:18].reshape(2, 6)[0, :3])
-
-
-@njit(cache=True)
-def all_finite(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether every element of both arrays is finite (one call for the tick's check)."""
-    return bool(np.isfinite(a).all() and np.isfinite(b).all())
-
-
-@njit(cache=True)
-def planar_distance(x_r: np.ndarray, x: np.ndarray) -> float:
-    """|x_r - x| in x-y [m] of two points, (2,) or (3,) each (x-y used)."""
-    return float(np.linalg.norm(x_r[:2] - x[:2]))
 
 
 class StartError(HoapError):
