@@ -136,7 +136,7 @@ class ComIk:
                                               np.asarray(model.velocity_limit) * 0.98)
         self.kin = Kinematics(model)
         self.held = HeldFeet()
-        self.target = TargetPositions()
+        self.target = TargetPositions.from_stacked(np.zeros(18))
         self.counters = IkCounters(np.zeros(len(model.joint_names), dtype=int))
         self.J = np.zeros((12, len(model.joint_names)))
         self.r = np.zeros(12)
@@ -211,8 +211,9 @@ class ComIk:
         if q_kin is None:
             k.update(q)
             q_kin = q
-        # every position (and each sole's rotation from q_kin) at once, in J_all's rows
-        self.target = TargetPositions.from_stacked(k.x_all + k.J_all @ (q - q_kin))
+        # every position (and each sole's rotation from q_kin) at once, in J_all's rows,
+        # into the target's stacked buffer (its fields are views of it)
+        np.add(k.x_all, k.J_all @ (q - q_kin), out=self.target.x)
         self.J = task_jacobian(k)
 
     def solve_prepared(self, q: np.ndarray, v_com: np.ndarray,
@@ -242,40 +243,35 @@ class ComIk:
         """r' of the module docstring, (12,), from the target positions and the held feet."""
         K, t, held = self.feedback, self.target, self.held
         v_com = np.asarray(v_com, dtype=float)
-        e_p = 0.5 * K * ((t.sole_pos[LEFT] - t.sole_pos[RIGHT]) - held.rel)  # (3,)
         # orientation errors e_f = log(R_f R_f,held^T) in torso axes at the kinematics'
         # posture (both feet in one product), shifted to the target
         R_err = self.kin.sole_rot @ held.rot_T  # (2, 3, 3)
         e_r = pin.log3(R_err[RIGHT]) + t.sole_rot_shift[RIGHT]
         e_l = pin.log3(R_err[LEFT]) + t.sole_rot_shift[LEFT]
-        self.r = np.concatenate([v_com - e_p, v_com + e_p, -K * e_r, -K * e_l])
+        self.r = kernels.task_velocity(v_com, t.sole_pos, held.rel, e_r, e_l, K)
 
     def _solve_weighted(self, W: InverseWeights, v_fist: np.ndarray | None) -> np.ndarray:
         """q' = q'_1 + N k of the module docstring with the inverse weights W.
 
         The two halves are the compiled kernels of :mod:`.kernels` (the same formulas).
         """
-        J_pinv, q1, self.min_eig = kernels.primary_solve(self.J, self.r, W.com, self.eps2,
-                                                         self.lam2_max)
         if v_fist is None:
+            _, q1, self.min_eig = kernels.primary_solve(self.J, self.r, W.com, self.eps2,
+                                                        self.lam2_max)
             self._q1 = None
             return q1
-        self._q1 = q1
-        return kernels.null_space_solve(self.J, J_pinv, q1, self.kin.J_fist, W.arm,
-                                        np.asarray(v_fist, dtype=float), self.eps2,
-                                        self.lam2_max)
+        self._q1, qd, self.min_eig = kernels.arm_solve(self.J, self.r, W.com, self.kin.J_fist,
+                                                       W.arm, np.asarray(v_fist, dtype=float),
+                                                       self.eps2, self.lam2_max)
+        return qd
 
     def _outward(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
         """Joints whose next target q + q' dt enters the limit band while moving outwards.
 
         In the band iff |q + q' dt - mid| > half; None when no joint is (the usual case).
         """
-        off = q + qd * self.dt - self.bounds.mid
-        in_band = np.abs(off) > self.bounds.half
-        if not in_band.any():  # the usual tick: no joint near a limit
-            return None
-        out = in_band & (off * qd > 0)
-        return out if out.any() else None
+        out, any_out = kernels.outward(q, qd, self.dt, self.bounds.mid, self.bounds.half)
+        return out if any_out else None
 
     def _fit_speed(self, qd: np.ndarray) -> np.ndarray:
         """Scale the null-space (arm) part so that |q'_i| <= the velocity limit.
@@ -284,14 +280,8 @@ class ComIk:
         and the arm part N k = q' - q'_1: q'_1 + s N k with the largest s in [0, 1] such
         that |q'_1,i + s (N k)_i| <= v_max,i for every joint i over its limit.
         """
-        v_max = self.bounds.v_max
-        over = np.abs(qd) > v_max
-        if self._q1 is None or not over.any():
+        if self._q1 is None:
             return qd
-        q1 = self._q1
-        arm = qd - q1
-        i = over & (arm != 0.0)
-        s_i = (np.sign(arm[i]) * v_max[i] - q1[i]) / arm[i]  # where each joint hits its limit
-        s = min(1.0, max(0.0, float(s_i.min()))) if s_i.size else 1.0
-        self.counters.speed_scalings += 1
-        return q1 + s * arm
+        qd, scaled = kernels.fit_speed(self._q1, qd, self.bounds.v_max)
+        self.counters.speed_scalings += scaled
+        return qd
