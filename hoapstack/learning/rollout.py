@@ -2,9 +2,10 @@
 
 A :class:`RolloutPool` runs jobs in worker processes (``spawn``: each builds its
 own environment, no simulator state is shared). A worker that dies (segfault,
-out of memory, killed) breaks the pool; the pool is rebuilt and the jobs that
-had no result yet are run again, up to ``max_restarts`` times each; a job that
-still crashes its worker counts as a failed episode (no transitions, the return
+out of memory, killed) breaks the pool, and every job in flight fails with it; the
+pool is rebuilt and the jobs that had no result yet are run again one at a time, so
+that a crash names its job; a job that crashes its worker alone more than
+``max_restarts`` times counts as a failed episode (no transitions, the return
 ``crash_return``, ``fell``), so training goes on. Results come
 back in job order whatever the finishing order, and every episode's randomness
 comes from its own seed, so a run does not depend on scheduling.
@@ -197,16 +198,19 @@ class RolloutPool:
             return [run_episode(self._env, job) for job in jobs]
         results: list[Episode | None] = [None] * len(jobs)
         tries = [0] * len(jobs)
+        isolate = False  # after a crash: one job at a time, so the next crash has one suspect
         while any(r is None for r in results):
             todo = [i for i, r in enumerate(results) if r is None]
-            futures = {i: self._executor().submit(_run_job, jobs[i]) for i in todo}
+            batch = todo[:1] if isolate else todo
+            futures = {i: self._executor().submit(_run_job, jobs[i]) for i in batch}
             broken = False
             for i, fut in futures.items():
                 try:
                     results[i] = fut.result()
                 except BrokenProcessPool:
                     broken = True
-                    tries[i] += 1
+                    if len(futures) == 1:  # it ran alone: it is the one that crashed
+                        tries[i] += 1
                     if tries[i] > self.max_restarts:
                         print(f"episode with seed {jobs[i].seed} crashed its worker "
                               f"{tries[i]} times; counted as a failed episode", file=sys.stderr)
@@ -214,8 +218,10 @@ class RolloutPool:
                         self.failed += 1
             if broken:
                 print(f"rollout worker crashed; restarting the pool and re-running "
-                      f"{sum(r is None for r in results)} episode(s)", file=sys.stderr)
+                      f"{sum(r is None for r in results)} episode(s) one at a time",
+                      file=sys.stderr)
                 self.restarts += 1
+                isolate = True
                 self._executor().shutdown(wait=False, cancel_futures=True)
                 self._pool = None
         return results  # type: ignore[return-value]

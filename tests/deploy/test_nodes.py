@@ -169,7 +169,7 @@ def test_estop_from_another_process_stops_within_50ms(procs):
     estop = procs([sys.executable, "-m", "hoapstack.cli", "estop", "--connect", ep])
     assert estop.popen.wait(30) == 0, estop.lines
     out = robot.summary()
-    assert out["stopped_by"] == "estop" and out["fell"] is False
+    assert out["stopped_by"] == "estop" and out["fell"] is False, (out, robot.lines[-8:])
     assert out["estop_receipt_to_stop_ms"] is not None and out["estop_receipt_to_stop_ms"] < 50
     assert out["t"] < 10.0  # stopped before its end
 
