@@ -30,6 +30,13 @@ Phases (each change is a :class:`PhaseEvent`, passed to ``on_event`` and kept in
 
 A command that is not a finite number within ``v_max`` is refused, counted in
 ``rejected`` and treated as no command: the robot holds.
+
+A backend whose wire carries joint positions only (the HOAP-2's serial protocol) drops
+the controller's feed-forward velocity q'. Its position servos then lag every moving
+target: a PD servo k_p (q_t - q) + k_d (q'_ff - q') without q'_ff is
+k_p (q_t - (k_d/k_p) q' - q) - k_d q', a lag of k_d/k_p (12.5 ms on the DART plant), and
+the CoM overshoots what the controller commands. ``feed_forward_lead`` = k_d/k_p folds the
+feed-forward into the targets sent, q_t + lead q' (no q'_ff): the same torque as with it.
 """
 
 from __future__ import annotations
@@ -68,6 +75,9 @@ class SequenceConfig:
         stop_time: decelerate and hold under the controller before freezing the targets.
         held_time: the frozen targets sent before deactivating.
         v_max: largest |command| accepted [m/s] (the task's action bound).
+        feed_forward_lead: k_d/k_p of the robot's position servos [s], for a backend that
+            drops the feed-forward velocity: targets sent as q_t + lead q' (module
+            docstring); 0 (default) sends q' as the feed-forward.
         controller: the whole-body controller's gains.
     """
 
@@ -80,7 +90,14 @@ class SequenceConfig:
     stop_time: float = 0.5
     held_time: float = 0.2
     v_max: float = 0.2
+    feed_forward_lead: float = 0.0
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+
+    def __post_init__(self) -> None:
+        lead = self.feed_forward_lead
+        if not (math.isfinite(lead) and 0.0 <= lead <= 0.1):
+            raise SequenceError(f"feed_forward_lead must be 0..0.1 s (k_d/k_p of the servos), "
+                                f"got {lead!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -175,7 +192,7 @@ class RobotSequence:
         frame = b.read()
         a = self._accept(command)
         out = self._decide(frame, a)
-        self.last = b.write(out)
+        self.last = b.write(self._folded(out))
         b.step()
         self.ticks += 1
         if self.phase == "held" and frame.t - self._t_phase >= self.config.held_time:
@@ -260,6 +277,14 @@ class RobotSequence:
         v0 = feed_forward(self._ref) if self._ref is not None else np.zeros(2)
         self._blend = HoldBlend(c.state.com[:2].copy(), v0, self.config.blend_time)
         self._enter(frame, phase, name)
+
+    def _folded(self, command: JointCommand) -> JointCommand:
+        """The command to send: the feed-forward folded into the targets when the backend
+        drops it (``feed_forward_lead`` > 0), else as it is."""
+        lead = self.config.feed_forward_lead
+        if lead <= 0.0 or command.dq_ff is None:
+            return command
+        return JointCommand(np.asarray(command.q_target) + lead * np.asarray(command.dq_ff))
 
     def _frozen(self) -> JointCommand:
         """The last applied targets, no feed-forward velocity."""

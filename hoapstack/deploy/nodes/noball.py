@@ -45,8 +45,9 @@ def run_no_ball(node: RobotNode) -> dict[str, Any]:
     robot = make_backend(cfg.backend, model, **options)
     seq_cfg = SequenceConfig(ramp_time=cfg.ramp, settle_time=cfg.settle, blend_time=cfg.blend,
                              stop_time=cfg.stop_time, held_time=cfg.held_time,
-                             v_max=float(T["v_max"]))
-    state: dict[str, Any] = {"k0": None, "fell": None, "falls": None, "stop": None}
+                             v_max=float(T["v_max"]),
+                             feed_forward_lead=cfg.resolved_servo_lead())
+    state: dict[str, Any] = {"k0": None, "t0": None, "fell": None, "falls": None, "stop": None}
 
     def on_event(ev: PhaseEvent) -> None:
         t = ev.t
@@ -81,6 +82,7 @@ def run_no_ball(node: RobotNode) -> dict[str, Any]:
                     if not node.wire.policies.alive:
                         node.wire.event("WARN", "no policy node: the robot will hold its CoM")
                     state["k0"] = k0 = seq.ticks
+                    state["t0"] = _t(robot)
                     node.phase("task", _t(robot), "the task clock starts")
             k = seq.ticks - k0 if k0 is not None else -1
             if not (first <= k < end and state["stop"] is None):
@@ -102,15 +104,17 @@ def run_no_ball(node: RobotNode) -> dict[str, Any]:
     finally:
         wall = time.monotonic() - node.t0_wall
         overruns = robot.late_tick_count() if isinstance(robot, Paced) else 0
-        robot_ticks = robot.ticks
+        robot_ticks, t_last = robot.ticks, _t(robot)
         robot.close()
         f.lifecycle = lifecycle_code(State.FINALIZED)
         node.wire.event("INFO", "finalized")
     k_task = seq.ticks - state["k0"] if state["k0"] is not None else 0
+    # the task's length by the frames' stamps (the robot's clock), not by ticks counted
+    t_task = t_last - state["t0"] if state["t0"] is not None else 0.0
     fell = state["fell"] if state["falls"] is not None else None
     return node.summary(
         fell=fell is not None if state["falls"] is not None else None, fall_reason=fell,
-        ticks=k_task, t=k_task * TICK, robot_ticks=robot_ticks, wall=wall, overruns=overruns,
+        ticks=k_task, t=round(t_task, 6), robot_ticks=robot_ticks, wall=wall, overruns=overruns,
         task="no-ball", ball_momentum=None,
         end_reason=fell or ("time" if state["stop"] == "end" else stopped_by),
         stopped_by=stopped_by, estop_receipt_to_stop_ms=stop_ms,
