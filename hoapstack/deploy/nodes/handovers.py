@@ -13,9 +13,12 @@ import math
 
 from hoapstack.hal.types import SensorFrame
 
-WINDOW = 100
-"""Ticks after a hand-over that count for it (the blends take 200 ms; most of a jump shows
-in the first few ticks)."""
+WINDOW = 20
+"""Ticks after a hand-over that count for it. A jump in the targets or the reference shows
+within a few ticks; later, the moving robot's contacts alone spike the force by 2-6 N in
+single ticks whatever the commands (DART, no-ball task: 0.0 N in the 150 ticks after a
+stale hold and after its resume, then such spikes 170 ticks on), which a longer window
+would blame on the hand-over."""
 
 
 class ForceSteps:

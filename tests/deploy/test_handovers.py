@@ -1,0 +1,78 @@
+"""The robot node's hand-overs are bumpless: start (ramp -> controller), stale, resume, stop.
+
+DART in real time, the no-ball task, the robot node and a policy node that withholds two
+decisions (``withholding_policy.py``) as separate processes on loopback: the command
+stream goes stale (the robot decelerates to a hold), then resumes (the commands fade back
+in). After each hand-over the total sole force may change by at most 2.1 N (3 % of the
+weight) between two ticks. The withheld decisions fall early in the window (0.55 and 0.6 s) and the
+force steps count for 20 ticks after each hand-over (:mod:`hoapstack.deploy.nodes.handovers`):
+the moving robot's contacts alone spike the force by up to 6 N in single ticks later on.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hoapstack.deploy.nodes.launch import free_port
+
+ROOT = Path(__file__).resolve().parents[2]
+LEARNED = ROOT / "examples" / "learned.npz"
+POLICY = Path(__file__).with_name("withholding_policy.py")
+MAX_STEP = 2.1  # [N]
+
+pytestmark = [pytest.mark.timeout(150), pytest.mark.skipif(not LEARNED.is_file(),
+                                                           reason="no examples/learned.npz")]
+
+
+@pytest.fixture
+def spawn():
+    """``spawn(argv)`` starts a process in its own group; every group is killed at teardown."""
+    started: list[subprocess.Popen] = []
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+
+    def start(argv: list[str]) -> subprocess.Popen:
+        started.append(subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
+                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                        text=True, start_new_session=True))
+        return started[-1]
+
+    try:
+        yield start
+    finally:
+        for proc in started:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+
+
+def test_every_handover_of_the_robot_node_is_bumpless(spawn):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    robot = spawn([sys.executable, "-m", "hoapstack.cli", "deploy", "--role", "robot",
+                   "--backend", "dart", "--task", "no-ball",
+                   "--listen", endpoint, "--policy", str(LEARNED), "--json"])
+    policy = spawn([sys.executable, str(POLICY), "--connect", endpoint, "--policy",
+                    str(LEARNED), "--withhold", "550,600", "--lifetime", "120"])
+    out, err = robot.communicate(timeout=120)
+    policy.send_signal(signal.SIGTERM)
+    _, policy_err = policy.communicate(timeout=20)
+    lines = [ln for ln in out.splitlines() if ln.startswith("{")]
+    assert robot.returncode == 0 and lines, f"robot exited {robot.returncode}: {err[-2000:]}"
+    result = json.loads(lines[-1])
+    assert "withheld 2" in policy_err, policy_err[-1000:]
+
+    assert result["fell"] is False, result["fall_reason"]
+    names = [p["phase"] for p in result["phases"]]
+    assert {"start", "stale", "resume", "stop"} <= set(names), names
+    assert names.index("stale") < names.index("resume") < names.index("stop")
+    assert result["stale_events"] >= 1
+    steps = result["handover_max_force_step_n"]
+    assert set(steps) >= {"start", "stale", "resume", "stop"}, steps
+    assert all(step <= MAX_STEP for step in steps.values()), steps
