@@ -76,3 +76,15 @@ def test_every_handover_of_the_robot_node_is_bumpless(spawn):
     steps = result["handover_max_force_step_n"]
     assert set(steps) >= {"start", "stale", "resume", "stop"}, steps
     assert all(step <= MAX_STEP for step in steps.values()), steps
+
+
+def test_the_feed_forward_lead_is_hoap2s_and_refused_out_of_range():
+    from hoapstack.deploy.nodes.robot import RobotNodeConfig
+    from hoapstack.runtime.sequence import SequenceConfig, SequenceError
+
+    assert RobotNodeConfig(backend="hoap2").resolved_servo_lead() == 0.0125
+    assert RobotNodeConfig(backend="dart").resolved_servo_lead() == 0.0  # DART takes q'_ff
+    assert RobotNodeConfig(backend="hoap2", servo_lead=0.0).resolved_servo_lead() == 0.0
+    for bad in (-0.01, float("nan"), 1.0):
+        with pytest.raises(SequenceError, match="feed_forward_lead"):
+            SequenceConfig(feed_forward_lead=bad)
