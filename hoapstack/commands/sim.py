@@ -36,6 +36,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "the CoM/ZMP controller)")
     _wholebody_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--record", metavar="FILE", help="record the run to this MCAP file "
+                   "(hoapstack log / hoapstack replay read it)")
     add_backend_arguments(p)
 
 
@@ -63,6 +65,23 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _recorder(args: argparse.Namespace, fields: dict):
+    """The run_stance hook recording to ``--record FILE`` (None without it)."""
+    path = getattr(args, "record", None)
+    if not path:
+        return None
+
+    def hook(robot, law):
+        from hoapstack.deploy.record.tap import recording
+
+        conf = {"command": "sim", "backend": args.backend, "backend_options": fields,
+                "controller": args.controller, "duration": args.duration,
+                "com_ref": args.com_ref}
+        return recording(path, robot, getattr(law, "controller", None), configuration=conf)
+
+    return hook
+
+
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -74,7 +93,9 @@ def run(args: argparse.Namespace) -> int:
     with tqdm(total=round(args.duration / TICK), unit="tick", file=sys.stderr,
               leave=False, mininterval=0.5) as bar:
         out = run_stance(args.backend, fields, args.controller, options,
-                         log=args.log, progress=bar)
+                         log=args.log, progress=bar, record=_recorder(args, fields))
+    if getattr(args, "record", None):
+        out["recording"] = str(args.record)
     if args.json:
         print_json(out)
     else:

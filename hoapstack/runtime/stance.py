@@ -15,6 +15,9 @@ for the whole-body controller, its metrics; every backend reports the same keys.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -28,7 +31,9 @@ from hoapstack.runtime.scenario import WholeBodyRun
 
 def run_stance(backend: str, backend_options: dict[str, Any], controller: str,
                options: ControllerOptions, log: str | Path | None = None,
-               progress: Any = None) -> dict[str, Any]:
+               progress: Any = None,
+               record: Callable[[Any, Any], AbstractContextManager[Any]] | None = None
+               ) -> dict[str, Any]:
     """Run ``controller`` on a new ``backend`` for ``options.duration`` [s].
 
     Args:
@@ -38,6 +43,9 @@ def run_stance(backend: str, backend_options: dict[str, Any], controller: str,
         options: what the controller is asked to do.
         log: write the run log (.npz) here; only a controller that keeps one (wholebody).
         progress: optional tqdm-like object, updated in ticks.
+        record: the recorder hook: called with the active backend and the control law
+            before the first tick, its context held around the loop (``hoapstack sim
+            --record``; the runtime does not import the recorder, which is in deploy).
 
     Returns:
         The report (see the module docstring); ``error`` is the backend's error reason.
@@ -48,7 +56,8 @@ def run_stance(backend: str, backend_options: dict[str, Any], controller: str,
         law = make_controller(controller, robot, options)
         if log and not isinstance(law, WholeBodyRun):
             raise HalError(f"--log needs --controller wholebody, not {controller!r}")
-        result = run_loop(robot, law, options.duration, progress)
+        with record(robot, law) if record is not None else contextlib.nullcontext():
+            result = run_loop(robot, law, options.duration, progress)
     out = {"backend": backend, "controller": controller,
            "model_error": backend_options.get("model_error"), **asdict(result),
            "real_time_factor": result.real_time_factor, **backend_counts(robot)}

@@ -23,6 +23,7 @@ from __future__ import annotations
 import struct
 
 JOINTS, SENSORS, CONTROL = "/joints", "/sensors", "/control"
+CONTROL_START = "/control/start"
 TICK_TOPICS = (JOINTS, SENSORS, CONTROL)
 TF = "/tf"
 ROBOT_DESCRIPTION = "/robot_description"

@@ -13,7 +13,12 @@ Per-tick channels (one message each per control tick, ``seq`` = the tick):
   the feed-forward velocity (the IK's q', arms' null-space motion included);
 - ``/sensors`` :class:`SensorTick`: sole forces at the 8 corners, IMU, health, and the
   simulator's true CoM and torso pose when there is one (``has_truth``);
-- ``/control`` :class:`ControlTick`: the controller's estimate and internals.
+- ``/control`` :class:`ControlTick`: the controller's estimate and internals, and what
+  ``hoapstack replay --mode controller`` needs to run a fresh controller on the recorded
+  inputs: whether (and how) the controller ran this tick and the CoM reference it was given.
+
+Once per run, ``/control/start`` :class:`ControllerStart`: the targets in force a
+``take_over`` started from.
 """
 
 from __future__ import annotations
@@ -71,6 +76,7 @@ class ControlTick(Message):
     """The whole-body controller's estimate and internals of one control tick (1 kHz)."""
 
     NAME = "hoapstack_msgs/msg/ControlTick"
+    SCHEMA_VERSION = 2  # 2: controlled, ref_* (the replay's inputs)
 
     t: float = wire("float64", "[s] robot clock (the sensor frame stamp)")
     tick: int = wire("uint64", "control tick index since the recording started")
@@ -86,6 +92,23 @@ class ControlTick(Message):
                                            "[m] IP PID integral term, int (v - v_ref) dt")
     fist: tuple[float, ...] = wire("float64[3]", "[m] measured right fist, torso frame")
     fist_target: tuple[float, ...] = wire("float64[3]", "[m] fist reference, torso frame")
+    controlled: int = wire("uint8", "0: no controller this tick (ramp, frozen targets); "
+                                    "1: tick; 2: first tick, measured start; 3: take_over")
+    ref_mode: int = wire("uint8", "CoM reference given: 0 none (hold the start), "
+                                  "1 position, 2 velocity")
+    ref_position: tuple[float, ...] = wire("float64[2]", "[m] reference x_r (position mode)")
+    ref_velocity: tuple[float, ...] = wire("float64[2]", "[m/s] reference velocity")
+    ref_acceleration: tuple[float, ...] = wire("float64[2]", "[m/s^2] reference x_r''")
+
+
+@dataclass(frozen=True)
+class ControllerStart(Message):
+    """The controller's first tick when it took over from the targets in force (once)."""
+
+    NAME = "hoapstack_msgs/msg/ControllerStart"
+
+    tick: int = wire("uint64", "the recording's tick of the take-over")
+    q_from: tuple[float, ...] = wire(f"float64[{N_JOINTS}]", "[rad] the targets in force")
 
 
 @dataclass(frozen=True)

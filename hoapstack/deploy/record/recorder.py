@@ -51,7 +51,7 @@ import numpy as np
 from hoapstack.deploy.messages import ComVelocityCommand, Event
 from hoapstack.deploy.record import channels as ch
 from hoapstack.deploy.record.child import read_frame, write_frame
-from hoapstack.deploy.record.layout import WIDTH, pack
+from hoapstack.deploy.record.layout import N_SCALARS, WIDTH, pack
 from hoapstack.deploy.record.log_messages import CommandReceipt
 from hoapstack.deploy.record.metadata import collect
 from hoapstack.deploy.record.ring import TickRing
@@ -179,6 +179,11 @@ class Recorder:
         self.close()
 
     @property
+    def next_tick(self) -> int:
+        """The tick index the next :meth:`tick` call records (its ``seq``)."""
+        return self._tick
+
+    @property
     def pid(self) -> int | None:
         """The child process's id (process mode), e.g. to watch it."""
         return self._proc.pid if self._proc is not None else None
@@ -206,7 +211,8 @@ class Recorder:
             return
         # the internals are live controller arrays: the one copy made on this thread
         # (one concatenate: pack takes the arrays' values in order, however they are split)
-        snap = None if control is None else (*control[:3], np.concatenate(control[3:]))
+        snap = None if control is None else (*control[:N_SCALARS],
+                                                np.concatenate(control[N_SCALARS:]))
         self._deque.append((k, frame, sent, applied, snap))
 
     # -- other channels (any thread) ---------------------------------------------------

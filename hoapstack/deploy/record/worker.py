@@ -17,12 +17,18 @@ import numpy as np
 from hoapstack.deploy.messages import MESSAGE_TYPES, Event
 from hoapstack.deploy.record import channels as ch
 from hoapstack.deploy.record.layout import OFFSETS, indices
-from hoapstack.deploy.record.log_messages import TICK_TYPES, CommandReceipt, FastEncoder
+from hoapstack.deploy.record.log_messages import (
+    TICK_TYPES,
+    CommandReceipt,
+    ControllerStart,
+    FastEncoder,
+)
 from hoapstack.deploy.record.sink import McapSink, SinkConfig
 from hoapstack.deploy.record.tf import TF_DEFINITION, TF_NAME, LinkTransforms, encode_tf
 from hoapstack.deploy.schema import Message
 
-_ALL: tuple[type[Message], ...] = (*MESSAGE_TYPES, *TICK_TYPES, CommandReceipt)
+_ALL: tuple[type[Message], ...] = (*MESSAGE_TYPES, *TICK_TYPES, CommandReceipt,
+                                   ControllerStart)
 KNOWN_TYPES: dict[str, type[Message]] = {t.NAME: t for t in _ALL}
 """Every hoapstack message type a recording may hold, by ``ros2msg`` name."""
 
