@@ -14,6 +14,7 @@ this host, connected over loopback. See docs/deploy.md.
 
 from __future__ import annotations
 
+import datetime
 import json
 import os
 import sys
@@ -69,6 +70,9 @@ def register(sub) -> None:
     p.add_argument("--no-listen", action="store_true", help="listen on no endpoint")
     p.add_argument("--backend-options-json", default="{}", help="(internal) backend options")
     p.add_argument("--yes", action="store_true", help="hoap2: no confirmation before servos on")
+    p.add_argument("--record", metavar="FILE", help="robot node: record the run to this MCAP "
+                   "file (default runs/<UTC time>-<robot id>.mcap)")
+    p.add_argument("--no-record", action="store_true", help="robot node: do not record")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     busmod.add_arguments(p)
     add_backend_arguments(p)
@@ -105,6 +109,16 @@ def _device(args, options: dict) -> dict:
     return options
 
 
+def _record_path(args) -> str | None:
+    """Where the robot node records: ``--record``, else runs/<UTC time>-<robot id>.mcap."""
+    if args.no_record or args.role == "policy":
+        return None
+    if args.record:
+        return str(args.record)
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%SZ")
+    return str(Path("runs") / f"{stamp}-{args.robot_id}.mcap")
+
+
 def _plan(args) -> DeployPlan:
     if args.clock == "lockstep" and args.backend != "dart":
         raise UsageError("--clock lockstep needs a simulated robot (--backend dart)")
@@ -115,7 +129,8 @@ def _plan(args) -> DeployPlan:
     bus = BusOptions(listen=listen, connect=tuple(args.connect), zenoh_config=args.zenoh_config,
                      lease=args.lease)
     robot = RobotNodeConfig(backend=args.backend, backend_options=options, clock=args.clock,
-                            task=args.task, ramp=args.ramp, duration=args.duration)
+                            task=args.task, ramp=args.ramp, duration=args.duration,
+                            record=_record_path(args))
     return DeployPlan(args.policy, args.robot_id, robot, args.mode, bus)
 
 

@@ -108,6 +108,8 @@ def node_argv(plan: DeployPlan, role: str) -> list[str]:
         argv += ["--port", str(port)]
     if r.duration is not None:
         argv += ["--duration", repr(r.duration)]
+    if role == "robot":  # the robot node records; the policy node does not
+        argv += ["--record", r.record] if r.record is not None else ["--no-record"]
     for e in b.listen if b.listen is not None else ():
         argv += ["--listen", e]
     if b.listen is not None and not b.listen:

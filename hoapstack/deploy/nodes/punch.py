@@ -42,6 +42,7 @@ class PunchHooks:
     # -- the start ------------------------------------------------------------------------
     def before_start(self, env: DeployedPunch) -> np.ndarray | None:
         node, cfg = self.node, self.node.config
+        node.start_recording(env.robot, env.ctrl)  # ramp included: every tick is recorded
         node.t0_wall = time.monotonic()
         if cfg.clock == "lockstep":
             node.phase("start", 0.0, "controller from the measured posture (PunchEnv's start)")
@@ -196,6 +197,7 @@ def run_punch(node: RobotNode) -> dict[str, Any]:
         robot_ticks = robot.ticks if robot is not None else 0
         if robot is not None:
             fell = env.ended is not None
+        node.stop_recording()
         env.close()
         f.lifecycle = lifecycle_code(State.FINALIZED)
         node.wire.event("INFO", "finalized")

@@ -69,6 +69,7 @@ class RobotNodeConfig:
         blend: CoM reference blends (stale, resume, stop) [s].
         stop_time: decelerate and hold before freezing the targets (end, signal).
         held_time: frozen targets before deactivating.
+        record: MCAP file to record the run to (None: no recording).
     """
 
     backend: str = "dart"
@@ -87,6 +88,7 @@ class RobotNodeConfig:
     blend: float = 0.2
     stop_time: float = 0.5
     held_time: float = 0.2
+    record: str | None = None
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
@@ -137,6 +139,27 @@ class RobotNode:
         self._seen_seq: tuple[int, int] | None = None
         self.t0_wall = 0.0
         self._last_progress = -1.0
+        self._recording: Any = None  # the RecordingTap while recording
+
+    # -- recording (docs/recording.md) ----------------------------------------------------
+    def start_recording(self, backend: Any, controller: Any) -> None:
+        """Record every tick of ``backend`` (and ``controller``'s inputs) to ``config.record``.
+        Call once the backend is active, before its first write."""
+        if self.config.record is None or self._recording is not None:
+            return
+        from hoapstack.deploy.record.tap import recording
+
+        conf = {"command": "deploy", "robot_node": dict(vars(self.config)),
+                "task": self.task_dict}
+        ctx = recording(self.config.record, backend, controller, robot_id=self.wire.robot_id,
+                        configuration=conf)
+        self._recording = (ctx, ctx.__enter__())
+
+    def stop_recording(self) -> None:
+        """Finish the file (idempotent)."""
+        if self._recording is not None:
+            ctx, self._recording = self._recording[0], None
+            ctx.__exit__(None, None, None)
 
     # -- shared by both tasks -------------------------------------------------------------
     def phase(self, name: str, t: float, detail: str = "", level: str = "INFO") -> None:
@@ -202,6 +225,7 @@ class RobotNode:
             "phases": self.phases,
             "latency_us_p50": p50, "latency_us_p99": p99, "clock": self.config.clock,
             "backend": self.config.backend, "robot_id": self.wire.robot_id,
+            "recording": self.config.record,
         }
 
     # -- the run --------------------------------------------------------------------------

@@ -1,0 +1,44 @@
+"""``hoapstack replay``: run a recording's inputs again and compare.
+
+Example::
+
+    hoapstack replay runs/20261215T072400Z-hoap2.mcap --mode controller --json
+
+``--mode controller``: a fresh whole-body controller on the recorded sensor frames and CoM
+references (:func:`hoapstack.deploy.record.replay.replay_controller`); ``max_divergence``
+is 0 for a recording made by this version. A bad file or one without the controller's
+inputs is one line naming the problem (exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hoapstack.commands.common import print_json
+
+MODES = ("controller",)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("replay", help="replay a recording (controller regression check)",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("file", type=Path, help="the MCAP recording")
+    p.add_argument("--mode", choices=MODES, default="controller",
+                   help="controller: rerun the whole-body controller on the recorded inputs")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from hoapstack.deploy.record.replay import replay_controller
+
+    out = replay_controller(args.file)
+    if args.json:
+        print_json(out)
+    else:
+        print(f"{args.file}: {out['ticks']} controller ticks replayed ({out['start']} start), "
+              f"max divergence {out['max_divergence']:.3g} (targets "
+              f"{out['max_target_divergence']:.3g} rad, velocities "
+              f"{out['max_velocity_divergence']:.3g} rad/s)")
+    return 0 if out["max_divergence"] == 0 else 1
