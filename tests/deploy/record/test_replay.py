@@ -1,0 +1,91 @@
+"""``hoapstack replay --mode controller``: a fresh controller on a recording's inputs gives
+the recorded outputs exactly, for a ``sim --record`` run and a lock-stepped deploy run."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hoapstack.deploy.record import replay as replay_mod
+from hoapstack.deploy.record.logs.export import load_arrays
+from hoapstack.deploy.record.replay import NotReplayable, replay_controller
+from hoapstack.deploy.record.tap import recording
+from hoapstack.runtime.controllers import ControllerOptions
+from hoapstack.runtime.stance import run_stance
+
+ROOT = Path(__file__).resolve().parents[3]
+LEARNED = ROOT / "examples" / "learned.npz"
+
+pytestmark = pytest.mark.timeout(180)
+
+
+@pytest.fixture(scope="module")
+def sim_recording(tmp_path_factory) -> tuple[Path, dict]:
+    """hoapstack sim --controller wholebody --com-ref step (1.5 s, DART lockstep), recorded."""
+    path = tmp_path_factory.mktemp("replay") / "sim.mcap"
+    out = run_stance("dart", {}, "wholebody",
+                     ControllerOptions(duration=1.5, com_ref="step:0.005:0.3"),
+                     record=lambda robot, law: recording(path, robot, law.controller))
+    return path, out
+
+
+def test_sim_recording_replays_to_zero(sim_recording):
+    path, out = sim_recording
+    assert out["fell"] is False
+    got = replay_controller(path)
+    assert got["ticks"] == out["ticks"] == 1500
+    assert got["max_divergence"] == 0.0 and got["first_divergent_tick"] is None
+    a = load_arrays(path)
+    # the robot stood on what was replayed: ZMP inside the polygon, references recorded
+    assert a["control.zmp_margin"][10:].min() > 0.005
+    assert (a["control.ref_mode"][1:] == 1).all()  # position mode after the first tick
+    assert np.ptp(a["control.ref_position"][1:, 0]) > 0.003  # the step is in the inputs
+
+
+def test_replay_detects_another_controller(sim_recording, monkeypatch):
+    """The comparison can fail: the same inputs through other gains diverge at once."""
+    path, _ = sim_recording
+    real = replay_mod.controller_config
+    monkeypatch.setattr(replay_mod, "controller_config",
+                        lambda meta: dataclasses.replace(real(meta), zmp_gain=0.06))
+    got = replay_controller(path)
+    assert got["max_divergence"] > 1e-9 and got["first_divergent_tick"] is not None
+
+
+def test_a_recording_without_the_controller_is_refused(recorded):
+    """The shared fixture's file has no controller configuration: one-line error."""
+    with pytest.raises(NotReplayable, match="no controller configuration"):
+        replay_controller(recorded.path)
+
+
+@pytest.mark.skipif(not LEARNED.is_file(), reason="no examples/learned.npz")
+def test_deploy_lockstep_records_and_replays_to_zero(tmp_path):
+    path = tmp_path / "deploy.mcap"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+    cli = [sys.executable, "-m", "hoapstack.cli"]
+    run = subprocess.run([*cli, "deploy", "--json", "--policy", str(LEARNED), "--backend",
+                          "dart", "--clock", "lockstep", "--duration", "1.0", "--record",
+                          str(path)], env=env, capture_output=True, text=True, timeout=150,
+                         stdin=subprocess.DEVNULL)
+    assert run.returncode == 0, run.stderr[-2000:]
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    assert out["recording"] == str(path) and out["fell"] is False
+    rep = subprocess.run([*cli, "replay", str(path), "--mode", "controller", "--json"],
+                         env=env, capture_output=True, text=True, timeout=120)
+    assert rep.returncode == 0, rep.stderr[-2000:]
+    got = json.loads(rep.stdout)
+    assert got["max_divergence"] == 0.0
+    a = load_arrays(path)
+    controlled = a["control.controlled"]
+    # task (1 s) and the controlled stop (0.5 s) ran the controller; the frozen targets not
+    assert got["ticks"] == int((controlled > 0).sum()) == 1500
+    assert controlled[0] == 2 and controlled[-1] == 0
+    assert a["control.zmp_margin"][controlled > 0][10:].min() > 0.005  # it stood
