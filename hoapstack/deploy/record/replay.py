@@ -1,4 +1,4 @@
-"""Replaying a recording through a fresh whole-body controller (``hoapstack replay --mode controller``).
+"""Replaying a recording through a fresh whole-body controller (``hoapstack replay``).
 
 The recording holds everything the controller's output depends on: the sensor frame of
 every tick it ran (``/joints`` q, dq and t; ``/sensors`` sole forces, IMU, health), the
@@ -77,7 +77,8 @@ def _reference(a: dict[str, np.ndarray], k: int) -> ComReference | None:
     if mode == 0:
         return None
     return ComReference(_MODES[mode], a["control.ref_position"][k].copy(),
-                        a["control.ref_velocity"][k].copy(), a["control.ref_acceleration"][k].copy())
+                        a["control.ref_velocity"][k].copy(),
+                        a["control.ref_acceleration"][k].copy())
 
 
 def replay_controller(path: str | Path, model=None) -> dict[str, Any]:

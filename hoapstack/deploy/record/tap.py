@@ -1,4 +1,4 @@
-"""Recording a run from outside its loop: taps on a backend's ``write`` and a controller's ``tick``.
+"""Recording a run from outside its loop: taps on ``backend.write`` and ``controller.tick``.
 
 The loops that drive the robot (``PunchEnv``'s tick, ``run_loop``, the robot node's ramp
 and stop) keep the command they send and the one the backend applied in local variables.
