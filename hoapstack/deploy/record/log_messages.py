@@ -92,9 +92,9 @@ class ControlTick(Message):
                                            "[m] IP PID integral term, int (v - v_ref) dt")
     fist: tuple[float, ...] = wire("float64[3]", "[m] measured right fist, torso frame")
     fist_target: tuple[float, ...] = wire("float64[3]", "[m] fist reference, torso frame")
-    controlled: int = wire("uint8", "0: no controller this tick (ramp, frozen targets); "
+    controlled: int = wire("uint16", "0: no controller this tick (ramp, frozen targets); "
                                     "1: tick; 2: first tick, measured start; 3: take_over")
-    ref_mode: int = wire("uint8", "CoM reference given: 0 none (hold the start), "
+    ref_mode: int = wire("uint16", "CoM reference given: 0 none (hold the start), "
                                   "1 position, 2 velocity")
     ref_position: tuple[float, ...] = wire("float64[2]", "[m] reference x_r (position mode)")
     ref_velocity: tuple[float, ...] = wire("float64[2]", "[m/s] reference velocity")
