@@ -39,9 +39,12 @@ from typing import Any
 
 from hoapstack.constants import TICK
 from hoapstack.deploy.bus import Bus
+from hoapstack.deploy.messages import ComVelocityCommand, Event, RobotState
 from hoapstack.deploy.nodes.handovers import ForceSteps
 from hoapstack.deploy.nodes.inbox import Inbox
 from hoapstack.deploy.nodes.robot_wire import LoopFigures, RobotWire
+from hoapstack.deploy.record import channels as ch
+from hoapstack.deploy.record.tap import RecordedPublisher, recording
 from hoapstack.deploy.watchdog import StalenessWatchdog
 from hoapstack.hal.capabilities import HasBall
 from hoapstack.hal.registry import backend_class
@@ -130,6 +133,10 @@ class RobotNode:
     def __init__(self, bus: Bus, task: dict, config: RobotNodeConfig):
         self.config, self.task_dict = config, task
         self.inbox = Inbox()
+        self._recording: Any = None  # (context, RecordingTap) while recording
+        self._clock: Any = lambda: 0.0  # robot clock [s] for the recorded messages
+        self._inbox_command = self.inbox.on_command
+        self.inbox.on_command = self._on_command  # type: ignore[method-assign]  # recorded
         self.figures = LoopFigures()
         self.wire = RobotWire(bus, self.inbox, self.figures)
         self.watchdog = StalenessWatchdog(config.stale_timeout)
@@ -139,7 +146,6 @@ class RobotNode:
         self._seen_seq: tuple[int, int] | None = None
         self.t0_wall = 0.0
         self._last_progress = -1.0
-        self._recording: Any = None  # the RecordingTap while recording
 
     # -- recording (docs/recording.md) ----------------------------------------------------
     def start_recording(self, backend: Any, controller: Any) -> None:
@@ -147,18 +153,42 @@ class RobotNode:
         Call once the backend is active, before its first write."""
         if self.config.record is None or self._recording is not None:
             return
-        from hoapstack.deploy.record.tap import recording
-
         conf = {"command": "deploy", "robot_node": dict(vars(self.config)),
                 "task": self.task_dict}
         ctx = recording(self.config.record, backend, controller, robot_id=self.wire.robot_id,
                         configuration=conf)
-        self._recording = (ctx, ctx.__enter__())
+        tap = ctx.__enter__()
+        self._recording = (ctx, tap)
+
+        def clock() -> float:  # robot clock: the frame the backend last read
+            frame = backend.last_frame
+            return float(frame.t) if frame is not None else 0.0
+
+        self._clock = clock
+        # the bytes published are recorded as sent (RobotWire builds and puts them)
+        wire = self.wire
+        wire._state_pub = RecordedPublisher(  # type: ignore[assignment]
+            wire._state_pub, tap.recorder, ch.STATE, RobotState.NAME, clock)
+        wire._event_pub = RecordedPublisher(  # type: ignore[assignment]
+            wire._event_pub, tap.recorder, ch.EVENTS, Event.NAME, clock)
+
+    def _on_command(self, cmd: ComVelocityCommand) -> None:
+        """A valid command from Zenoh's thread: to the inbox, and recorded with its receipt."""
+        self._inbox_command(cmd)
+        rec = self._recording
+        if rec is not None:
+            rec[1].recorder.command(cmd.encode(), cmd, self._clock(),
+                                    age=time.time() - cmd.stamp)  # stamps are wall clock
 
     def stop_recording(self) -> None:
         """Finish the file (idempotent)."""
         if self._recording is not None:
             ctx, self._recording = self._recording[0], None
+            wire = self.wire
+            for name in ("_state_pub", "_event_pub"):
+                pub = getattr(wire, name)
+                if isinstance(pub, RecordedPublisher):
+                    setattr(wire, name, pub.inner)
             ctx.__exit__(None, None, None)
 
     # -- shared by both tasks -------------------------------------------------------------

@@ -227,11 +227,15 @@ class Recorder:
         self.message(topic, msg.NAME, msg.encode(), log_time, msg.stamp)
 
     def command(self, data: bytes, msg: ComVelocityCommand, received: float,
-                accepted: bool = True) -> None:
-        """Record a received command (its bytes as received) and its receipt and age."""
+                accepted: bool = True, age: float | None = None) -> None:
+        """Record a received command (its bytes as received) and its receipt and age.
+
+        ``age`` [s] defaults to ``received - msg.stamp``; give it when the stamp is on
+        another clock than ``received`` (wall clock stamps, simulated robot time).
+        """
         self.message(ch.COMMAND, msg.NAME, data, received, msg.stamp)
         receipt = CommandReceipt(self.config.robot_id, msg.seq, received, msg.seq, received,
-                                 received - msg.stamp, accepted)
+                                 received - msg.stamp if age is None else age, accepted)
         self.record(ch.COMMAND_RECEIPT, receipt, received)
 
     def event(self, msg: Event, log_time: float) -> None:

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -129,3 +129,26 @@ def recording(path: str | Path, backend, controller=None, *, robot_id: str = "ho
     finally:
         tap.detach()
         rec.close()
+
+
+class RecordedPublisher:
+    """A publisher that also records what it puts: the same CDR bytes, at robot time.
+
+    Args:
+        inner: the Zenoh publisher (anything with ``put(bytes)``).
+        recorder: the recorder.
+        topic, type_name: the recording channel and its ``hoapstack_msgs`` type.
+        clock: the robot clock now [s] (e.g. the backend's last frame stamp).
+    """
+
+    def __init__(self, inner, recorder: Recorder, topic: str, type_name: str,
+                 clock: Callable[[], float]):
+        self.inner, self.recorder = inner, recorder
+        self.topic, self.type_name, self.clock = topic, type_name, clock
+
+    def put(self, data: bytes, *args: Any, **kwargs: Any) -> None:
+        self.inner.put(data, *args, **kwargs)
+        self.recorder.message(self.topic, self.type_name, bytes(data), self.clock())
+
+    def __getattr__(self, name: str) -> Any:  # everything else is the publisher's
+        return getattr(self.inner, name)

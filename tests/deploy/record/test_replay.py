@@ -89,3 +89,11 @@ def test_deploy_lockstep_records_and_replays_to_zero(tmp_path):
     assert got["ticks"] == int((controlled > 0).sum()) == 1500
     assert controlled[0] == 2 and controlled[-1] == 0
     assert a["control.zmp_margin"][controlled > 0][10:].min() > 0.005  # it stood
+    # what the node published and received is in the file: the state at 100 Hz of robot
+    # clock, every command the policy sent (one per 50 ms decision) with its receipt
+    assert len(a["state.seq"]) >= 100 and np.all(np.diff(a["state.seq"]) == 1)
+    n_cmd = out["commands_received"]
+    assert n_cmd >= 10 and len(a["cmd/com_velocity.seq"]) == n_cmd
+    receipt = a["cmd/com_velocity/receipt.age"]
+    assert len(receipt) == n_cmd and (receipt >= 0).all() and (receipt < 1.0).all()
+    assert any("phase stop" in e for e in a["events.text"])
