@@ -8,6 +8,10 @@ Example::
 references (:func:`hoapstack.deploy.record.replay.replay_controller`); ``max_divergence``
 is 0 for a recording made by this version. A bad file or one without the controller's
 inputs is one line naming the problem (exit 2).
+
+``--mode sim``: the recorded targets played into DART open loop from the run's start
+posture (:func:`hoapstack.deploy.record.replay_sim.replay_sim`): RMS and max joint
+difference per joint and overall, a PNG (``--png``, default ``FILE.sim.png``).
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from pathlib import Path
 
 from hoapstack.commands.common import print_json
 
-MODES = ("controller",)
+MODES = ("controller", "sim")
 
 
 def register(sub) -> None:
@@ -25,12 +29,16 @@ def register(sub) -> None:
                        description=__doc__.split("\n\n")[0])
     p.add_argument("file", type=Path, help="the MCAP recording")
     p.add_argument("--mode", choices=MODES, default="controller",
-                   help="controller: rerun the whole-body controller on the recorded inputs")
+                   help="controller: rerun the whole-body controller on the recorded inputs; "
+                        "sim: play the recorded targets into DART")
+    p.add_argument("--png", type=Path, help="--mode sim: the plot (default FILE.sim.png)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.mode == "sim":
+        return _sim(args)
     from hoapstack.deploy.record.replay import replay_controller
 
     out = replay_controller(args.file)
@@ -42,3 +50,18 @@ def run(args: argparse.Namespace) -> int:
               f"{out['max_target_divergence']:.3g} rad, velocities "
               f"{out['max_velocity_divergence']:.3g} rad/s)")
     return 0 if out["max_divergence"] == 0 else 1
+
+
+def _sim(args: argparse.Namespace) -> int:
+    from hoapstack.deploy.record.replay_sim import replay_sim
+
+    png = args.png or args.file.with_suffix(".sim.png")
+    out = replay_sim(args.file, png)
+    if args.json:
+        print_json(out)
+    else:
+        print(f"{args.file}: {out['ticks']} ticks into DART: joint RMS {out['rms_rad']:.3g} rad, "
+              f"max {out['max_rad']:.3g} rad ({out['worst_joint']}); plot {png}")
+        if out["error"]:
+            print(f"simulation error: {out['error']}")
+    return 1 if out["error"] else 0

@@ -117,6 +117,7 @@ def recording(path: str | Path, backend, controller=None, *, robot_id: str = "ho
         RecordingError: the file cannot be written or the writer died (on close).
     """
     conf = dict(configuration or {})
+    conf.setdefault("backend", backend.name)  # what replay --mode sim starts from
     if controller is not None:
         conf.setdefault("controller_config", controller_configuration(controller))
     cfg = config if config is not None else RecorderConfig(robot_id=robot_id)

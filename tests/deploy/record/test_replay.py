@@ -49,6 +49,20 @@ def test_sim_recording_replays_to_zero(sim_recording):
     assert np.ptp(a["control.ref_position"][1:, 0]) > 0.003  # the step is in the inputs
 
 
+def test_sim_mode_plays_the_targets_back_into_dart(sim_recording, tmp_path):
+    """Open loop from the run's start: the same simulation gives the same joints."""
+    from hoapstack.deploy.record.replay_sim import replay_sim
+
+    path, _ = sim_recording
+    out = replay_sim(path, tmp_path / "sim.png")
+    assert out["ticks"] == 1500 and out["error"] is None
+    assert out["max_rad"] == 0.0 and out["per_joint"]["r_knee"]["rms_rad"] == 0.0
+    assert (tmp_path / "sim.png").read_bytes()[:4] == b"\x89PNG"
+    # another robot under the same targets: the difference shows, joint by joint
+    other = replay_sim(path, backend_options={"model_error": "body_com_x_plus_1cm"})
+    assert other["max_rad"] > 1e-4 and other["rms_rad"] > 0
+
+
 def test_replay_detects_another_controller(sim_recording, monkeypatch):
     """The comparison can fail: the same inputs through other gains diverge at once."""
     path, _ = sim_recording
