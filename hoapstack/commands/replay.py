@@ -12,6 +12,10 @@ inputs is one line naming the problem (exit 2).
 ``--mode sim``: the recorded targets played into DART open loop from the run's start
 posture (:func:`hoapstack.deploy.record.replay_sim.replay_sim`): RMS and max joint
 difference per joint and overall, a PNG (``--png``, default ``FILE.sim.png``).
+
+``--mode republish [--speed K|max]``: every recorded message on Zenoh under
+``hoapstack/<robot id>/replay/<topic>`` at the recorded timing
+(:mod:`hoapstack.deploy.record.republish`; ``--listen/--connect`` as for deploy).
 """
 
 from __future__ import annotations
@@ -20,8 +24,9 @@ import argparse
 from pathlib import Path
 
 from hoapstack.commands.common import print_json
+from hoapstack.deploy import bus as busmod
 
-MODES = ("controller", "sim")
+MODES = ("controller", "sim", "republish")
 
 
 def register(sub) -> None:
@@ -32,13 +37,32 @@ def register(sub) -> None:
                    help="controller: rerun the whole-body controller on the recorded inputs; "
                         "sim: play the recorded targets into DART")
     p.add_argument("--png", type=Path, help="--mode sim: the plot (default FILE.sim.png)")
+    p.add_argument("--speed", type=_speed, default=1.0, metavar="K|max",
+                   help="--mode republish: playback speed (default 1) or max")
+    p.add_argument("--robot-id", help="--mode republish: under this robot id (default the "
+                                      "recording's)")
+    busmod.add_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
+
+
+def _speed(text: str) -> float | None:
+    if text == "max":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"speed must be > 0 or max, got {text!r}")
+    return value
 
 
 def run(args: argparse.Namespace) -> int:
     if args.mode == "sim":
         return _sim(args)
+    if args.mode == "republish":
+        return _republish(args)
     from hoapstack.deploy.record.replay import replay_controller
 
     out = replay_controller(args.file)
@@ -65,3 +89,20 @@ def _sim(args: argparse.Namespace) -> int:
         if out["error"]:
             print(f"simulation error: {out['error']}")
     return 1 if out["error"] else 0
+
+
+def _republish(args: argparse.Namespace) -> int:
+    from hoapstack.deploy.bus import Bus
+    from hoapstack.deploy.record.logs.reader import scan
+    from hoapstack.deploy.record.republish import republish
+
+    robot_id = args.robot_id or scan(args.file).metadata.get("recording", {}).get(
+        "robot_id", "hoap2")
+    with Bus(busmod.config_from_args(args), robot_id) as bus:
+        out = republish(args.file, bus, args.speed)
+    if args.json:
+        print_json(out)
+    else:
+        print(f"{args.file}: {out['published']} messages republished in "
+              f"{out['wall_seconds']:.2f} s ({out['recorded_seconds']:.2f} s recorded)")
+    return 0

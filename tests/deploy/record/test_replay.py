@@ -111,3 +111,49 @@ def test_deploy_lockstep_records_and_replays_to_zero(tmp_path):
     receipt = a["cmd/com_velocity/receipt.age"]
     assert len(receipt) == n_cmd and (receipt >= 0).all() and (receipt < 1.0).all()
     assert any("phase stop" in e for e in a["events.text"])
+
+
+@pytest.mark.parametrize("speed", [None, 4.0])
+def test_republish_puts_every_message_at_the_recorded_timing(sim_recording, speed):
+    """A second session on loopback counts every message of every channel, in order."""
+    import threading
+    from collections import Counter
+
+    from hoapstack.deploy.bus import Bus, make_config
+    from hoapstack.deploy.nodes.launch import free_port
+    from hoapstack.deploy.record.logs.info import info
+    from hoapstack.deploy.record.republish import republish
+
+    path, _ = sim_recording
+    expected = {c["topic"]: c["count"] for c in info(path)["channels"]
+                if c["schema"].startswith("hoapstack_msgs/")}
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    got: Counter = Counter()
+    last_seq: dict[str, int] = {}
+    in_order = [True]
+    lock = threading.Lock()
+
+    def on_sample(sample) -> None:
+        topic = "/" + str(sample.key_expr).split("/replay/", 1)[1]
+        # the header's seq: after the encapsulation (4 bytes), the robot id string (uint32
+        # length, "hoap2\0") and padding to 8 within the CDR body: bytes 20..28
+        seq = int.from_bytes(bytes(sample.payload)[20:28], "little")
+        with lock:
+            got[topic] += 1
+            if topic in last_seq and seq <= last_seq[topic]:
+                in_order[0] = False
+            last_seq[topic] = seq
+
+    with Bus(make_config(listen=[ep]), "hoap2") as sub_bus:
+        sub = sub_bus.session.declare_subscriber("hoapstack/hoap2/replay/**", on_sample)
+        with Bus(make_config(listen=[], connect=[ep]), "hoap2") as pub_bus:
+            import time
+            time.sleep(0.5)  # the sessions meet
+            out = republish(path, pub_bus, speed)
+            deadline = time.monotonic() + 10
+            while sum(got.values()) < out["published"] and time.monotonic() < deadline:
+                time.sleep(0.05)
+        sub.undeclare()
+    assert dict(got) == expected == out["per_topic"] and in_order[0]
+    if speed is not None:  # 1.5 s recorded at x4: ~0.37 s of wall clock, never less
+        assert out["wall_seconds"] >= out["recorded_seconds"] / speed - 1e-3
