@@ -7,7 +7,7 @@ Example::
 ``--mode controller``: a fresh whole-body controller on the recorded sensor frames and CoM
 references (:func:`hoapstack.deploy.record.replay.replay_controller`); ``max_divergence``
 is 0 for a recording made by this version. A bad file or one without the controller's
-inputs is one line naming the problem (exit 2).
+inputs is one line naming the problem (exit 1, as is a divergence).
 
 ``--mode sim``: the recorded targets played into DART open loop from the run's start
 posture (:func:`hoapstack.deploy.record.replay_sim.replay_sim`): RMS and max joint
