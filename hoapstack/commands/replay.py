@@ -5,17 +5,17 @@ Example::
     hoapstack replay runs/20261215T072400Z-hoap2.mcap --mode controller --json
 
 ``--mode controller``: a fresh whole-body controller on the recorded sensor frames and CoM
-references (:func:`hoapstack.deploy.record.replay.replay_controller`); ``max_divergence``
-is 0 for a recording made by this version. A bad file or one without the controller's
-inputs is one line naming the problem (exit 1, as is a divergence).
+references (:func:`hoapstack.deploy.record.replay.controller.replay_controller`);
+``max_divergence`` is 0 for a recording made by this version. A bad file or one without
+the controller's inputs is one line naming the problem (exit 1, as is a divergence).
 
 ``--mode sim``: the recorded targets played into DART open loop from the run's start
-posture (:func:`hoapstack.deploy.record.replay_sim.replay_sim`): RMS and max joint
+posture (:func:`hoapstack.deploy.record.replay.sim.replay_sim`): RMS and max joint
 difference per joint and overall, a PNG (``--png``, default ``FILE.sim.png``).
 
 ``--mode republish [--speed K|max]``: every recorded message on Zenoh under
 ``hoapstack/<robot id>/replay/<topic>`` at the recorded timing
-(:mod:`hoapstack.deploy.record.republish`; ``--listen/--connect`` as for deploy).
+(:mod:`hoapstack.deploy.record.replay.republish`; ``--listen/--connect`` as for deploy).
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         return _sim(args)
     if args.mode == "republish":
         return _republish(args)
-    from hoapstack.deploy.record.replay import replay_controller
+    from hoapstack.deploy.record.replay.controller import replay_controller
 
     out = replay_controller(args.file)
     if args.json:
@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _sim(args: argparse.Namespace) -> int:
-    from hoapstack.deploy.record.replay_sim import replay_sim
+    from hoapstack.deploy.record.replay.sim import replay_sim
 
     png = args.png or args.file.with_suffix(".sim.png")
     out = replay_sim(args.file, png)
@@ -94,7 +94,7 @@ def _sim(args: argparse.Namespace) -> int:
 def _republish(args: argparse.Namespace) -> int:
     from hoapstack.deploy.bus import Bus
     from hoapstack.deploy.record.logs.reader import scan
-    from hoapstack.deploy.record.republish import republish
+    from hoapstack.deploy.record.replay.republish import republish
 
     robot_id = args.robot_id or scan(args.file).metadata.get("recording", {}).get(
         "robot_id", "hoap2")

@@ -5,6 +5,8 @@
   child process and the MCAP file;
 - :mod:`.log_messages`, :mod:`.layout`, :mod:`.channels`, :mod:`.tf`: the per-tick message
   types, the tick row, the channel table and the link transforms;
+- :mod:`.tap`: recording a run from outside its loop (deploy, ``sim --record``);
+- :mod:`.replay`: ``hoapstack replay`` (controller, sim, republish);
 - :mod:`.logs`: reading back (one-line errors for bad files), summaries and gaps, crash
   recovery, arrays, plots.
 

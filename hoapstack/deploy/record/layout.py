@@ -102,7 +102,7 @@ def wholebody_internals(controller, controlled: int = 0, reference=None) -> tupl
         controller: the controller.
         controlled: how it ran this tick (``ControlTick.controlled``: 0 unknown/none,
             1 tick, 2 first tick from the measured posture, 3 take_over); a replay
-            (:mod:`.replay`) uses only ticks with ``controlled > 0``.
+            (:mod:`.replay.controller`) uses only ticks with ``controlled > 0``.
         reference: the :class:`~hoapstack.wholebody.references.ComReference` it was given
             (None: it held its start).
     """

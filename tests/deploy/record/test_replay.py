@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hoapstack.deploy.record import replay as replay_mod
 from hoapstack.deploy.record.logs.export import load_arrays
-from hoapstack.deploy.record.replay import NotReplayable, replay_controller
+from hoapstack.deploy.record.replay import controller as replay_mod
+from hoapstack.deploy.record.replay.controller import NotReplayable, replay_controller
 from hoapstack.deploy.record.tap import recording
 from hoapstack.runtime.controllers import ControllerOptions
 from hoapstack.runtime.stance import run_stance
@@ -51,7 +51,7 @@ def test_sim_recording_replays_to_zero(sim_recording):
 
 def test_sim_mode_plays_the_targets_back_into_dart(sim_recording, tmp_path):
     """Open loop from the run's start: the same simulation gives the same joints."""
-    from hoapstack.deploy.record.replay_sim import replay_sim
+    from hoapstack.deploy.record.replay.sim import replay_sim
 
     path, _ = sim_recording
     out = replay_sim(path, tmp_path / "sim.png")
@@ -122,7 +122,7 @@ def test_republish_puts_every_message_at_the_recorded_timing(sim_recording, spee
     from hoapstack.deploy.bus import Bus, make_config
     from hoapstack.deploy.nodes.launch import free_port
     from hoapstack.deploy.record.logs.info import info
-    from hoapstack.deploy.record.republish import republish
+    from hoapstack.deploy.record.replay.republish import republish
 
     path, _ = sim_recording
     expected = {c["topic"]: c["count"] for c in info(path)["channels"]

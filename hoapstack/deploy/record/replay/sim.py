@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from hoapstack.deploy.record.logs.export import load_arrays
-from hoapstack.deploy.record.replay import NotReplayable
+from hoapstack.deploy.record.replay.controller import NotReplayable
 from hoapstack.hal.registry import make_backend
 from hoapstack.hal.types import JointCommand
 
