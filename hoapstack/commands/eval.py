@@ -33,6 +33,9 @@ def register(sub) -> None:
                    help="initial CoM offset range along psi [m] (default 0.003)")
     p.add_argument("--workers", type=positive_int, default=1, help="rollout processes")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--record", type=Path, metavar="DIR",
+                   help="also record the learned policy's episodes to DIR/learned-<k>.mcap "
+                        "(run again in this process: the same episodes)")
     add_backend_arguments(p)
     p.set_defaults(func=run)
 
@@ -45,6 +48,11 @@ def run(args) -> int:
           file=sys.stderr)
     result = evaluate(policy, spec, args.runs, args.spread, args.workers).as_dict()
     result |= {"policy": str(args.policy), "model_error": model_error}
+    if args.record is not None:
+        from hoapstack.deploy.record.episodes import record_episodes
+
+        result["recordings"] = record_episodes(args.record, policy, spec, args.runs,
+                                               args.spread)
     if args.json:
         print_json(result)
         return 0

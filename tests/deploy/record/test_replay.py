@@ -157,3 +157,16 @@ def test_republish_puts_every_message_at_the_recorded_timing(sim_recording, spee
     assert dict(got) == expected == out["per_topic"] and in_order[0]
     if speed is not None:  # 1.5 s recorded at x4: ~0.37 s of wall clock, never less
         assert out["wall_seconds"] >= out["recorded_seconds"] / speed - 1e-3
+
+
+@pytest.mark.skipif(not LEARNED.is_file(), reason="no examples/learned.npz")
+def test_eval_record_episode_replays_to_zero(tmp_path):
+    """eval --record: the learned episode, recorded in this process, punches and replays."""
+    from hoapstack.deploy.record.episodes import record_episodes
+    from hoapstack.learning.evaluate import learned_task
+
+    policy, spec = learned_task(LEARNED)
+    (ep,) = record_episodes(tmp_path, policy, spec, runs=1, spread=0.0)
+    assert ep["fell"] is False and ep["momentum"] > 0.03  # the ball was punched
+    got = replay_controller(ep["file"])
+    assert got["max_divergence"] == 0.0 and got["ticks"] == 1900
