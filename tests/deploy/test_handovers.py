@@ -1,13 +1,14 @@
 """The robot node's hand-overs are bumpless: start (ramp -> controller), stale, resume, stop.
 
-DART in real time, the no-ball task, the robot node and a policy node that withholds two
-decisions (``withholding_policy.py``) as separate processes on loopback: the command
-stream goes stale (the robot decelerates to a hold), then resumes (the commands fade back
-in). After each hand-over the total sole force may change by at most 2.1 N (3 % of the
-weight) between two ticks. The withheld decisions fall early in the window (0.55 and 0.6 s) and the
-force steps count for 20 ticks after each hand-over (:mod:`hoapstack.deploy.nodes.handovers`):
-the moving robot's contacts alone spike the force by up to 6 N in single ticks later on.
-"""
+DART lock-stepped (simulated time, so the run is the same on a loaded machine; in real
+time the no-ball task's outcome still varies with the scheduling, see issue 10's note),
+the no-ball task, the robot node and a policy node that withholds two decisions
+(``withholding_policy.py``) as separate processes on loopback: the command stream goes
+stale (the robot decelerates to a hold), then resumes (the commands fade back in). After
+each hand-over the total sole force, through a 5-tick running median, may change by at
+most 2.1 N (3 % of the weight) between two ticks, for 20 ticks
+(:mod:`hoapstack.deploy.nodes.handovers`): the moving robot's contacts alone spike the
+raw force by up to 6 N in single ticks."""
 
 from __future__ import annotations
 
@@ -56,7 +57,7 @@ def spawn():
 def test_every_handover_of_the_robot_node_is_bumpless(spawn):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     robot = spawn([sys.executable, "-m", "hoapstack.cli", "deploy", "--role", "robot",
-                   "--backend", "dart", "--task", "no-ball",
+                   "--backend", "dart", "--task", "no-ball", "--clock", "lockstep",
                    "--listen", endpoint, "--policy", str(LEARNED), "--json"])
     policy = spawn([sys.executable, str(POLICY), "--connect", endpoint, "--policy",
                     str(LEARNED), "--withhold", "550,600", "--lifetime", "120"])
@@ -88,3 +89,26 @@ def test_the_feed_forward_lead_is_hoap2s_and_refused_out_of_range():
     for bad in (-0.01, float("nan"), 1.0):
         with pytest.raises(SequenceError, match="feed_forward_lead"):
             SequenceConfig(feed_forward_lead=bad)
+
+
+def test_force_steps_see_a_lasting_jump_but_not_a_one_tick_contact_spike():
+    """A sustained 27 N dip (the old start) counts whole; a single-tick 4 N spike does not."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from hoapstack.deploy.nodes.handovers import ForceSteps
+
+    def frames(totals):
+        return [SimpleNamespace(sole_forces=np.full(8, f / 8)) for f in totals]
+
+    jump = ForceSteps()
+    jump.mark("start")
+    for frame in frames([70.0] * 5 + [43.0] * 10):
+        jump.see(frame)
+    assert jump.summary()["start"] == pytest.approx(27.0)
+    spike = ForceSteps()
+    spike.mark("stop")
+    for frame in frames([70.0] * 5 + [74.0] + [70.0] * 10):
+        spike.see(frame)
+    assert spike.summary()["stop"] == 0.0

@@ -5,11 +5,18 @@ tracking -> stop) must be bumpless: the total sole force, which a jump in the se
 targets or the CoM reference shows at once, may change by a few percent of the weight
 between two ticks. :class:`ForceSteps` keeps the largest change in the ticks after each
 hand-over, by name, for the summary (``handover_max_force_step_n``).
+
+The force is taken through a running median of :data:`MEDIAN` ticks first: DART's
+contacts spike the force of a moving robot by 2-6 N for single ticks whatever the
+commands, and a median removes a one- or two-tick spike while a jump in the targets,
+which lasts, passes through whole (the old start's 27 N dip shows as 27 N).
 """
 
 from __future__ import annotations
 
 import math
+import statistics
+from collections import deque
 
 from hoapstack.hal.types import SensorFrame
 
@@ -19,6 +26,10 @@ within a few ticks; later, the moving robot's contacts alone spike the force by 
 single ticks whatever the commands (DART, no-ball task: 0.0 N in the 150 ticks after a
 stale hold and after its resume, then such spikes 170 ticks on), which a longer window
 would blame on the hand-over."""
+
+
+MEDIAN = 5
+"""Ticks of the running median the force steps are taken on."""
 
 
 class ForceSteps:
@@ -34,6 +45,7 @@ class ForceSteps:
         self.counts: dict[str, int] = {}
         self._open: dict[str, int] = {}  # hand-over name -> ticks left in its window
         self._last: float | None = None
+        self._recent: deque[float] = deque(maxlen=MEDIAN)
 
     def mark(self, name: str) -> None:
         """A hand-over named ``name`` happens at the next tick (the step into it counts)."""
@@ -43,8 +55,12 @@ class ForceSteps:
 
     def see(self, frame: SensorFrame) -> None:
         """This tick's frame (call once per tick, in order)."""
-        total = float(frame.sole_forces.sum())
-        if self._last is not None and math.isfinite(total):
+        raw = float(frame.sole_forces.sum())
+        if not math.isfinite(raw):
+            return
+        self._recent.append(raw)
+        total = statistics.median(self._recent)
+        if self._last is not None:
             step = abs(total - self._last)
             for name in list(self._open):
                 self.worst[name] = max(self.worst[name], step)
@@ -56,6 +72,7 @@ class ForceSteps:
     def forget(self) -> None:
         """The next frame follows a gap (e.g. a deactivate): do not difference across it."""
         self._last = None
+        self._recent.clear()
         self._open.clear()
 
     def summary(self) -> dict[str, float]:
