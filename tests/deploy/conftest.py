@@ -5,6 +5,8 @@
 
 from __future__ import annotations
 
+import subprocess
+
 import pytest
 from hypothesis import strategies as st
 
@@ -61,3 +63,19 @@ def command():
         return ComVelocityCommand(robot_id, seq, 12.5, velocity, 0.002, 1250, 12.49)
 
     return make
+
+
+@pytest.fixture(scope="session")
+def reap():
+    """``reap(procs)``: kill every process still running and collect its pipes (teardown)."""
+
+    def stop(procs: list[subprocess.Popen]) -> None:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+            try:
+                p.communicate(timeout=10)
+            except (ValueError, subprocess.TimeoutExpired):
+                pass
+
+    return stop

@@ -67,7 +67,7 @@ def with_commands(nominal, tmp_path_factory) -> Path:
 
 
 @pytest.fixture
-def procs():
+def procs(reap):
     started: list[subprocess.Popen] = []
 
     def start(argv: list[str]) -> subprocess.Popen:
@@ -78,13 +78,7 @@ def procs():
     try:
         yield start
     finally:
-        for p in started:
-            if p.poll() is None:
-                p.kill()
-            try:
-                p.communicate(timeout=10)
-            except (ValueError, subprocess.TimeoutExpired):
-                pass
+        reap(started)
 
 
 def summary(proc: subprocess.Popen, timeout: float = 90.0) -> tuple[dict, str]:

@@ -137,7 +137,7 @@ ZENOH = """{mode: "peer", scouting: {multicast: {enabled: false}},
 
 
 @pytest.fixture
-def proxy_and_nodes(tmp_path):
+def proxy_and_nodes(tmp_path, reap):
     """(proxy, robot process, policy process, robot endpoint); all stopped at teardown."""
     (tmp_path / "policy.json5").write_text(ZENOH)
     port = free_port()
@@ -155,13 +155,7 @@ def proxy_and_nodes(tmp_path):
                                        str(tmp_path / "policy.json5")], **kw))
         yield proxy, procs[0], procs[1], ep
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-            try:
-                p.communicate(timeout=10)
-            except (ValueError, subprocess.TimeoutExpired):
-                pass
+        reap(procs)
         proxy.close()
 
 
