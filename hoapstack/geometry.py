@@ -5,16 +5,26 @@ from __future__ import annotations
 import numpy as np
 
 
+HULL_GRID = 1e-9
+"""Points are snapped to this grid [m] before the hull is taken (see :func:`convex_hull`)."""
+
+
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Convex hull of 2-D points, counter-clockwise, no repeated vertex (Andrew's monotone chain).
+
+    The points are first snapped to a 1 nm grid (:data:`HULL_GRID`): sole corners computed
+    by forward kinematics carry ~1e-17 m of rounding noise, and along an edge parallel to
+    an axis that noise, not the other coordinate, decides the sorted order; the
+    collinearity test then dropped a true corner of the polygon.
 
     Args:
         points: shape (n, 2) [m].
 
     Returns:
-        Hull vertices, shape (k, 2), counter-clockwise.
+        Hull vertices, shape (k, 2), counter-clockwise, on the grid.
     """
-    pts = sorted(map(tuple, np.asarray(points, dtype=float)[:, :2]))
+    snapped = np.round(np.asarray(points, dtype=float)[:, :2] / HULL_GRID) * HULL_GRID
+    pts = sorted(map(tuple, snapped))
     if len(pts) < 3:
         return np.array(pts)
 

@@ -107,6 +107,17 @@ def test_the_sequence_runs_every_phase_and_deactivates(run):
     assert run["robot"].state.name == "INACTIVE"
 
 
+def test_the_controller_takes_over_with_the_whole_double_support_polygon(run):
+    """After the ramp the soles stand 94 x 140 mm; the start polygon is that rectangle (a
+    sagged, measured posture once lost a corner to rounding noise: 5 vertices, and the ZMP
+    margin at the start halved to 22 mm)."""
+    polygon = run["seq"].controller.start.polygon
+    x, y = polygon.vertices[:, 0], polygon.vertices[:, 1]
+    area = 0.5 * abs(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))  # shoelace
+    assert len(polygon.vertices) == 4
+    assert area == pytest.approx(0.094 * 0.14, rel=0.02)
+
+
 @pytest.mark.timeout(120)
 def test_the_ramp_reaches_the_stance_without_falling(run):
     settle = _at(run, "settle")[0].tick
