@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-
 HULL_GRID = 1e-9
 """Points are snapped to this grid [m] before the hull is taken (see :func:`convex_hull`)."""
 

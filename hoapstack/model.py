@@ -21,6 +21,7 @@ import pinocchio as pin
 
 from hoapstack.exceptions import ModelError, UnknownName
 from hoapstack.geometry import convex_hull
+from hoapstack.model_errors import describe, perturbed_urdf, resolve
 from hoapstack.paths import default_urdf
 
 N_JOINTS = 21
@@ -35,21 +36,22 @@ class Hoap2Model:
 
     Args:
         urdf: path to the URDF; the robot's default when None.
+        error: a model error (:mod:`hoapstack.model_errors`: a preset name or link
+            perturbations): this model's masses differ from the URDF's by it, as a
+            controller's model of a robot would (``urdf_path`` still names the file).
 
     Raises:
         ModelError: the file is missing, does not parse, or lacks the driven
-            joints and frames hoapstack needs.
+            joints and frames hoapstack needs; a perturbation of a link it lacks.
     """
 
-    def __init__(self, urdf: str | Path | None = None):
+    def __init__(self, urdf: str | Path | None = None, error=None):
         self.urdf_path = Path(urdf) if urdf is not None else default_urdf()
         if not self.urdf_path.is_file():
             raise ModelError(f"URDF not found: {self.urdf_path}")
-        try:
-            self.pin_model = pin.buildModelFromUrdf(str(self.urdf_path.resolve()),
-                                                    pin.JointModelFreeFlyer())
-        except (RuntimeError, ValueError) as err:
-            raise ModelError(f"URDF does not parse: {self.urdf_path}: {err}") from err
+        self.error = resolve(error)
+        self.error_name = describe(error)
+        self.pin_model = self._build()
         self.data = self.pin_model.createData()
         names = tuple(self.pin_model.names[2:])  # [0] universe, [1] the free-flyer root
         if len(names) != N_JOINTS or self.pin_model.nq != BASE_NQ + N_JOINTS:
@@ -65,6 +67,16 @@ class Hoap2Model:
         self.frame_names = tuple(f.name for f in m.frames)
         for frame in self.sensor_frames() + ("l_sole", "r_sole", "r_fist", "imu"):
             self.frame_id(frame)  # raises if the URDF lacks it
+
+    def _build(self) -> pin.Model:
+        """The pinocchio model, free-flyer root, of the (perturbed) URDF."""
+        root = pin.JointModelFreeFlyer()
+        try:
+            if not self.error:
+                return pin.buildModelFromUrdf(str(self.urdf_path.resolve()), root)
+            return pin.buildModelFromXML(perturbed_urdf(self.urdf_path, self.error), root)
+        except (RuntimeError, ValueError) as err:
+            raise ModelError(f"URDF does not parse: {self.urdf_path}: {err}") from err
 
     # -- names ---------------------------------------------------------------
     def joint_index(self, name: str) -> int:

@@ -27,7 +27,7 @@ DURATION = 3.0  # [s]
 def run_scenario(**options) -> dict:
     """Run the whole-body controller on DART for 3 s; fell, ball momentum, q every 5th tick."""
     defaults = {"punch": False, "push": None, "push_dir": "x", "push_at": 1.0, "com_ref": "hold"}
-    args = SimpleNamespace(duration=DURATION, **(defaults | options))
+    args = SimpleNamespace(duration=DURATION, model_error="nominal", **(defaults | options))
     backend = make_backend("dart")
     angles = []
     with backend:

@@ -105,6 +105,17 @@ def add_backend_arguments(p: argparse.ArgumentParser, default: str = "dart") -> 
     p.set_defaults(**{BACKEND_FLAGS: {dest: flag for dest, (flag, _, _) in offered.items()}})
 
 
+def add_model_error_argument(p: argparse._ActionsContainer) -> None:
+    """``--model-error PRESET``: the controller's model is wrong (the paper's section 6)."""
+    from hoapstack.model_errors import PRESETS
+
+    p.add_argument("--model-error", choices=tuple(PRESETS), default="nominal",
+                   metavar="PRESET",
+                   help="make the controller's model wrong, the robot stays nominal (the "
+                        f"paper's experiment): {', '.join(PRESETS)}; for errors of the "
+                        "simulated robot see --plant-error")
+
+
 def backend_options(args: argparse.Namespace) -> dict[str, Any]:
     """The config fields of ``args.backend`` that were given on the command line.
 

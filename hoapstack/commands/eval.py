@@ -4,6 +4,7 @@ Example::
 
     hoapstack eval --policy examples/learned.npz --backend dart --runs 5 --json
     hoapstack eval --policy learned.npz --model-error body_com_x_plus_1cm
+    hoapstack eval --policy learned.npz --plant-error body_com_x_plus_1cm
 
 Both policies run deterministically (their mean); runs differ by the initial CoM,
 offset along the psi line by a seeded uniform draw in [-spread, spread].
@@ -16,6 +17,7 @@ from pathlib import Path
 
 from hoapstack.commands.common import (
     add_backend_arguments,
+    add_model_error_argument,
     backend_options,
     positive_int,
     print_json,
@@ -36,18 +38,20 @@ def register(sub) -> None:
     p.add_argument("--record", type=Path, metavar="DIR",
                    help="also record the learned policy's episodes to DIR/learned-<k>.mcap "
                         "(run again in this process: the same episodes)")
+    add_model_error_argument(p)
     add_backend_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     options = backend_options(args)
-    model_error = options.get("model_error", "nominal")
-    policy, spec = learned_task(args.policy, args.backend, options)
-    print(f"evaluating {args.policy} ({args.runs} runs each, model error {model_error})",
-          file=sys.stderr)
+    plant_error = options.get("plant_error", "nominal")
+    policy, spec = learned_task(args.policy, args.backend, options, args.model_error)
+    print(f"evaluating {args.policy} ({args.runs} runs each, model error {args.model_error}, "
+          f"plant error {plant_error})", file=sys.stderr)
     result = evaluate(policy, spec, args.runs, args.spread, args.workers).as_dict()
-    result |= {"policy": str(args.policy), "model_error": model_error}
+    result |= {"policy": str(args.policy), "model_error": args.model_error,
+               "plant_error": plant_error}
     if args.record is not None:
         from hoapstack.deploy.record.episodes import record_episodes
 

@@ -3,7 +3,8 @@
 Example::
 
     hoapstack sim --duration 10 --json
-    hoapstack sim --duration 5 --model-error body_com_x_plus_1cm
+    hoapstack sim --duration 5 --controller wholebody --model-error body_com_x_plus_1cm
+    hoapstack sim --duration 5 --plant-error tip_mass_x2
 
 The library part is :func:`hoapstack.runtime.stance.run_stance`; the command only
 parses, calls it and prints. Controllers come from
@@ -18,7 +19,9 @@ import argparse
 import sys
 
 from hoapstack.commands.common import (
+    UsageError,
     add_backend_arguments,
+    add_model_error_argument,
     backend_options,
     positive_float,
     print_json,
@@ -54,6 +57,7 @@ def _wholebody_arguments(p: argparse.ArgumentParser) -> None:
                    help="push time [s] (default 1)")
     g.add_argument("--punch", action="store_true", help="run the right-arm punch at the ball")
     g.add_argument("--log", metavar="PATH", help="write the run log (.npz) for hoapstack plot")
+    add_model_error_argument(g)
 
 
 def register(sub) -> None:
@@ -88,8 +92,12 @@ def run(args: argparse.Namespace) -> int:
     from hoapstack.runtime.stance import run_stance
 
     fields = backend_options(args)
+    if args.model_error != "nominal" and args.controller != "wholebody":
+        raise UsageError(f"--model-error is the whole-body controller's model error; "
+                         f"controller {args.controller!r} has no model")
     options = ControllerOptions(duration=args.duration, com_ref=args.com_ref, push=args.push,
-                                push_dir=args.push_dir, push_at=args.push_at, punch=args.punch)
+                                push_dir=args.push_dir, push_at=args.push_at, punch=args.punch,
+                                model_error=args.model_error)
     with tqdm(total=round(args.duration / TICK), unit="tick", file=sys.stderr,
               leave=False, mininterval=0.5) as bar:
         out = run_stance(args.backend, fields, args.controller, options,

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from hoapstack.commands.common import (
     add_backend_arguments,
+    add_model_error_argument,
     backend_options,
     positive_int,
     print_json,
@@ -60,6 +61,7 @@ def register(sub) -> None:
                    help="independent runs with seeds SEED, SEED+1, ... (Fig. 5 averages them; "
                         "the best run's policy is exported; default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+    add_model_error_argument(p)
     add_backend_arguments(p)
     p.set_defaults(func=run)
 
@@ -81,11 +83,22 @@ def _configs(args, run_dir: Path) -> list[tuple[TrainConfig, Path, bool]]:
     base = TrainConfig(algo=args.algo, episodes=args.episodes or DEFAULT_EPISODES[args.algo],
                        seed=args.seed, workers=args.workers or os.cpu_count() or 1,
                        env=punch_spec(args.backend, backend_options(args),
-                                      init_spread=args.init_spread))
+                                      init_spread=args.init_spread,
+                                      model_error=args.model_error))
     if args.runs == 1:
         return [(base, run_dir, False)]
     return [(replace(base, seed=args.seed + k), run_dir / f"seed{args.seed + k}", False)
             for k in range(args.runs)]
+
+
+def _plant_error(env) -> str:
+    return str(env.options.get("backend_options", {}).get("plant_error", "nominal"))
+
+
+def _errors(env) -> str:
+    """"model error X, plant error Y" of a training environment."""
+    return f"model error {env.options.get('model_error', 'nominal')}, plant error " \
+           f"{_plant_error(env)}"
 
 
 def run(args) -> int:
@@ -95,7 +108,7 @@ def run(args) -> int:
         trainer = Trainer(config, folder, resume=resume)
         c = trainer.config
         print(f"training {c.algo} for {c.episodes} episodes (seed {c.seed}, {c.workers} "
-              f"workers, model error {c.env.options.get('model_error')}) in {folder}",
+              f"workers, {_errors(c.env)}) in {folder}",
               file=sys.stderr)
         trainer.train(progress=True)
         trainers.append(trainer)
@@ -108,7 +121,8 @@ def run(args) -> int:
                      [tr.history.momentum for tr in trainers],
                      meta={"algo": c.algo, "seed": c.seed, "episodes": best.done,
                            "runs": len(trainers), "workers": c.workers,
-                           "model_error": c.env.options.get("model_error"),
+                           "model_error": c.env.options.get("model_error", "nominal"),
+                           "plant_error": _plant_error(c.env),
                            "train_wall_s": best.history.wall_s}, workers=c.workers)
     summary |= {"episodes": best.done, "runs": len(trainers), "seed": c.seed,
                 "train_wall_s": [tr.history.wall_s for tr in trainers],

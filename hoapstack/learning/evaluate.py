@@ -70,23 +70,26 @@ def evaluate(policy: GaussianPolicy, spec: EnvSpec, runs: int = 5, spread: float
 
 
 def learned_task(path: str | Path, backend: str = "dart",
-                 backend_options: dict[str, Any] | None = None) -> tuple[GaussianPolicy, EnvSpec]:
+                 backend_options: dict[str, Any] | None = None,
+                 model_error: object = "nominal") -> tuple[GaussianPolicy, EnvSpec]:
     """The policy of a learned file and the task it was learned on, on ``backend``.
 
     Args:
         path: a learned.npz (:mod:`.export`).
         backend: the registered backend to run on.
-        backend_options: its config fields; ``model_error`` perturbs the simulated robot.
+        backend_options: its config fields (``plant_error`` perturbs the simulated robot).
+        model_error: the controller's model error (:mod:`hoapstack.model_errors`).
 
     Raises:
         MalformedLearnedFile: the file is not a learned policy of the punching task.
         HalError: a backend option the backend does not have or refuses.
     """
     from hoapstack.learning.task import env_options  # the backend and controller: only now
+    from hoapstack.model_errors import resolve
 
     options = dict(backend_options or {})
     make_config(backend, **options)  # a bad option fails before the file is read
-    model_error = options.pop("model_error", "nominal")
+    resolve(model_error)
     learned = load_learned(path)
     try:
         env = env_options(learned.task, model_error, options)

@@ -50,8 +50,9 @@ polygon, a robot that cannot step will fall, and the episode ends terminated wit
 the penalty (a policy that punches by throwing itself forward just before the end
 must not look like one that stays up).
 
-Model errors (``model_error``): the simulated robot is perturbed
-(:mod:`hoapstack.hal.dart.plant_errors`); the controller keeps the nominal model.
+Model errors (``model_error``, the paper's section 6, :mod:`hoapstack.model_errors`): the
+controller's model is wrong, the robot nominal; plant errors the other way round (the
+backend option ``plant_error``).
 """
 
 from __future__ import annotations
@@ -69,6 +70,7 @@ from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.registry import backend_class, make_backend, make_config
 from hoapstack.learning.rollout import EnvSpec
 from hoapstack.model import Hoap2Model
+from hoapstack.model_errors import describe, resolve
 from hoapstack.runtime.falls import FallCriteria, FallDetector
 from hoapstack.wholebody.controller import Controller, ControllerConfig
 from hoapstack.wholebody.punch import PunchParams
@@ -133,15 +135,13 @@ def env_options(task_dict: dict, model_error: object = "nominal",
 
 
 def punch_spec(backend: str = "dart", backend_options: dict | None = None,
-               init_spread: float = 0.0) -> EnvSpec:
-    """The training environment: the task on ``backend`` with ``backend_options`` (its
-    ``model_error`` the task's, "nominal" when absent), starts spread by ``init_spread`` [m].
-
-    The options are checked here, before any worker starts.
-    """
+               init_spread: float = 0.0, model_error: object = "nominal") -> EnvSpec:
+    """The training environment: the task on ``backend`` with ``backend_options``, the
+    controller's model wrong by ``model_error``, starts spread by ``init_spread`` [m];
+    all checked here, before any worker starts."""
     options = dict(backend_options or {})
     make_config(backend, **options)
-    model_error = options.pop("model_error", "nominal")
+    resolve(model_error)
     env = {"model_error": model_error, "task": TaskConfig(init_spread=init_spread)}
     if options:
         env["backend_options"] = options
@@ -161,9 +161,8 @@ class PunchEnv(gym.Env):
     """The punching task (see the module docstring).
 
     Args:
-        model_error: the backend's ``model_error`` option (for DART a
-            :mod:`hoapstack.hal.dart.plant_errors` preset name or perturbations);
-            "nominal": none.
+        model_error: the controller's model error (:mod:`hoapstack.model_errors`);
+            "nominal": none (a ``plant_error`` is among ``backend_options``).
         task: the task's numbers.
         punch: the fist trajectory (default :data:`TASK_PUNCH`).
         controller: controller options (its ``punch`` is replaced by ``punch``).
@@ -186,13 +185,13 @@ class PunchEnv(gym.Env):
         base = controller or ControllerConfig()
         self.controller_config = ControllerConfig(**{
             f: getattr(base, f) for f in base.__dataclass_fields__} | {"punch": self.punch})
-        self.model = Hoap2Model()
+        self.model = Hoap2Model()  # the robot's: the plant, the ball, the fall criteria
+        self.controller_model = (self.model if model_error in ("nominal", None, ())
+                                 else Hoap2Model(error=model_error))
         self.ball_position = self._place_ball()
         self.backend_name = backend
         ball = require_class(backend_class(backend), HasBall, backend, "hold a ball")
         fields = dict(backend_options or {})
-        if model_error != "nominal":
-            fields["model_error"] = model_error
         self.backend_fields = fields | ball.ball_fields(self.ball_position, self.task.ball_radius)
         make_config(backend, **self.backend_fields)  # a bad option fails now, not per episode
         self.ball_mass = math.nan
@@ -228,11 +227,12 @@ class PunchEnv(gym.Env):
 
     def task_dict(self) -> dict:
         """The task's parameters (JSON-able), for learned.npz."""
-        me = self.model_error if isinstance(self.model_error, str) else repr(self.model_error)
+        pe = self.backend_fields.get("plant_error", "nominal")
         return {"task": asdict(self.task), "punch": asdict(self.punch), "t_b": self.t_b,
                 "reward_window": list(self._window),
                 "ball_position": list(self.ball_position), "psi_dir": PSI_DIR.tolist(),
-                "model_error": me, "tick": TICK, "physics_dt": PHYSICS_DT}
+                "model_error": describe(self.model_error), "plant_error": describe(pe),
+                "tick": TICK, "physics_dt": PHYSICS_DT}
 
     # -- gymnasium --------------------------------------------------------------------
     def reset(self, *, seed=None, options=None):
@@ -247,7 +247,7 @@ class PunchEnv(gym.Env):
         self.backend.configure()
         self.backend.activate()
         self.ball_mass = require(self.backend, HasBall, "hold a ball").ball_mass()
-        self.controller = Controller(self.model, self.controller_config)
+        self.controller = Controller(self.controller_model, self.controller_config)
         self._record = bool(options.get("record", False))
         self._trace: dict[str, list] = {"t": [], "com": [], "q": [], "q_target": [],
                                          "com_x": []}

@@ -39,6 +39,8 @@ class ControllerOptions:
         push_dir: "x" or "y".
         push_at: push time [s].
         punch: run the right-arm punch at the ball.
+        model_error: the whole-body controller's model error (a
+            :mod:`hoapstack.model_errors` preset; "nominal": the backend's model).
     """
 
     duration: float = 10.0
@@ -47,6 +49,7 @@ class ControllerOptions:
     push_dir: str = "x"
     push_at: float = 1.0
     punch: bool = False
+    model_error: str = "nominal"
 
 
 def make_controller(name: str, backend: Any, options: ControllerOptions) -> Any:

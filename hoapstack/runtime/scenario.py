@@ -31,6 +31,7 @@ from hoapstack.exceptions import HoapError
 from hoapstack.hal.backend import Backend
 from hoapstack.hal.capabilities import HasBall, Pushable, require
 from hoapstack.hal.types import JointCommand, SensorFrame
+from hoapstack.model import Hoap2Model
 from hoapstack.runtime.controllers import ControllerOptions
 from hoapstack.wholebody.controller import Controller
 from hoapstack.wholebody.references import Hold
@@ -211,5 +212,8 @@ def make_sim_controller(backend: Backend, options: ControllerOptions | None = No
     config = ControllerConfig(punch=PunchParams() if o.punch else None)
     schedule = references.parse(o.com_ref)
     push = Push(o.push, o.push_dir, t=o.push_at) if o.push else None
-    return WholeBodyRun(backend, Controller(backend.model, config), schedule, push,
+    model = backend.model
+    if o.model_error != "nominal":  # the controller's model is wrong, the robot is not
+        model = Hoap2Model(backend.model.urdf_path, error=o.model_error)
+    return WholeBodyRun(backend, Controller(model, config), schedule, push,
                         capacity=int(round(o.duration / TICK)) + 10)

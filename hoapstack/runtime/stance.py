@@ -4,7 +4,7 @@ Example::
 
     from hoapstack.runtime.controllers import ControllerOptions
     from hoapstack.runtime.stance import run_stance
-    report = run_stance("dart", {"model_error": "right_hand_mass_x2"}, "hold",
+    report = run_stance("dart", {"plant_error": "tip_mass_x2"}, "hold",
                         ControllerOptions(duration=2.0))
     print(report["fell"], report["com_drift_m"])
 
@@ -59,7 +59,8 @@ def run_stance(backend: str, backend_options: dict[str, Any], controller: str,
         with record(robot, law) if record is not None else contextlib.nullcontext():
             result = run_loop(robot, law, options.duration, progress)
     out = {"backend": backend, "controller": controller,
-           "model_error": backend_options.get("model_error"), **asdict(result),
+           "model_error": options.model_error,
+           "plant_error": backend_options.get("plant_error", "nominal"), **asdict(result),
            "real_time_factor": result.real_time_factor, **backend_counts(robot)}
     if isinstance(law, WholeBodyRun):
         out.update(law.summary())

@@ -18,8 +18,10 @@ def test_eval_rejects_a_damaged_policy_file_in_one_line(tmp_path, capsys):
 
 def test_bad_values_are_usage_errors(capsys):
     """Unknown model errors and out-of-range values fail with a message listing what is valid."""
-    assert main(["train", "--model-error", "heavy"]) == 1
-    assert "valid: nominal, right_hand_mass_x2" in capsys.readouterr().err
+    assert main(["train", "--model-error", "heavy"]) == 2
+    assert "invalid choice: 'heavy'" in capsys.readouterr().err
+    assert main(["train", "--plant-error", "heavy"]) == 1
+    assert "valid: nominal, tip_mass_x2" in capsys.readouterr().err
     assert main(["train", "--episodes", "0"]) == 2
     assert main(["eval", "--policy", "x.npz", "--spread", "1"]) == 2
     assert main(["train", "--algo", "ppo"]) == 2

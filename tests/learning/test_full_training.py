@@ -32,7 +32,7 @@ def test_actor_critic_doubles_the_momentum_within_2000_episodes(tmp_path, capsys
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("model_error", ["right_hand_mass_x2", "body_com_x_plus_1cm"])
+@pytest.mark.parametrize("model_error", ["tip_mass_x2", "body_com_x_plus_1cm"])
 def test_learning_succeeds_with_the_papers_model_errors(tmp_path, capsys, model_error):
     """With either model error of the paper CMA-ES still learns a clearly stronger punch."""
     r = _train_and_eval(tmp_path, capsys, "cmaes", 500, model_error)

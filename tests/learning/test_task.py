@@ -90,11 +90,30 @@ def test_lunging_forward_terminates_with_the_penalty():
     env.close()
 
 
-def test_model_error_changes_the_simulated_robot_only():
-    """The right-hand-mass preset changes the punch's outcome; unknown presets are refused."""
-    nominal, heavy = short_env(), short_env(model_error="right_hand_mass_x2")
+def test_model_error_changes_the_controllers_model_only():
+    """--model-error (the paper's): the controller's model has the doubled hand, the robot
+    (the backend's model and the DART plant) does not; a wrong model changes the punch."""
+    nominal, wrong = short_env(), short_env(model_error="tip_mass_x2")
+    wrong.reset(seed=0)
+    assert wrong.controller.model.total_mass == pytest.approx(nominal.model.total_mass + 0.21)
+    assert wrong.backend.model.total_mass == nominal.model.total_mass
+    plant = wrong.backend.simulation.robot.getBodyNode("r_forearm").getMass()
+    assert plant == pytest.approx(0.21)
+    assert wrong.task_dict()["model_error"] == "tip_mass_x2"
+    assert wrong.task_dict()["plant_error"] == "nominal"
+    biased = short_env(model_error="body_com_x_plus_1cm")
     m0 = _episode(nominal, lambda o: 0.0)[3]["momentum"]
-    m1 = _episode(heavy, lambda o: 0.0)[3]["momentum"]
-    assert m1 > 0 and not math.isclose(m0, m1, rel_tol=1e-3)
+    m1 = _episode(biased, lambda o: 0.0)[3]["momentum"]
+    assert m0 > 0 and m1 > 0 and not math.isclose(m0, m1, rel_tol=1e-3)
     with pytest.raises(PerturbationError, match="valid"):
         short_env(model_error="heavier")
+
+
+def test_plant_error_changes_the_simulated_robot_only():
+    """--plant-error: the DART robot has the doubled hand, the controller's model does not."""
+    env = short_env(backend_options={"plant_error": "tip_mass_x2"})
+    _episode(env, lambda o: 0.0)
+    assert env.backend.simulation.robot.getBodyNode("r_forearm").getMass() == pytest.approx(0.42)
+    assert env.controller.model.total_mass == pytest.approx(7.16)
+    assert env.task_dict()["plant_error"] == "tip_mass_x2"
+    assert env.task_dict()["model_error"] == "nominal"

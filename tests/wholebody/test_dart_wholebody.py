@@ -13,6 +13,7 @@ import pytest
 
 from hoapstack.hal.dart.backend import DartBackend
 from hoapstack.hal.types import SOLE_FORCE_ORDER, SensorFrame
+from hoapstack.model import Hoap2Model
 from hoapstack.runtime.scenario import Push, WholeBodyRun
 from hoapstack.wholebody.controller import Controller, ControllerConfig
 from hoapstack.wholebody.ik.com_ik import RIGHT_ARM
@@ -38,13 +39,13 @@ class Trace:
 
 
 def simulate(model, duration, config=None, schedule=None, push=None,
-             model_error=(), corrupt=None) -> Trace:
+             plant_error=(), corrupt=None, controller_model=None) -> Trace:
     """Lock-stepped run; ``corrupt(frame) -> frame`` injects faults before the controller."""
     config = config if config is not None else ControllerConfig()
-    backend = DartBackend(model, model_error=model_error)
+    backend = DartBackend(model, plant_error=plant_error)
     backend.configure()
     backend.activate()
-    run = WholeBodyRun(backend, Controller(model, config), schedule, push,
+    run = WholeBodyRun(backend, Controller(controller_model or model, config), schedule, push,
                        capacity=int(duration * 1000) + 1)
     n = int(round(duration * 1000))
     qs, zs, cmds, corners = np.zeros((n, 21)), np.zeros(n), np.zeros((n, 21)), []
@@ -208,12 +209,29 @@ def test_zmp_compensation_in_isolation(model, stance):
     assert cx[-1] - cx[0] > 0.005                      # and the CoM falls away from p_o
 
 
-@pytest.mark.parametrize("error", ["right_hand_mass_x2", "body_com_x_plus_1cm"])
-def test_balance_with_model_errors(model, error):
-    """The paper's model errors in the simulated robot: the nominal controller still punches."""
-    trace = simulate(model, 3.0, ControllerConfig(punch=PunchParams()), model_error=error)
+@pytest.mark.parametrize("error", ["tip_mass_x2", "body_com_x_plus_1cm"])
+def test_balance_with_plant_errors(model, error):
+    """The paper's errors in the simulated robot: the nominal controller still punches."""
+    trace = simulate(model, 3.0, ControllerConfig(punch=PunchParams()), plant_error=error)
     assert trace.run.controller.tripped is None
     assert trace.log["zmp_margin"].min() > 0.005
+    assert com_error(trace, start=0.5).max() < 0.005
+    assert_feet_flat_and_still(trace)
+
+
+@pytest.mark.parametrize("error", ["tip_mass_x2", "body_com_x_plus_1cm"])
+def test_balance_with_model_errors(model, error):
+    """The paper's model errors (section 6: the controller's model wrong, the robot nominal):
+    the controller still punches and keeps the ZMP inside the soles. With the hand's mass
+    doubled in the model the robot stands further back than it believes and the measured
+    ZMP touches the toe edge for a tick at the impact (margin 0, measured): inside, not
+    beyond, and at least 5 mm in for all but 1 % of the ticks."""
+    wrong = Hoap2Model(error=error)
+    trace = simulate(model, 3.0, ControllerConfig(punch=PunchParams()), controller_model=wrong)
+    assert trace.backend.model is model  # the plant is the nominal robot
+    assert trace.run.controller.tripped is None
+    margin = trace.log["zmp_margin"]
+    assert margin.min() > -1e-9 and np.mean(margin < 0.005) < 0.01
     assert com_error(trace, start=0.5).max() < 0.005
     assert_feet_flat_and_still(trace)
 

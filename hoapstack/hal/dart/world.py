@@ -38,7 +38,8 @@ class DartConfig(BackendConfig):
         initial_q: start angles [rad] (21,) overriding ``posture``.
         servo: servo gains, torque limit and armature.
         ball: the ball and its contact.
-        model_error: perturbations of the simulated robot (a preset name or LinkPerturbations).
+        plant_error: perturbations of the simulated robot (a :mod:`hoapstack.model_errors`
+            preset name or LinkPerturbations); the controller's model is not touched.
         floor_friction: Coulomb friction coefficient of floor and soles.
         realtime: pace ``step()`` to the wall clock.
         max_joint_speed: above this a joint is declared exploded [rad/s].
@@ -52,9 +53,9 @@ class DartConfig(BackendConfig):
     initial_q: tuple[float, ...] | None = None
     servo: ServoModel = field(default_factory=ServoModel)
     ball: BallConfig = field(default_factory=BallConfig)
-    model_error: str | tuple[LinkPerturbation, ...] = option(
-        (), help="perturb the simulated robot: right_hand_mass_x2, body_com_x_plus_1cm",
-        metavar="PRESET")
+    plant_error: str | tuple[LinkPerturbation, ...] = option(
+        (), help="perturb the simulated robot (not the controller's model): "
+                 "tip_mass_x2, body_com_x_plus_1cm", metavar="PRESET")
     floor_friction: float = 1.0
     realtime: bool = option(False, help="pace to the wall clock")
     max_joint_speed: float = 100.0
@@ -68,7 +69,7 @@ class DartConfig(BackendConfig):
         if abs(self.physics_dt * self.substeps - TICK) > 1e-12:
             raise HalError(f"substeps * physics_dt must equal the {TICK} s tick, got "
                            f"{self.substeps} x {self.physics_dt}")
-        resolve(self.model_error)  # fail early on an unknown preset
+        resolve(self.plant_error)  # fail early on an unknown preset
 
 
 def build_robot(model: Hoap2Model, cfg: DartConfig, q0: np.ndarray) -> tuple[Any, np.ndarray]:
@@ -78,7 +79,7 @@ def build_robot(model: Hoap2Model, cfg: DartConfig, q0: np.ndarray) -> tuple[Any
         The DART skeleton and the DART DOF index of each model joint, (21,).
     """
     robot = load_skeleton(model.urdf_path)
-    apply_to_skeleton(robot, cfg.model_error)
+    apply_to_skeleton(robot, cfg.plant_error)
     add_armature(robot, model.joint_names, cfg.servo.armature)
     dof_index = np.array([robot.getDof(n).getIndexInSkeleton() for n in model.joint_names])
     for name in model.joint_names:

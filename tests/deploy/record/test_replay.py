@@ -59,7 +59,7 @@ def test_sim_mode_plays_the_targets_back_into_dart(sim_recording, tmp_path):
     assert out["max_rad"] == 0.0 and out["per_joint"]["r_knee"]["rms_rad"] == 0.0
     assert (tmp_path / "sim.png").read_bytes()[:4] == b"\x89PNG"
     # another robot under the same targets: the difference shows, joint by joint
-    other = replay_sim(path, backend_options={"model_error": "body_com_x_plus_1cm"})
+    other = replay_sim(path, backend_options={"plant_error": "body_com_x_plus_1cm"})
     assert other["max_rad"] > 1e-4 and other["rms_rad"] > 0
 
 

@@ -27,22 +27,36 @@ def test_sim_json_reports_a_standing_run(capsys, backend):
     assert out["feet_contact_fraction"] == 1.0
 
 
-def test_sim_with_model_error_stands_and_says_so(capsys):
-    """sim --model-error runs the perturbed robot and names the preset in its output."""
-    out = _json(capsys, ["sim", "--duration", "0.2", "--model-error", "right_hand_mass_x2",
+def test_sim_with_plant_error_stands_and_says_so(capsys):
+    """sim --plant-error runs the perturbed robot and names the preset in its output."""
+    out = _json(capsys, ["sim", "--duration", "0.2", "--plant-error", "tip_mass_x2",
                          "--json"])
-    assert out["model_error"] == "right_hand_mass_x2"
+    assert out["plant_error"] == "tip_mass_x2" and out["model_error"] == "nominal"
     assert out["fell"] is False
     assert out["min_sole_force_n"] > 7.0 * 9.81  # the extra 0.21 kg is carried
+
+
+def test_sim_with_model_error_keeps_the_robot_and_biases_the_controller(capsys):
+    """sim --model-error: the robot is nominal (the soles carry 7.16 kg), the controller's
+    model puts the torso CoM 1 cm forward, so it holds the *true* CoM about 3.4 mm behind
+    where it thinks it is (m_torso / m x 1 cm)."""
+    out = _json(capsys, ["sim", "--duration", "1.0", "--controller", "wholebody",
+                         "--model-error", "body_com_x_plus_1cm", "--json"])
+    assert out["model_error"] == "body_com_x_plus_1cm" and out["plant_error"] == "nominal"
+    assert out["fell"] is False
+    assert out["min_sole_force_n"] < 7.3 * 9.81
 
 
 @pytest.mark.parametrize("argv, needle", [
     (["sim", "--duration", "-1"], "--duration: must be a finite number > 0"),
     (["sim", "--duration", "nan"], "--duration: must be a finite number > 0"),
     (["sim", "--backend", "toaster"], "invalid choice: 'toaster'"),
-    (["sim", "--duration", "0.1", "--model-error", "heavy"], "unknown model-error preset"),
-    (["sim", "--duration", "0.1", "--backend", "mock", "--model-error", "right_hand_mass_x2"],
-     "--model-error is not an option of backend 'mock'"),
+    (["sim", "--duration", "0.1", "--plant-error", "heavy"], "unknown error preset 'heavy'"),
+    (["sim", "--duration", "0.1", "--backend", "mock", "--plant-error", "tip_mass_x2"],
+     "--plant-error is not an option of backend 'mock'"),
+    (["sim", "--duration", "0.1", "--model-error", "heavy"], "invalid choice: 'heavy'"),
+    (["sim", "--duration", "0.1", "--model-error", "tip_mass_x2"],
+     "--model-error is the whole-body controller's model error"),
     (["bench", "sim", "--seconds", "0"], "--seconds: must be a finite number > 0"),
 ])
 def test_bad_values_give_one_line_errors(capsys, argv, needle):

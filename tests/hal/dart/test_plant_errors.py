@@ -1,4 +1,4 @@
-"""Model error injection: the simulated robot differs, the controller's model does not."""
+"""Plant error injection: the simulated robot differs, the controller's model does not."""
 
 from __future__ import annotations
 
@@ -18,8 +18,8 @@ def model():
     return Hoap2Model()
 
 
-def _quiet_frame(model, model_error):
-    backend = DartBackend(model, model_error=model_error)
+def _quiet_frame(model, plant_error):
+    backend = DartBackend(model, plant_error=plant_error)
     backend.configure()
     backend.activate()
     hold = backend.hold_command()
@@ -33,10 +33,10 @@ def _zmp(backend, frame) -> np.ndarray:
     return frame.sole_forces @ backend.sole_corner_positions() / frame.sole_forces.sum()
 
 
-def test_right_hand_mass_x2_adds_the_forearm_mass(model):
+def test_tip_mass_x2_adds_the_forearm_mass(model):
     """Doubling the right forearm (hand) makes the robot 0.21 kg heavier: the soles feel it."""
     nominal_mass = model.total_mass
-    backend, frame = _quiet_frame(model, "right_hand_mass_x2")
+    backend, frame = _quiet_frame(model, "tip_mass_x2")
     forearm = backend.simulation.robot.getBodyNode("r_forearm").getMass()
     assert forearm == pytest.approx(0.42)
     assert frame.sole_forces.sum() == pytest.approx((nominal_mass + 0.21) * G, rel=0.005)
@@ -60,8 +60,8 @@ def test_body_com_shift_moves_the_true_com_and_the_measured_zmp(model):
 def test_unknown_link_or_preset_is_rejected(model):
     """A perturbation of a link the robot lacks, or an unknown preset, is a clear error."""
     with pytest.raises(PerturbationError, match="no link 'r_hand'"):
-        DartBackend(model, model_error=(LinkPerturbation("r_hand", 2.0),)).configure()
-    with pytest.raises(PerturbationError, match="valid: nominal, right_hand_mass_x2"):
-        DartBackend(model, model_error="heavy")
+        DartBackend(model, plant_error=(LinkPerturbation("r_hand", 2.0),)).configure()
+    with pytest.raises(PerturbationError, match="valid: nominal, tip_mass_x2"):
+        DartBackend(model, plant_error="heavy")
     with pytest.raises(PerturbationError, match="mass_scale"):
         LinkPerturbation("torso", mass_scale=0.0)

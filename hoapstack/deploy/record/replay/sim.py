@@ -34,7 +34,7 @@ def replay_sim(path: str | Path, png: str | Path | None = None,
     Args:
         path: a complete recording.
         png: draw the per-joint RMS and the worst joint's angle, recorded and simulated.
-        backend_options: extra DART config fields (e.g. ``model_error``).
+        backend_options: extra DART config fields (e.g. ``plant_error``).
 
     Returns:
         ``ticks``, ``rms_rad`` and ``max_rad`` (overall), ``per_joint`` (name ->
