@@ -29,10 +29,16 @@ body, and the backend enters ERROR and stops integrating. A native crash has
 not been seen; callers that must survive one anyway (e.g. a CMA-ES sweep over
 wild parameters) should run episodes in ``multiprocessing`` workers, as
 hoapstack.learning's parallel rollouts do.
+
+Plant errors (``plant_error``, :mod:`hoapstack.hal.plant_errors`): the links and servo gains
+are built into the world; the sensor errors rewrite each frame's q and sole forces (the
+ground truth stays true), encoder offsets shift the angle each servo holds, and a latency
+of L ticks applies each command L ticks after it was written.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -47,6 +53,7 @@ from hoapstack.hal.dart.servo import ServoLaw
 from hoapstack.hal.dart.simulation import Simulation
 from hoapstack.hal.dart.world import DartConfig
 from hoapstack.hal.exceptions import HalError
+from hoapstack.hal.plant_errors import resolve_plant
 from hoapstack.hal.types import GroundTruth, Health, JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
 
@@ -74,6 +81,8 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         self._sim: Simulation | None = None  # made by configure, dropped by close
         self._servo: ServoLaw | None = None  # the last world's servos: counts outlive close
         self._pacer = WallClockPacer(TICK, REALTIME_SLACK)
+        self.plant = resolve_plant(self.config.plant_error)
+        self._in_flight: deque[tuple[int, JointCommand]] = deque()  # (due tick, command)
 
     @property
     def simulation(self) -> Simulation:
@@ -87,6 +96,7 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         self._pacer = WallClockPacer(TICK, REALTIME_SLACK)  # late ticks count from here
         self._sim = Simulation(self.model, self.config, self._start_posture())
         self._servo = self._sim.servo
+        self._in_flight.clear()
 
     def _start_posture(self) -> np.ndarray:
         if self.config.initial_q is not None:
@@ -112,12 +122,24 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
 
     # -- the contract ------------------------------------------------------------
     def _write(self, command: JointCommand) -> None:
-        self.simulation.set_target(command.q_target, command.dq_ff)
+        if self.plant.latency_ticks:
+            # written before step k, in effect from step k + latency_ticks
+            self._in_flight.append((self.ticks + self.plant.latency_ticks, command))
+        else:
+            self._actuate(command)
+
+    def _actuate(self, command: JointCommand) -> None:
+        q = command.q_target
+        if any(self.plant.encoder_offset):
+            q = self.plant.actuated(q)  # the servo's own encoder is off
+        self.simulation.set_target(q, command.dq_ff)
 
     def _step(self) -> None:
         sim = self.simulation
         if sim.diverged:  # a diverged world no longer integrates, nor waits for the clock
             return
+        while self._in_flight and self._in_flight[0][0] <= self.ticks:
+            self._actuate(self._in_flight.popleft()[1])
         sim.advance((self.ticks + 1) * TICK)
         if self.config.realtime:
             self._pacer.wait(self.ticks + 1)
@@ -128,8 +150,11 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         if self._pacer.late:
             health |= Health.LATE
         r = sim.readings
-        return SensorFrame(self.ticks * TICK, sim.state.q, sim.state.dq, r.sole_forces,
-                           r.gyro, r.accel, health, sim.truth())
+        q, forces = sim.state.q, r.sole_forces
+        if self.plant.senses_wrong:
+            q, forces = self.plant.measured(q, forces)
+        return SensorFrame(self.ticks * TICK, q, sim.state.dq, forces, r.gyro, r.accel,
+                           health, sim.truth())
 
     def truth(self) -> GroundTruth:
         """Simulator ground truth (base pose and twist, CoM, ball, contacts).

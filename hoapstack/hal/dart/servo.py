@@ -39,7 +39,7 @@ with :meth:`ServoModel.from_calibration` to study that.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -80,6 +80,17 @@ class ServoModel:
         if self.armature == 0:
             return float("inf")
         return float(np.max(np.asarray(self.kd)) * dt / (2.0 * self.armature))
+
+
+def scaled_gains(servo: ServoModel, plant) -> ServoModel:
+    """The servos of a plant whose gains differ from the model's: k_p, k_d times
+    ``plant.servo_gain_scale`` (:class:`~hoapstack.hal.plant_errors.PlantErrors`)."""
+    s = plant.servo_gain_scale
+    if s == 1.0:
+        return servo
+    kp, kd = np.asarray(servo.kp, dtype=float) * s, np.asarray(servo.kd, dtype=float) * s
+    return replace(servo, kp=float(kp) if kp.ndim == 0 else tuple(kp),
+                   kd=float(kd) if kd.ndim == 0 else tuple(kd))
 
 
 def add_armature(skeleton, joint_names, armature: float) -> None:

@@ -32,10 +32,11 @@ from hoapstack.constants import GRAVITY_VECTOR, TICK
 from hoapstack.hal.dart import divergence
 from hoapstack.hal.dart.ball import SimulatedBall, add_ball, ball_state_from
 from hoapstack.hal.dart.sensors import WORLD, SoleForceSensors
-from hoapstack.hal.dart.servo import ServoLaw
+from hoapstack.hal.dart.servo import ServoLaw, scaled_gains
 from hoapstack.hal.dart.tick import Readings, TickState
 from hoapstack.hal.dart.world import DartConfig, build_robot, make_floor, named_bodies
 from hoapstack.hal.exceptions import HalError, SimulationDiverged
+from hoapstack.hal.plant_errors import resolve_plant
 from hoapstack.hal.sensor_models import Imu, SoleForceSplit, frame_offset
 from hoapstack.hal.types import GroundTruth
 from hoapstack.model import Hoap2Model
@@ -77,7 +78,8 @@ class Simulation:
         world.addSkeleton(make_floor(config.floor_friction))
         self.world, self.robot = world, robot
         self.torso = robot.getBodyNode("torso")
-        self.servo = ServoLaw(config.servo, self.dof_index, robot.getNumDofs())
+        self.servo = ServoLaw(scaled_gains(config.servo, resolve_plant(config.plant_error)),
+                              self.dof_index, robot.getNumDofs())
         self.soles = SoleForceSensors(SoleForceSplit.from_model(model), robot,
                                       (robot.getBodyNode("l_foot"), robot.getBodyNode("r_foot")))
         self.imu = Imu.from_model(model, TICK)

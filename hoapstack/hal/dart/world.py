@@ -21,9 +21,10 @@ from hoapstack.constants import PHYSICS_DT, SUBSTEPS, TICK
 from hoapstack.hal.config import BackendConfig, option
 from hoapstack.hal.dart.ball import BallConfig
 from hoapstack.hal.dart.loader import load_skeleton
-from hoapstack.hal.dart.plant_errors import LinkPerturbation, apply_to_skeleton, resolve
+from hoapstack.hal.dart.plant_errors import LinkPerturbation, apply_to_skeleton
 from hoapstack.hal.dart.servo import ServoModel, add_armature
 from hoapstack.hal.exceptions import HalError
+from hoapstack.hal.plant_errors import PlantErrors, resolve_plant
 from hoapstack.model import Hoap2Model
 
 
@@ -38,8 +39,9 @@ class DartConfig(BackendConfig):
         initial_q: start angles [rad] (21,) overriding ``posture``.
         servo: servo gains, torque limit and armature.
         ball: the ball and its contact.
-        plant_error: perturbations of the simulated robot (a :mod:`hoapstack.model_errors`
-            preset name or LinkPerturbations); the controller's model is not touched.
+        plant_error: how the simulated robot differs from the model (a
+            :mod:`hoapstack.hal.plant_errors` preset name, LinkPerturbations or
+            PlantErrors); the controller's model is not touched.
         floor_friction: Coulomb friction coefficient of floor and soles.
         realtime: pace ``step()`` to the wall clock.
         max_joint_speed: above this a joint is declared exploded [rad/s].
@@ -53,9 +55,10 @@ class DartConfig(BackendConfig):
     initial_q: tuple[float, ...] | None = None
     servo: ServoModel = field(default_factory=ServoModel)
     ball: BallConfig = field(default_factory=BallConfig)
-    plant_error: str | tuple[LinkPerturbation, ...] = option(
-        (), help="perturb the simulated robot (not the controller's model): "
-                 "tip_mass_x2, body_com_x_plus_1cm", metavar="PRESET")
+    plant_error: str | tuple[LinkPerturbation, ...] | PlantErrors = option(
+        (), help="make the simulated robot differ from the model (not the controller's "
+                 "model): a preset of hoapstack.hal.plant_errors, e.g. body_com_x_plus_1cm, "
+                 "servo_gains_minus_20pct, reality_gap", metavar="PRESET")
     floor_friction: float = 1.0
     realtime: bool = option(False, help="pace to the wall clock")
     max_joint_speed: float = 100.0
@@ -69,7 +72,7 @@ class DartConfig(BackendConfig):
         if abs(self.physics_dt * self.substeps - TICK) > 1e-12:
             raise HalError(f"substeps * physics_dt must equal the {TICK} s tick, got "
                            f"{self.substeps} x {self.physics_dt}")
-        resolve(self.plant_error)  # fail early on an unknown preset
+        resolve_plant(self.plant_error)  # fail early on an unknown preset
 
 
 def build_robot(model: Hoap2Model, cfg: DartConfig, q0: np.ndarray) -> tuple[Any, np.ndarray]:
@@ -79,7 +82,7 @@ def build_robot(model: Hoap2Model, cfg: DartConfig, q0: np.ndarray) -> tuple[Any
         The DART skeleton and the DART DOF index of each model joint, (21,).
     """
     robot = load_skeleton(model.urdf_path)
-    apply_to_skeleton(robot, cfg.plant_error)
+    apply_to_skeleton(robot, resolve_plant(cfg.plant_error).links)
     add_armature(robot, model.joint_names, cfg.servo.armature)
     dof_index = np.array([robot.getDof(n).getIndexInSkeleton() for n in model.joint_names])
     for name in model.joint_names:

@@ -25,6 +25,7 @@ from hoapstack.hal.emulator.exceptions import EmulatorError
 from hoapstack.hal.emulator.firmware import Firmware
 from hoapstack.hal.emulator.plants import DartPlant, KinematicPlant
 from hoapstack.hal.emulator.runner import Emulator, EmulatorStats, FaultSpec
+from hoapstack.hal.plant_errors import resolve_plant
 from hoapstack.hal.wire.protocol import PROTOCOL_VERSION
 from hoapstack.model import Hoap2Model
 
@@ -43,6 +44,8 @@ class EmulatorConfig:
         calibration: the device's calibration file; the robot's when None.
         protocol_version: the version the firmware speaks (another one plays a
             mismatched firmware).
+        plant_error: how the DART plant differs from the model
+            (:mod:`hoapstack.hal.plant_errors` preset): a robot that is not the model.
     """
 
     link: Path
@@ -51,11 +54,16 @@ class EmulatorConfig:
     posture: str = "crouched"
     calibration: str | None = None
     protocol_version: int = PROTOCOL_VERSION
+    plant_error: str = "nominal"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "link", Path(self.link))
         if self.plant not in PLANTS:
             raise EmulatorError(f"unknown plant {self.plant!r}; valid: {', '.join(PLANTS)}")
+        if self.plant_error != "nominal" and self.plant != "dart":
+            raise EmulatorError(f"--plant-error needs --plant dart (the {self.plant} plant "
+                                f"has no masses or servos)")
+        resolve_plant(self.plant_error)  # an unknown preset fails before the link exists
 
 
 def build_emulator(config: EmulatorConfig) -> Emulator:
@@ -63,7 +71,8 @@ def build_emulator(config: EmulatorConfig) -> Emulator:
     model = Hoap2Model()
     calibration = load_calibration(model.joint_names, config.calibration)
     q0 = calibration.posture(config.posture)
-    plant = make_plant(config.plant, model, q0, config.posture, config.calibration)
+    plant = make_plant(config.plant, model, q0, config.posture, config.calibration,
+                       config.plant_error)
     try:
         return Emulator(config.link, Firmware(plant, model, calibration), config.fault,
                         config.protocol_version)
@@ -73,15 +82,18 @@ def build_emulator(config: EmulatorConfig) -> Emulator:
 
 
 def make_plant(kind: str, model: Hoap2Model, q0: np.ndarray, posture: str = "crouched",
-               calibration: str | None = None) -> KinematicPlant | DartPlant:
-    """A kinematic plant in ``q0`` [rad], or the DART backend standing in ``posture``."""
+               calibration: str | None = None, plant_error: str = "nominal"
+               ) -> KinematicPlant | DartPlant:
+    """A kinematic plant in ``q0`` [rad], or the DART backend standing in ``posture``
+    (differing from the model by ``plant_error``)."""
     if kind == "kinematic":
         return KinematicPlant(model, q0)
     try:
         from hoapstack.hal.dart.backend import DartBackend
     except ModuleNotFoundError as err:
         raise EmulatorError(f"the DART plant needs hoapstack.hal.dart.backend: {err}") from err
-    return DartPlant(DartBackend(model, posture=posture, calibration=calibration))
+    return DartPlant(DartBackend(model, posture=posture, calibration=calibration,
+                                 plant_error=plant_error))
 
 
 def serve(config: EmulatorConfig, max_seconds: float | None = None) -> EmulatorStats:

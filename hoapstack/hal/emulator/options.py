@@ -36,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--protocol-version", type=positive_int, default=PROTOCOL_VERSION,
                    help=f"protocol version to speak (default {PROTOCOL_VERSION}; another one "
                         "plays a mismatched firmware)")
+    p.add_argument("--plant-error", default="nominal", metavar="PRESET",
+                   help="the DART plant differs from the model by this preset of "
+                        "hoapstack.hal.plant_errors (e.g. reality_gap; default nominal)")
     p.add_argument("--max-seconds", type=positive_float, help="stop after this long")
     p.add_argument("--json", action="store_true", help="print a JSON summary when stopped")
 
@@ -47,4 +50,4 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
     fault = FaultSpec(args.fault, args.fault_rate, args.fault_after, args.fault_duration,
                       args.fault_delay, args.seed)
     return EmulatorConfig(args.link, args.plant, fault, args.posture, args.calibration,
-                          args.protocol_version)
+                          args.protocol_version, args.plant_error)

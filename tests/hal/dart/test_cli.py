@@ -51,7 +51,7 @@ def test_sim_with_model_error_keeps_the_robot_and_biases_the_controller(capsys):
     (["sim", "--duration", "-1"], "--duration: must be a finite number > 0"),
     (["sim", "--duration", "nan"], "--duration: must be a finite number > 0"),
     (["sim", "--backend", "toaster"], "invalid choice: 'toaster'"),
-    (["sim", "--duration", "0.1", "--plant-error", "heavy"], "unknown error preset 'heavy'"),
+    (["sim", "--duration", "0.1", "--plant-error", "heavy"], "unknown plant-error preset 'heavy'"),
     (["sim", "--duration", "0.1", "--backend", "mock", "--plant-error", "tip_mass_x2"],
      "--plant-error is not an option of backend 'mock'"),
     (["sim", "--duration", "0.1", "--model-error", "heavy"], "invalid choice: 'heavy'"),

@@ -8,6 +8,7 @@ import pytest
 
 from hoapstack.hal.dart.backend import DartBackend
 from hoapstack.hal.dart.plant_errors import LinkPerturbation, PerturbationError
+from hoapstack.hal.plant_errors import PlantErrorSpecError
 from hoapstack.model import Hoap2Model
 
 G = 9.81
@@ -61,7 +62,7 @@ def test_unknown_link_or_preset_is_rejected(model):
     """A perturbation of a link the robot lacks, or an unknown preset, is a clear error."""
     with pytest.raises(PerturbationError, match="no link 'r_hand'"):
         DartBackend(model, plant_error=(LinkPerturbation("r_hand", 2.0),)).configure()
-    with pytest.raises(PerturbationError, match="valid: nominal, tip_mass_x2"):
+    with pytest.raises(PlantErrorSpecError, match="valid: nominal, tip_mass_x2"):
         DartBackend(model, plant_error="heavy")
     with pytest.raises(PerturbationError, match="mass_scale"):
         LinkPerturbation("torso", mass_scale=0.0)
