@@ -4,7 +4,8 @@ Three processes on this host: the emulator (a pty, DART underneath), the robot n
 (serial backend, the no-ball task) and the policy node (Zenoh on loopback). The run must
 complete: no fall by what the robot senses and by the plant's ground truth, the policy's
 commands received, the time taken from the frames' stamps, the overruns counted and the
-shortfall from 1 kHz reported. The serial loop runs at about half rate here (the plant
+shortfall from 1 kHz reported; the run is recorded and a fresh controller replays it to a
+divergence of exactly 0 (``hoapstack replay --mode controller``). The serial loop runs at about half rate here (the plant
 shares the 2 cores), so the host deadline is 0.2 s: the default 20 ms is a real robot's
 and trips on a scheduling gap of a loaded machine, not on the robot.
 """
@@ -42,17 +43,21 @@ def emulator(tmp_path):
         emu.stop()
 
 
-def _deploy(port: Path, timeout: float) -> tuple[dict, str]:
+def _env() -> dict:
+    return dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+
+
+def _deploy(port: Path, timeout: float, record: Path) -> tuple[dict, str]:
     """Run ``hoapstack deploy`` (both nodes) to its end; its JSON summary and stderr.
 
     It runs in its own process group, killed whatever happens (the nodes are its children).
     """
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
     argv = [sys.executable, "-m", "hoapstack.cli", "deploy", "--backend", "hoap2",
             "--port", str(port), "--deadline", "0.2", "--yes", "--policy", str(LEARNED),
-            "--ramp", repr(RAMP), "--duration", repr(DURATION), "--json"]
-    proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+            "--ramp", repr(RAMP), "--duration", repr(DURATION), "--record", str(record),
+            "--json"]
+    proc = subprocess.Popen(argv, env=_env(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         out, err = proc.communicate(timeout=timeout)
@@ -65,8 +70,9 @@ def _deploy(port: Path, timeout: float) -> tuple[dict, str]:
     return json.loads(lines[-1]), err
 
 
-def test_hoap2_no_ball_run_completes_on_the_emulator(emulator):
-    result, err = _deploy(emulator.link, timeout=100.0)
+def test_hoap2_no_ball_run_completes_on_the_emulator(emulator, tmp_path):
+    record = tmp_path / "hoap2.mcap"
+    result, err = _deploy(emulator.link, timeout=100.0, record=record)
     emulator.stop()
     plant = json.loads(emulator.stdout.strip().splitlines()[-1])
 
@@ -94,3 +100,15 @@ def test_hoap2_no_ball_run_completes_on_the_emulator(emulator):
     # still chatter by 1-4 N a tick whatever the commands (test_handovers: at rest, DART)
     steps = result["handover_max_force_step_n"]
     assert steps["start"] <= 2.1, steps
+
+    # recorded, every tick of the robot (ramp and frozen targets with controlled = 0), and
+    # a fresh controller on the recorded frames and references gives the recorded targets
+    assert result["recording"] == str(record)
+    rep = subprocess.run([sys.executable, "-m", "hoapstack.cli", "replay", str(record),
+                          "--mode", "controller", "--json"], env=_env(), capture_output=True,
+                         text=True, timeout=60)
+    assert rep.returncode == 0, rep.stderr[-2000:]
+    got = json.loads(rep.stdout)
+    assert got["max_divergence"] == 0.0 and got["start"] == "take_over", got
+    # the controller ran the task and the stop's 0.5 s: every tick of it replayed
+    assert got["ticks"] >= round((DURATION + 0.5) / 1e-3) - 5

@@ -25,6 +25,7 @@ from hoapstack.hal.registry import make_backend
 from hoapstack.model import Hoap2Model
 from hoapstack.runtime.falls import FallDetector, run_criteria
 from hoapstack.runtime.sequence import PhaseEvent, RobotSequence, SequenceConfig
+from hoapstack.wholebody.controller import Controller
 
 if TYPE_CHECKING:
     from hoapstack.deploy.nodes.robot import RobotNode
@@ -62,10 +63,14 @@ def run_no_ball(node: RobotNode) -> dict[str, Any]:
             node.forces.forget()
 
     stopped_by, stop_ms, a = None, None, None
-    seq = RobotSequence(robot, seq_cfg, on_event=on_event)
+    # built here rather than by the sequence, so that the recording taps it from the start
+    controller = Controller(model, seq_cfg.controller)
+    seq = RobotSequence(robot, seq_cfg, on_event=on_event, controller=controller)
     node.t0_wall = time.monotonic()
     try:
         robot.configure()
+        node.start_recording(robot, controller)  # ramp included: every tick is recorded
+        node.t0_wall = time.monotonic()  # the rate is the loop's, not the recorder's start
         f.lifecycle = lifecycle_code(State.ACTIVE)
         node.wire.event("INFO", f"active ({cfg.backend}, clock {cfg.clock}, no-ball task)")
         seq.begin()
@@ -105,6 +110,7 @@ def run_no_ball(node: RobotNode) -> dict[str, Any]:
         wall = time.monotonic() - node.t0_wall
         overruns = robot.late_tick_count() if isinstance(robot, Paced) else 0
         robot_ticks, t_last = robot.ticks, _t(robot)
+        node.stop_recording()
         robot.close()
         f.lifecycle = lifecycle_code(State.FINALIZED)
         node.wire.event("INFO", "finalized")

@@ -7,7 +7,10 @@ bound methods *on the instances* (never the classes, so other backends and contr
 the process are untouched, and ``isinstance`` checks such as ``Paced`` still hold):
 
 - ``backend.write``: every command written is one recorded tick (frame = the frame the
-  backend last read, the command sent, the command applied);
+  backend last read, the command sent, the command applied);  after a controller tick
+  the "sent" command recorded is the controller's own (its targets and q'): a loop may
+  transform it before writing (the no-ball task folds the feed-forward velocity into the
+  targets for a position-only robot); what the backend applied is ``target_applied``;
 - ``controller.tick``: the reference the controller was given and how it started, so that
   the tick row carries what ``hoapstack replay --mode controller`` needs
   (``ControlTick.controlled``, ``ref_*``); a ``take_over``'s targets in force go once to
@@ -53,7 +56,7 @@ class RecordingTap:
     def __init__(self, recorder: Recorder, backend, controller=None):
         self.recorder = recorder
         self.backend = backend
-        self._pending: tuple[Any, int, Any] | None = None  # frame, controlled, reference
+        self._pending: tuple[Any, int, Any, Any] | None = None  # frame, controlled, ref, cmd
         self._controller: Any = None
         self._write = backend.write
         backend.write = self._on_write  # instance attribute: shadows the class's method
@@ -76,7 +79,7 @@ class RecordingTap:
                     msg = ControllerStart(self.recorder.config.robot_id, 0, frame.t,
                                           self.recorder.next_tick, tuple(q_from))
                     self.recorder.record(ch.CONTROL_START, msg, frame.t)
-            self._pending = (frame, kind, reference)
+            self._pending = (frame, kind, reference, command)
             return command
 
         controller.tick = tick
@@ -91,14 +94,14 @@ class RecordingTap:
         applied = self._write(command)
         pending, self._pending = self._pending, None
         frame = self.backend.last_frame
-        control = None
+        control, sent = None, command
         if pending is not None and self._controller is not None:
-            frame = pending[0]  # the frame the controller saw
+            frame, sent = pending[0], pending[3]  # the frame the controller saw, its output
             control = wholebody_internals(self._controller, pending[1], pending[2])
         elif self._controller is not None and self._controller.start is not None:
             control = wholebody_internals(self._controller)  # its last state, not running
         if frame is not None:
-            self.recorder.tick(frame, command, applied, control)
+            self.recorder.tick(frame, sent, applied, control)
         return applied
 
 

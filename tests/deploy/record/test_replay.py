@@ -113,6 +113,31 @@ def test_deploy_lockstep_records_and_replays_to_zero(tmp_path):
     assert any("phase stop" in e for e in a["events.text"])
 
 
+@pytest.mark.skipif(not LEARNED.is_file(), reason="no examples/learned.npz")
+def test_deploy_no_ball_records_and_replays_to_zero(tmp_path):
+    """The no-ball task (RobotSequence: ramp, settle, take-over, task, stop) on DART."""
+    path = tmp_path / "noball.mcap"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+    cli = [sys.executable, "-m", "hoapstack.cli"]
+    run = subprocess.run([*cli, "deploy", "--json", "--policy", str(LEARNED), "--backend",
+                          "dart", "--task", "no-ball", "--clock", "lockstep", "--ramp", "0.5",
+                          "--duration", "1.0", "--record", str(path)], env=env,
+                         capture_output=True, text=True, timeout=150, stdin=subprocess.DEVNULL)
+    assert run.returncode == 0, run.stderr[-2000:]
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    assert out["recording"] == str(path) and out["fell"] is False and out["task"] == "no-ball"
+    got = replay_controller(path)
+    assert got["max_divergence"] == 0.0 and got["start"] == "take_over", got
+    a = load_arrays(path)
+    controlled = a["control.controlled"]
+    # the ramp and settle (0.5 + 0.5 s) before the take-over, the frozen targets after
+    first = int(np.flatnonzero(controlled)[0])
+    assert controlled[first] == 3 and not controlled[:first].any() and controlled[-1] == 0
+    assert first >= 1000 and got["ticks"] == int((controlled > 0).sum()) >= 1500
+    assert len(a["cmd/com_velocity.seq"]) == out["commands_received"] >= 10
+
+
 @pytest.mark.parametrize("speed", [None, 4.0])
 def test_republish_puts_every_message_at_the_recorded_timing(sim_recording, speed):
     """A second session on loopback counts every message of every channel, in order."""
