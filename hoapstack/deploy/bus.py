@@ -155,10 +155,12 @@ class Bus:
         robot_id, limits = self.keys.robot_id, self.limits
 
         def handle(sample: zenoh.Sample) -> None:
+            data = sample.payload.to_bytes()
             try:
-                msg = receive(kind, sample.payload.to_bytes(), robot_id=robot_id, limits=limits)
+                msg = receive(kind, data, robot_id=robot_id, limits=limits)
             except PayloadRejected as e:
                 if on_reject is not None:
+                    e.size = len(data)  # for the receiver's log (the recording's event)
                     on_reject(e)
                 return
             on_message(msg)

@@ -68,8 +68,9 @@ class PayloadRejected(DeployError):
     Attributes:
         code: the kind of problem (count by this).
         reason: what exactly, e.g. ``"robot id 'other' is not 'hoap2'"``.
+        size: the payload's length in bytes, when the receiver knows it (the bus sets it).
     """
 
-    def __init__(self, code: Reject, reason: str):
-        self.code, self.reason = code, reason
+    def __init__(self, code: Reject, reason: str, size: int | None = None):
+        self.code, self.reason, self.size = code, reason, size
         super().__init__(reason)

@@ -125,8 +125,9 @@ def wait_tick(ep: str, tick: int, timeout: float = 60.0) -> RobotState | None:
     return None
 
 
-def test_lockstep_equals_eval_and_bad_payloads_change_nothing(procs, eval_momentum):
-    ep, robot, _ = nodes(procs, "--clock", "lockstep", policy=False)
+def test_lockstep_equals_eval_and_bad_payloads_change_nothing(procs, eval_momentum, tmp_path):
+    record = tmp_path / "bad.mcap"
+    ep, robot, _ = nodes(procs, "--clock", "lockstep", "--record", str(record), policy=False)
     injector = procs([sys.executable, str(CHILD), "--connect", ep, "--lifetime", "60"])
     assert injector.wait_line("ready", 30) is not None  # the robot waits for a policy
     procs(deploy("policy", "--no-listen", "--connect", ep))
@@ -141,6 +142,39 @@ def test_lockstep_equals_eval_and_bad_payloads_change_nothing(procs, eval_moment
     assert min(by[k] for k in ("version", "robot_id", "bounds", "not_finite")) >= 5
     assert out["estops_rejected_by"].get("robot_id", 0) >= 5  # another robot's stop
     assert out["commands_received"] == 28  # one per decision, t in [0.5, 1.9) s
+    _rejections_and_status_recorded(record, out)
+
+
+def _rejections_and_status_recorded(path: Path, out: dict) -> None:
+    """The recording (read with mcap's reader and ROS 2 decoder) holds an event per payload
+    rejected while it recorded, with its code and size, and the Status at 10 Hz."""
+    import re
+
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    rejected, status = [], []
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, message, msg in reader.iter_decoded_messages(["/rejected", "/status"]):
+            (rejected if channel.topic == "/rejected" else status).append((message.log_time, msg))
+    fields = [re.match(r"rejected (\w+) payload: code=(\w+) size=(\d+) bytes, (\d+) ", m.text)
+              for _, m in rejected]
+    assert rejected and all(fields), [m.text for _, m in rejected[:3]]
+    codes = {(g[0], g[1]) for g in (f.groups() for f in fields if f)}
+    by = out["commands_rejected_by"]
+    assert {(w, c) for w, c in codes if w == "command"} == {("command", c) for c in by}
+    assert ("estop", "robot_id") in codes
+    sizes = {int(f.group(3)) for f in fields if f and f.group(2) == "size"}
+    assert 11 in sizes  # b"\x00\x01\x00\x00garbage"
+    counts = [int(f.group(4)) for f in fields if f and f.group(1) == "command"]
+    assert counts == sorted(counts) and counts[-1] <= out["commands_rejected"]
+    # ~10 Hz of robot clock while the controller ran (2.4 s), counters that only grow
+    assert len(status) >= 20
+    assert all(m.tick_rate > 0 and m.lifecycle == 2 for _, m in status[:-1])
+    rej = [m.commands_rejected for _, m in status]
+    assert rej == sorted(rej) and 0 < rej[-1] <= out["commands_rejected"]
+    assert [m.seq for _, m in status] == sorted(m.seq for _, m in status)
 
 
 def test_realtime_punches_and_holds_when_the_policy_is_killed(procs, eval_momentum):

@@ -39,7 +39,8 @@ from typing import Any
 
 from hoapstack.constants import TICK
 from hoapstack.deploy.bus import Bus
-from hoapstack.deploy.messages import ComVelocityCommand, Event, RobotState
+from hoapstack.deploy.errors import PayloadRejected
+from hoapstack.deploy.messages import LEVELS, ComVelocityCommand, Event, RobotState
 from hoapstack.deploy.nodes.handovers import ForceSteps
 from hoapstack.deploy.nodes.inbox import Inbox
 from hoapstack.deploy.nodes.robot_wire import LoopFigures, RobotWire
@@ -150,6 +151,13 @@ class RobotNode:
         self._clock: Any = lambda: 0.0  # robot clock [s] for the recorded messages
         self._inbox_command = self.inbox.on_command
         self.inbox.on_command = self._on_command  # type: ignore[method-assign]  # recorded
+        self._inbox_rejected = {"command": self.inbox.on_command_rejected,
+                                "estop": self.inbox.on_estop_rejected}
+        self._rejections = 0  # rejected payloads recorded
+        self.inbox.on_command_rejected = (  # type: ignore[method-assign]
+            lambda err: self._on_rejected("command", err))
+        self.inbox.on_estop_rejected = (  # type: ignore[method-assign]
+            lambda err: self._on_rejected("estop", err))
         self.figures = LoopFigures()
         self.wire = RobotWire(bus, self.inbox, self.figures)
         self.watchdog = StalenessWatchdog(config.stale_timeout)
@@ -184,6 +192,8 @@ class RobotNode:
             wire._state_pub, tap.recorder, ch.STATE, RobotState.NAME, clock)
         wire._event_pub = RecordedPublisher(  # type: ignore[assignment]
             wire._event_pub, tap.recorder, ch.EVENTS, Event.NAME, clock)
+        # every Status made: the queryable's replies and the loop's 10 Hz (progress)
+        wire.on_status = lambda msg: tap.recorder.record(ch.STATUS, msg, clock())
 
     def _on_command(self, cmd: ComVelocityCommand) -> None:
         """A valid command from Zenoh's thread: to the inbox, and recorded with its receipt."""
@@ -193,11 +203,29 @@ class RobotNode:
             rec[1].recorder.command(cmd.encode(), cmd, self._clock(),
                                     age=time.time() - cmd.stamp)  # stamps are wall clock
 
+    def _on_rejected(self, what: str, err: PayloadRejected) -> None:
+        """A rejected payload from Zenoh's thread: counted by the inbox and, recording, an
+        event on ``/rejected`` (code, size, the count so far; logged at the receipt's robot
+        clock, stamped with the wall clock). Not published: a flood of garbage must not
+        become a flood of events on the network."""
+        self._inbox_rejected[what](err)
+        rec = self._recording
+        if rec is None:
+            return
+        counts = self.inbox.rejected if what == "command" else self.inbox.estop_rejected
+        self._rejections += 1
+        text = (f"rejected {what} payload: code={err.code} size={err.size} bytes, "
+                f"{sum(counts.values())} {what} payloads rejected so far: {err.reason}")
+        rec[1].recorder.record(ch.REJECTED, Event(
+            self.wire.robot_id, self._rejections, time.time(), level=LEVELS["WARN"],
+            source="robot/inbox", text=text[:Event.MAX_STRING]), self._clock())
+
     def stop_recording(self) -> None:
         """Finish the file (idempotent)."""
         if self._recording is not None:
             ctx, self._recording = self._recording[0], None
             wire = self.wire
+            wire.on_status = None
             for name in ("_state_pub", "_event_pub"):
                 pub = getattr(wire, name)
                 if isinstance(pub, RecordedPublisher):
@@ -240,11 +268,14 @@ class RobotNode:
         return False
 
     def progress(self, t: float, ticks: int, overruns: int) -> None:
-        """Every 100 ticks: the status figures; every 0.5 s of task clock a DEBUG Event."""
+        """Every 100 ticks: the status figures (a Status recorded); every 0.5 s of task
+        clock a DEBUG Event."""
         f = self.figures
         wall = time.monotonic() - self.t0_wall
         f.tick_rate = ticks / wall if wall > 0 else 0.0
         f.overruns = overruns
+        if self._recording is not None:
+            self.wire.status()  # recorded at 10 Hz (on_status)
         if t - self._last_progress >= 0.5 - 1e-9:
             self._last_progress = t
             self.wire.event("DEBUG", f"t={t:.2f} s, {f.tick_rate:.0f} ticks/s, commands "

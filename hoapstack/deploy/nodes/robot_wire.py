@@ -8,6 +8,7 @@ not wait on the network) and the :class:`~.inbox.Inbox` receives.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -69,6 +70,8 @@ class RobotWire:
 
     def __init__(self, bus: Bus, inbox: Inbox, figures: LoopFigures):
         self.bus, self.inbox, self.figures = bus, inbox, figures
+        self.on_status: Callable[[Status], None] | None = None
+        """Called with every Status made (queried or not), e.g. to record it."""
         k = bus.keys
         self.robot_id = k.robot_id
         self._state_pub = bus.publisher(k.state, RobotState)
@@ -107,15 +110,19 @@ class RobotWire:
         self._event_pub.put(msg.encode())
 
     def status(self) -> Status:
-        """The reply of the status queryable (runs on a Zenoh thread)."""
+        """The reply of the status queryable (runs on a Zenoh thread), also made by the
+        recording robot node at 10 Hz; every one goes to :attr:`on_status`."""
         f, inbox = self.figures, self.inbox
-        return Status(self.robot_id, self._next("status"), time.time(), lifecycle=f.lifecycle,
-                      mode=f.mode, tick_rate=f.tick_rate, overruns=f.overruns, health=f.health,
-                      link_frames=int(f.link.get("frames", 0)),
-                      link_errors=sum(int(f.link.get(k, 0)) for k in _LINK_ERRORS),
-                      link_timeouts=int(f.link.get("timeouts", 0)),
-                      commands_rejected=sum(inbox.rejected.values()),
-                      commands_stale=f.stale_events)
+        msg = Status(self.robot_id, self._next("status"), time.time(), lifecycle=f.lifecycle,
+                     mode=f.mode, tick_rate=f.tick_rate, overruns=f.overruns, health=f.health,
+                     link_frames=int(f.link.get("frames", 0)),
+                     link_errors=sum(int(f.link.get(k, 0)) for k in _LINK_ERRORS),
+                     link_timeouts=int(f.link.get("timeouts", 0)),
+                     commands_rejected=sum(inbox.rejected.values()),
+                     commands_stale=f.stale_events)
+        if self.on_status is not None:
+            self.on_status(msg)
+        return msg
 
     def close(self) -> None:
         """Undeclare the token first: peers learn at once that the robot node is gone."""

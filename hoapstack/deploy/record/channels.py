@@ -8,7 +8,8 @@
 | ``/state`` | ``hoapstack_msgs/msg/RobotState`` | as published |
 | ``/cmd/com_velocity`` | ``hoapstack_msgs/msg/ComVelocityCommand`` | as received |
 | ``/cmd/com_velocity/receipt`` | ``hoapstack_msgs/msg/CommandReceipt`` | as received |
-| ``/status`` | ``hoapstack_msgs/msg/Status`` | as queried |
+| ``/status`` | ``hoapstack_msgs/msg/Status`` | 10 Hz and as queried |
+| ``/rejected`` | ``hoapstack_msgs/msg/Event``: a payload rejected on receipt | as received |
 | ``/events`` | ``hoapstack_msgs/msg/Event`` | as emitted |
 | ``/rosout`` | ``rcl_interfaces/msg/Log``, the same events | as emitted |
 
@@ -32,6 +33,7 @@ STATE = "/state"
 COMMAND = "/cmd/com_velocity"
 COMMAND_RECEIPT = "/cmd/com_velocity/receipt"
 STATUS = "/status"
+REJECTED = "/rejected"
 EVENTS = "/events"
 
 STRING_NAME = "std_msgs/msg/String"
