@@ -67,7 +67,8 @@ def run_robot(plan: DeployPlan) -> dict[str, Any]:
     """Run the robot node in this process; its summary."""
     learned = load_learned(plan.policy)  # refuses another robot description's file
     with plan.bus.open(plan.robot_id) as bus:
-        node = RobotNode(bus, learned.task, plan.robot)
+        # the file read here is the one hashed into the recording (policy_sha256)
+        node = RobotNode(bus, learned.task, replace(plan.robot, policy=str(plan.policy)))
         try:
             return node.run()
         finally:

@@ -35,6 +35,7 @@ import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from hoapstack.constants import TICK
@@ -80,6 +81,8 @@ class RobotNodeConfig:
         servo_lead: k_d/k_p of the servos [s] for a backend that drops the feed-forward
             velocity (no-ball task); None: ``POSITION_ONLY_LEAD`` of the backend, else 0.
         record: MCAP file to record the run to (None: no recording).
+        policy: the learned file this node read its task from (the recording's
+            ``policy_sha256``; ``run_robot`` sets it).
     """
 
     backend: str = "dart"
@@ -100,6 +103,7 @@ class RobotNodeConfig:
     held_time: float = 0.2
     servo_lead: float | None = None
     record: str | None = None
+    policy: str | None = None
 
     def __post_init__(self) -> None:
         if self.clock not in CLOCKS:
@@ -176,8 +180,9 @@ class RobotNode:
             return
         conf = {"command": "deploy", "robot_node": dict(vars(self.config)),
                 "task": self.task_dict}
+        policy = Path(self.config.policy) if self.config.policy is not None else None
         ctx = recording(self.config.record, backend, controller, robot_id=self.wire.robot_id,
-                        configuration=conf)
+                        configuration=conf, policy=policy)
         tap = ctx.__enter__()
         self._recording = (ctx, tap)
 

@@ -4,8 +4,8 @@ Two records:
 
 - ``recording``: ``recording_version``, ``robot_id``, ``software_version``,
   ``git_revision`` (or ``unknown``), ``host``, ``command_line``, ``started_utc``,
-  ``urdf_sha256``, ``calibration_sha256``, ``policy_sha256`` (``none`` without a
-  policy), and ``schema.<type name>`` = the schema version of every type written;
+  ``urdf_sha256``, ``calibration_sha256``, ``policy_sha256`` and ``policy_file``
+  (``none`` without a policy: the hash of the file as this process read it), and ``schema.<type name>`` = the schema version of every type written;
 - ``configuration``: the caller's full configuration, one key per top-level entry, each
   value as JSON (MCAP metadata values are strings).
 """
@@ -53,6 +53,7 @@ def collect(robot_id: str, urdf: Path, calibration: Path | None, policy: Path | 
         "urdf_sha256": description_hash(urdf),
         "calibration_sha256": description_hash(calibration) if calibration else "none",
         "policy_sha256": description_hash(policy) if policy else "none",
+        "policy_file": str(policy) if policy else "none",
     }
     recording.update({f"schema.{name}": str(v) for name, v in sorted(schemas.items())})
     config = {str(k): json.dumps(v, default=str, sort_keys=True)

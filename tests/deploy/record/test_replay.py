@@ -17,6 +17,7 @@ from hoapstack.deploy.record.logs.export import load_arrays
 from hoapstack.deploy.record.replay import controller as replay_mod
 from hoapstack.deploy.record.replay.controller import NotReplayable, replay_controller
 from hoapstack.deploy.record.tap import recording
+from hoapstack.paths import description_hash
 from hoapstack.runtime.controllers import ControllerOptions
 from hoapstack.runtime.stance import run_stance
 
@@ -136,6 +137,9 @@ def test_deploy_no_ball_records_and_replays_to_zero(tmp_path):
     assert controlled[first] == 3 and not controlled[:first].any() and controlled[-1] == 0
     assert first >= 1000 and got["ticks"] == int((controlled > 0).sum()) >= 1500
     assert len(a["cmd/com_velocity.seq"]) == out["commands_received"] >= 10
+    # the policy file the run used, by its hash (the robot node read its task from it)
+    rec = json.loads(str(a["metadata"]))["recording"]
+    assert rec["policy_sha256"] == description_hash(LEARNED) and rec["policy_file"] == str(LEARNED)
 
 
 @pytest.mark.parametrize("speed", [None, 4.0])
