@@ -131,6 +131,9 @@ class TickState:
     force_total: float = 0.0
     fist: np.ndarray = field(default_factory=lambda: np.zeros(3))
     fist_target: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    arm_velocity: np.ndarray = field(default_factory=lambda: np.zeros(21))
+    """The arm task's part of q' in the CoM task's null space, q' - q'_1 = s N k [rad/s]
+    (:mod:`.ik.com_ik`); zeros without an arm task or in the safe hold."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -165,7 +168,7 @@ class Controller:
         self.compensator = ZmpCompensator(config.dt, config.zmp_gain, config.zmp_feedback)
         self.pid: InvertedPendulumPid | None = None
         self.safety = SafetyMonitor(config.safety, model.total_mass * GRAVITY)
-        self.state = TickState()
+        self.state = TickState(arm_velocity=np.zeros(len(model.joint_names)))
         self.ticks = 0
         self.irregular_ticks = 0
         self.q_target: np.ndarray | None = None
@@ -363,9 +366,15 @@ class Controller:
             s.fist[:] = ik.kin.fist  # measured
             v_fist = fist_vel + cfg.k_fist * (fist_ref - ik.fist_t)
         q_dot, _ = ik.solve_prepared(q_target, v_com, v_fist)
+        q1 = ik.primary_velocity
+        if q1 is None:
+            s.arm_velocity[:] = 0.0
+        else:
+            np.subtract(q_dot, q1, out=s.arm_velocity)
         return q_dot
 
     def _hold(self) -> JointCommand:
         """Safe hold: the targets stay where they are, no feed-forward velocity."""
         _, _, q_target = self._running()
+        self.state.arm_velocity[:] = 0.0
         return JointCommand(q_target.copy(), np.zeros_like(q_target))

@@ -64,17 +64,25 @@ class InvertedPendulumPid:
     Args:
         gains: PID gains.
         dt: tick [s].
+
+
+    Attributes:
+        terms: the last step's three terms of p_o' [m/s], (6,): K_P e (x, y), K_I E_{i+1}
+            (x, y), K_D (v' - v'_ref) (x, y); written in place each step (for logs and
+            recordings: their sum times dt is the step of p_o before the polygon).
     """
 
     def __init__(self, gains: PidGains, dt: float = TICK):
         self.gains, self.dt = gains, dt
         self.zmp_objective = np.zeros(2)
         self.integral = np.zeros(2)  # int (v - v_ref) dt [m]
+        self.terms = np.zeros(6)
 
     def reset(self, zmp_objective: np.ndarray) -> None:
         """Start with p_o at a point [m] (the measured ZMP) and no integral."""
         self.zmp_objective[:] = zmp_objective[:2]
         self.integral[:] = 0.0
+        self.terms[:] = 0.0
 
     def step(self, v: np.ndarray, a: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray,
              polygon: SupportPolygon | None = None) -> np.ndarray:
@@ -94,7 +102,7 @@ class InvertedPendulumPid:
         """
         g = self.gains
         integral, p_o = pid_step(self.zmp_objective, self.integral, v, a, v_ref, a_ref,
-                                 g.kp, g.ki, g.kd, self.dt)
+                                 g.kp, g.ki, g.kd, self.dt, self.terms)
         if polygon is not None and polygon.margin(p_o) < 0.0:
             p_o = polygon.project(p_o)
         else:
@@ -105,19 +113,28 @@ class InvertedPendulumPid:
 
 @njit(cache=True)
 def pid_step(p_o: np.ndarray, E: np.ndarray, v: np.ndarray, a: np.ndarray, v_ref: np.ndarray,
-             a_ref: np.ndarray, kp: float, ki: float, kd: float,
-             dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """E_{i+1} and p_{o,i+1} of :meth:`InvertedPendulumPid.step` (before the polygon).
+             a_ref: np.ndarray, kp: float, ki: float, kd: float, dt: float,
+             terms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """E_{i+1} and p_{o,i+1} of :meth:`InvertedPendulumPid.step` (before the polygon); the
+    three terms K_P e, K_I E_{i+1}, K_D (v' - v'_ref) into ``terms`` (6,) (x, y each).
 
     Compiled (numba): a handful of 2-vector operations in one call instead of one
-    interpreter dispatch each; ``tests/wholebody`` checks it against numpy.
+    interpreter dispatch each; ``tests/wholebody`` checks it against numpy. Per axis the
+    sum is (P + I) + D, the order of the formula, so the result does not depend on the
+    terms being kept.
     """
-    e = v - v_ref
-    E_next = E + e * dt
-    return E_next, p_o + dt * (kp * e + ki * E_next + kd * (a - a_ref))
+    E_next = np.empty(2)
+    p_next = np.empty(2)
+    for i in range(2):
+        e = v[i] - v_ref[i]
+        E_next[i] = E[i] + e * dt
+        P, I, D = kp * e, ki * E_next[i], kd * (a[i] - a_ref[i])  # noqa: E741
+        terms[i], terms[2 + i], terms[4 + i] = P, I, D
+        p_next[i] = p_o[i] + dt * (P + I + D)
+    return E_next, p_next
 
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) :func:`pid_step` before a controller's loop."""
     z = np.zeros(2)
-    pid_step(z, z, z, z, z, z, 1.0, 1.0, 1.0, 1e-3)
+    pid_step(z, z, z, z, z, z, 1.0, 1.0, 1.0, 1e-3, np.zeros(6))

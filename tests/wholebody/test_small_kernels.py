@@ -69,10 +69,14 @@ def test_pid_step_is_the_numpy_formula():
     kp, ki, kd, dt = 1.7, 2.3, 0.9, 1e-3
     for _ in range(20):
         p_o, E, v, a, v_ref, a_ref = RNG.normal(size=(6, 2))
-        E_next, p_next = ip_pid.pid_step(p_o, E, v, a, v_ref, a_ref, kp, ki, kd, dt)
+        terms = np.full(6, np.nan)
+        E_next, p_next = ip_pid.pid_step(p_o, E, v, a, v_ref, a_ref, kp, ki, kd, dt, terms)
         e = v - v_ref
         assert _close(E_next, E + e * dt)
         assert _close(p_next, p_o + dt * (kp * e + ki * (E + e * dt) + kd * (a - a_ref)))
+        P, I, D = terms.reshape(3, 2)  # noqa: E741
+        assert _close(P, kp * e) and _close(I, ki * (E + e * dt)) and _close(D, kd * (a - a_ref))
+        assert np.array_equal(p_next, p_o + dt * (P + I + D))  # the terms are what was summed
 
 
 @pytest.mark.parametrize("beta", [0.25, 1.0])

@@ -7,7 +7,8 @@ messages (:data:`~.log_messages.TICK_TYPES`) elsewhere. Layout (:data:`FIELDS`):
 
 ``t tick health has_truth zmp_margin force_total com_error controlled ref_mode | q dq q_sent
 q_applied dq_ff | sole gyro accel | com_true base_pose | com com_velocity com_desired zmp
-zmp_desired pid_integral fist fist_target ref_position ref_velocity ref_acceleration``
+zmp_desired pid_integral pid_p pid_i pid_d fist fist_target arm_velocity ref_position
+ref_velocity ref_acceleration``
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ FIELDS: tuple[tuple[str, int], ...] = (
     ("sole_forces", 8), ("gyro", 3), ("accel", 3),
     ("com_true", 3), ("base_pose", 7),
     ("com", 3), ("com_velocity", 3), ("com_desired", 2), ("zmp", 2), ("zmp_desired", 2),
-    ("pid_integral", 2), ("fist", 3), ("fist_target", 3),
+    ("pid_integral", 2), ("pid_p", 2), ("pid_i", 2), ("pid_d", 2),
+    ("fist", 3), ("fist_target", 3), ("arm_velocity", _J),
     ("ref_position", 2), ("ref_velocity", 2), ("ref_acceleration", 2),
 )
 N_SCALARS = 5
@@ -52,7 +54,8 @@ def _zeros(n: int) -> np.ndarray:
 
 _ZEROS_J, _ZEROS_3, _ZEROS_7 = _zeros(_J), _zeros(3), _zeros(7)
 _NO_CONTROL = (0.0, 0.0, 0.0, 0, 0, _zeros(3), _zeros(3), _zeros(2), _zeros(2), _zeros(2),
-               _zeros(2), _zeros(3), _zeros(3), _zeros(2), _zeros(2), _zeros(2))
+               _zeros(2), _zeros(6), _zeros(3), _zeros(3), _zeros(_J), _zeros(2), _zeros(2),
+               _zeros(2))
 _REF_MODES = {"position": 1, "velocity": 2}
 
 
@@ -107,14 +110,18 @@ def wholebody_internals(controller, controlled: int = 0, reference=None) -> tupl
             (None: it held its start).
     """
     s, pid = controller.state, controller.pid
-    integral = pid.integral if pid is not None else _NO_CONTROL[10]
+    if pid is not None:
+        integral, terms = pid.integral, pid.terms  # terms: P, I, D (x, y each)
+    else:
+        integral, terms = _NO_CONTROL[10], _NO_CONTROL[11]
     if reference is None:
         mode, ref = 0, _NO_CONTROL[-3:]
     else:
         mode = _REF_MODES[reference.mode]
         ref = (reference.position, reference.velocity, reference.acceleration)
     return (s.zmp_margin, s.force_total, s.com_error, controlled, mode, s.com, s.com_velocity,
-            s.com_ref, s.zmp, s.zmp_objective, integral, s.fist, s.fist_target, *ref)
+            s.com_ref, s.zmp, s.zmp_objective, integral, terms, s.fist, s.fist_target,
+            s.arm_velocity, *ref)
 
 
 def indices(cls: type[Message]) -> np.ndarray:

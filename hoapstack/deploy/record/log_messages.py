@@ -76,7 +76,7 @@ class ControlTick(Message):
     """The whole-body controller's estimate and internals of one control tick (1 kHz)."""
 
     NAME = "hoapstack_msgs/msg/ControlTick"
-    SCHEMA_VERSION = 2  # 2: controlled, ref_* (the replay's inputs)
+    SCHEMA_VERSION = 3  # 2: controlled, ref_* (the replay's inputs); 3: PID terms, arm q'
 
     t: float = wire("float64", "[s] robot clock (the sensor frame stamp)")
     tick: int = wire("uint64", "control tick index since the recording started")
@@ -90,8 +90,15 @@ class ControlTick(Message):
     com_error: float = wire("float64", "[m] CoM error the safety monitor checks")
     pid_integral: tuple[float, ...] = wire("float64[2]",
                                            "[m] IP PID integral term, int (v - v_ref) dt")
+    pid_p: tuple[float, ...] = wire("float64[2]", "[m/s] IP PID P term of p_o', K_P (v - v_ref)")
+    pid_i: tuple[float, ...] = wire("float64[2]", "[m/s] IP PID I term of p_o', K_I E")
+    pid_d: tuple[float, ...] = wire("float64[2]",
+                                    "[m/s] IP PID D term of p_o', K_D (v' - v'_ref)")
     fist: tuple[float, ...] = wire("float64[3]", "[m] measured right fist, torso frame")
     fist_target: tuple[float, ...] = wire("float64[3]", "[m] fist reference, torso frame")
+    arm_velocity: tuple[float, ...] = wire(f"float64[{N_JOINTS}]",
+                                           "[rad/s] arm task's null-space part of q', "
+                                           "q' - q'_1 (0 without an arm task)")
     controlled: int = wire("uint16", "0: no controller this tick (ramp, frozen targets); "
                                     "1: tick; 2: first tick, measured start; 3: take_over")
     ref_mode: int = wire("uint16", "CoM reference given: 0 none (hold the start), "

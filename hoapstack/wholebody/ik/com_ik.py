@@ -157,6 +157,12 @@ class ComIk:
         return self.counters.speed_scalings
 
     @property
+    def primary_velocity(self) -> np.ndarray | None:
+        """q'_1 [rad/s], (21,), of the last solve with the arm task (None without one):
+        ``q' - primary_velocity`` is the arm's null-space part (s N k)."""
+        return self._q1
+
+    @property
     def com_t(self) -> np.ndarray:
         """CoM [m] at the target posture of the last :meth:`prepare`, (3,), torso frame."""
         return self.target.com

@@ -93,6 +93,35 @@ def test_the_recording_shows_the_robot_standing(recorded):
     np.testing.assert_allclose(a["joints.target_applied"], a["joints.target_sent"], atol=1e-9)
 
 
+def test_controller_internals_decode_and_are_what_moved_the_controller(recorded, decoded, model):
+    """/control's IP PID terms and the arm's null-space q', through the ROS 2 decoder.
+
+    The terms are the ones integrated: the objective ZMP moved by dt (P + I + D) each tick
+    it stayed inside the polygon. The arm part moves neither the CoM nor the feet: the
+    primary task's Jacobian at the measured posture maps it to ~0.
+    """
+    from hoapstack.wholebody.ik.com_ik import task_jacobian
+    from hoapstack.wholebody.kinematics import Kinematics
+
+    ctrl = [m for _, _, m in decoded[ch.CONTROL]]
+    joints = [m for _, _, m in decoded[ch.JOINTS]]
+    zd = np.array([c.zmp_desired for c in ctrl])
+    pid = np.array([np.r_[c.pid_p, c.pid_i, c.pid_d] for c in ctrl])  # (n, 6)
+    step = np.diff(zd, axis=0)
+    summed = 1e-3 * (pid[1:, 0:2] + pid[1:, 2:4] + pid[1:, 4:6])
+    np.testing.assert_allclose(step[10:], summed[10:], atol=1e-12)
+    assert np.abs(pid[10:, 0:2]).max() > 1e-5 and np.abs(pid[10:, 4:6]).max() > 1e-5
+    arm = np.array([c.arm_velocity for c in ctrl])
+    ff = np.array([j.velocity_ff for j in joints])
+    assert np.abs(arm[10:]).max() > 1e-6  # the fist hold is a live task
+    kin = Kinematics(model)
+    for k in (200, 1200, 2200):
+        kin.update(np.array(joints[k].position))
+        J = task_jacobian(kin)
+        # the CoM and feet rows see the arm part ~0 (damped pseudo-inverse: not exactly)
+        assert np.linalg.norm(J @ arm[k]) < 1e-3 * max(np.linalg.norm(J @ ff[k]), 1e-3), k
+
+
 def test_urdf_attachment_description_and_metadata(recorded, decoded):
     urdf = default_urdf().read_text()
     with open(recorded.path, "rb") as f:
