@@ -5,9 +5,10 @@ Three processes on this host: the emulator (a pty, DART underneath), the robot n
 complete: no fall by what the robot senses and by the plant's ground truth, the policy's
 commands received, the time taken from the frames' stamps, the overruns counted and the
 shortfall from 1 kHz reported; the run is recorded and a fresh controller replays it to a
-divergence of exactly 0 (``hoapstack replay --mode controller``). The serial loop runs at about half rate here (the plant
-shares the 2 cores), so the host deadline is 0.2 s: the default 20 ms is a real robot's
-and trips on a scheduling gap of a loaded machine, not on the robot.
+divergence of exactly 0 (``hoapstack replay --mode controller``). The serial loop runs at
+about half rate here (the plant shares the 2 cores), so the host deadline is 0.2 s: the
+default 20 ms is a real robot's and trips on a scheduling gap of a loaded machine, not on
+the robot.
 """
 
 from __future__ import annotations

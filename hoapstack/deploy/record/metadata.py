@@ -5,7 +5,8 @@ Two records:
 - ``recording``: ``recording_version``, ``robot_id``, ``software_version``,
   ``git_revision`` (or ``unknown``), ``host``, ``command_line``, ``started_utc``,
   ``urdf_sha256``, ``calibration_sha256``, ``policy_sha256`` and ``policy_file``
-  (``none`` without a policy: the hash of the file as this process read it), and ``schema.<type name>`` = the schema version of every type written;
+  (``none`` without a policy: the hash of the file as this process read it), and
+  ``schema.<type name>`` = the schema version of every type written;
 - ``configuration``: the caller's full configuration, one key per top-level entry, each
   value as JSON (MCAP metadata values are strings).
 """
