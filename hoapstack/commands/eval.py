@@ -52,7 +52,7 @@ def run(args) -> int:
         from hoapstack.deploy.record.episodes import record_episodes
 
         result["recordings"] = record_episodes(args.record, policy, spec, args.runs,
-                                               args.spread)
+                                               args.spread, policy_file=args.policy)
     if args.json:
         print_json(result)
         return 0

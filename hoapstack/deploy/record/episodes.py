@@ -18,26 +18,28 @@ import numpy as np
 from hoapstack.deploy.record.tap import recording
 
 
-def _tapped(env, path: Path, stack: contextlib.ExitStack, configuration: dict) -> None:
+def _tapped(env, path: Path, stack: contextlib.ExitStack, configuration: dict,
+            policy_file: Path | None = None) -> None:
     """Record ``env``'s next episode: its backend and controller exist from ``before_start``."""
     inner = env.before_start
 
     def before_start():  # instance attribute: PunchEnv.reset calls self.before_start()
         stack.enter_context(recording(path, env.backend, env.controller,
-                                      configuration=configuration))
+                                      configuration=configuration, policy=policy_file))
         return inner()
 
     env.before_start = before_start
 
 
 def record_episodes(out_dir: str | Path, policy, spec, runs: int, spread: float,
-                    seed: int = 1000) -> list[dict[str, Any]]:
+                    seed: int = 1000, policy_file: Path | None = None) -> list[dict[str, Any]]:
     """Run and record the learned policy's ``runs`` episodes as ``evaluate`` draws them.
 
     Args:
         out_dir: directory for ``learned-<k>.mcap``.
         policy, spec: as for :func:`hoapstack.learning.evaluate.evaluate`.
         runs, spread, seed: the same as the evaluation's (the same starts).
+        policy_file: the learned file ``policy`` came from (its hash in the metadata).
 
     Returns:
         Per episode: ``file``, ``com_offset`` [m], ``momentum`` [kg m/s], ``fell``.
@@ -57,7 +59,7 @@ def record_episodes(out_dir: str | Path, policy, spec, runs: int, spread: float,
             with contextlib.ExitStack() as stack:
                 conf = {"command": "eval", "episode": k, "com_offset": float(offsets[k]),
                         "backend": env.backend_name, "backend_options": env.backend_fields}
-                _tapped(env, path, stack, conf)
+                _tapped(env, path, stack, conf, policy_file)
                 ep = run_episode(env, Job(policy, False, seed + k,
                                           {"com_offset": float(offsets[k])}))
         finally:

@@ -195,7 +195,9 @@ def test_eval_record_episode_replays_to_zero(tmp_path):
     from hoapstack.learning.evaluate import learned_task
 
     policy, spec = learned_task(LEARNED)
-    (ep,) = record_episodes(tmp_path, policy, spec, runs=1, spread=0.0)
+    (ep,) = record_episodes(tmp_path, policy, spec, runs=1, spread=0.0, policy_file=LEARNED)
     assert ep["fell"] is False and ep["momentum"] > 0.03  # the ball was punched
     got = replay_controller(ep["file"])
     assert got["max_divergence"] == 0.0 and got["ticks"] == 1900
+    rec = json.loads(str(load_arrays(ep["file"])["metadata"]))["recording"]
+    assert rec["policy_sha256"] == description_hash(LEARNED)
