@@ -115,6 +115,7 @@ class WholeBodyRun:
             "limit_count": int(c.limit_counts.sum()),
             "limits": {c.model.joint_names[i]: int(k) for i, k in enumerate(c.limit_counts) if k},
             "safety_trip": c.tripped,
+            **c.com_bias.summary(),
         }
         if c.config.punch is not None:
             out["ball_momentum"] = self.ball_momentum()

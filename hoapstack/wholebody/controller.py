@@ -48,6 +48,7 @@ from hoapstack.exceptions import HoapError
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
 from hoapstack.wholebody import estimator, ip_pid, zmp, zmp_compensation
+from hoapstack.wholebody.com_bias import ComBiasEstimate
 from hoapstack.wholebody.estimator import FlatFeetEstimator
 from hoapstack.wholebody.ik.com_ik import LEFT, ComIk, IkWeights
 from hoapstack.wholebody.ip_pid import InvertedPendulumPid, PidGains
@@ -168,6 +169,7 @@ class Controller:
         self.compensator = ZmpCompensator(config.dt, config.zmp_gain, config.zmp_feedback)
         self.pid: InvertedPendulumPid | None = None
         self.safety = SafetyMonitor(config.safety, model.total_mass * GRAVITY)
+        self.com_bias = ComBiasEstimate()  # watched, not acted on (.com_bias)
         self.state = TickState(arm_velocity=np.zeros(len(model.joint_names)))
         self.ticks = 0
         self.irregular_ticks = 0
@@ -257,6 +259,7 @@ class Controller:
             return self._hold()
         if zmp is not None:  # without contact keep the last ZMP; the monitor counts the ticks
             s.zmp[:] = zmp
+            self.com_bias.see(zmp, est.com, est.com_velocity)
         s.zmp_margin = start.polygon.margin(s.zmp)
         ref = reference if reference is not None else start.hold
         s.com_error = self._com_error(ref)

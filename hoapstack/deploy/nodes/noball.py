@@ -124,7 +124,8 @@ def run_no_ball(node: RobotNode) -> dict[str, Any]:
         task="no-ball", ball_momentum=None,
         end_reason=fell or ("time" if state["stop"] == "end" else stopped_by),
         stopped_by=stopped_by, estop_receipt_to_stop_ms=stop_ms,
-        ended_held=fell is None and seq.done, commands_refused=seq.rejected)
+        ended_held=fell is None and seq.done, commands_refused=seq.rejected,
+        **controller.com_bias.summary())
 
 
 def _t(robot) -> float:

@@ -207,7 +207,8 @@ def run_punch(node: RobotNode) -> dict[str, Any]:
         fell=fell, ticks=env.ticks, t=env.t, robot_ticks=robot_ticks, wall=wall,
         overruns=overruns, task="punch", ball_momentum=result.get("ball_momentum"),
         end_reason=result.get("end_reason"), stopped_by=stopped_by,
-        estop_receipt_to_stop_ms=stop_ms, ended_held=fell is False)
+        estop_receipt_to_stop_ms=stop_ms, ended_held=fell is False,
+        **_com_bias(env))
 
 
 def _stop(node: RobotNode, env: DeployedPunch, hooks: PunchHooks, reason: str) -> float | None:
@@ -240,3 +241,9 @@ def _stop(node: RobotNode, env: DeployedPunch, hooks: PunchHooks, reason: str) -
     node.figures.lifecycle = lifecycle_code(State.INACTIVE)
     node.phase("done", _frame_t(env), f"deactivated ({reason})")
     return stop_ms
+
+
+def _com_bias(env: DeployedPunch) -> dict[str, Any]:
+    """The controller's CoM model-error estimate (:mod:`hoapstack.wholebody.com_bias`)."""
+    controller = getattr(env, "controller", None)
+    return controller.com_bias.summary() if controller is not None else {}
