@@ -9,7 +9,8 @@ The :class:`~hoapstack.hal.backend.Backend` contract is what every controller ne
 (frames in, commands out, ground truth in ``SensorFrame.truth`` when the backend has
 it). Experiments need more from a simulator: to push the robot, to place the ball and
 read its mass, the posture it was built in, counts of servo torque saturations and of
-late ticks. A backend that offers one of these lists the ABC among its bases and
+late ticks; a runner needs to know when the wire drops the feed-forward velocity.
+A backend that offers one of these lists the ABC among its bases and
 implements its methods; callers test ``isinstance(backend, Pushable)`` (or call
 :func:`require`) instead of probing attributes, so a missing capability is a one-line
 error naming it rather than an ``AttributeError`` mid-run.
@@ -85,6 +86,26 @@ class Paced(abc.ABC):
     @abc.abstractmethod
     def late_tick_count(self) -> int:
         """Paced ticks whose work overran the 1 ms period."""
+
+
+class PositionOnly(abc.ABC):
+    """The backend's wire carries joint positions only: ``JointCommand.dq_ff`` is dropped.
+
+    A runner that wants the feed-forward's effect folds it into the targets it sends,
+    q_t + lead q'_ff with lead = k_d/k_p of the servos: the PD torque
+    k_p (q_t + lead q'_ff - q) - k_d q' equals k_p (q_t - q) + k_d (q'_ff - q'), what a
+    servo taking q'_ff would apply (:class:`~hoapstack.runtime.sequence.RobotSequence`).
+    """
+
+    @abc.abstractmethod
+    def feed_forward_lead(self) -> float:
+        """k_d/k_p of the servos behind the wire [s] (0: fold nothing)."""
+
+
+def feed_forward_lead(backend: Any) -> float:
+    """The lead [s] to fold into ``backend``'s targets: its own when it is
+    :class:`PositionOnly`, else 0 (the backend takes the feed-forward velocity itself)."""
+    return float(backend.feed_forward_lead()) if isinstance(backend, PositionOnly) else 0.0
 
 
 def require(backend: Any, capability: type, doing: str) -> Any:

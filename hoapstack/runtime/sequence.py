@@ -37,6 +37,8 @@ target: a PD servo k_p (q_t - q) + k_d (q'_ff - q') without q'_ff is
 k_p (q_t - (k_d/k_p) q' - q) - k_d q', a lag of k_d/k_p (12.5 ms on the DART plant), and
 the CoM overshoots what the controller commands. ``feed_forward_lead`` = k_d/k_p folds the
 feed-forward into the targets sent, q_t + lead q' (no q'_ff): the same torque as with it.
+The backend knows its lead (``hal.capabilities.feed_forward_lead``: a
+:class:`~hoapstack.hal.capabilities.PositionOnly` backend's, else 0).
 """
 
 from __future__ import annotations

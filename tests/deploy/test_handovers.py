@@ -79,16 +79,33 @@ def test_every_handover_of_the_robot_node_is_bumpless(spawn):
     assert all(step <= MAX_STEP for step in steps.values()), steps
 
 
-def test_the_feed_forward_lead_is_hoap2s_and_refused_out_of_range():
-    from hoapstack.deploy.nodes.robot import RobotNodeConfig
+def test_the_feed_forward_lead_is_the_serial_backends_and_refused_out_of_range():
+    """The lead comes from the backend: hoap2 (position-only wire) 12.5 ms by default, set by
+    its --feed-forward-lead option; DART takes q'_ff itself (0)."""
+    from hoapstack.hal.capabilities import PositionOnly, feed_forward_lead
+    from hoapstack.hal.exceptions import HalError
+    from hoapstack.hal.registry import backend_class, make_backend, make_config
     from hoapstack.runtime.sequence import SequenceConfig, SequenceError
 
-    assert RobotNodeConfig(backend="hoap2").resolved_servo_lead() == 0.0125
-    assert RobotNodeConfig(backend="dart").resolved_servo_lead() == 0.0  # DART takes q'_ff
-    assert RobotNodeConfig(backend="hoap2", servo_lead=0.0).resolved_servo_lead() == 0.0
+    serial = make_backend("hoap2", port="loop://")
+    assert isinstance(serial, PositionOnly) and feed_forward_lead(serial) == 0.0125
+    assert feed_forward_lead(make_backend("hoap2", port="loop://", feed_forward_lead=0.0)) == 0
+    assert not issubclass(backend_class("dart"), PositionOnly)
+    assert feed_forward_lead(make_backend("mock")) == 0.0
     for bad in (-0.01, float("nan"), 1.0):
+        with pytest.raises(HalError, match="feed_forward_lead"):
+            make_config("hoap2", port="loop://", feed_forward_lead=bad)
         with pytest.raises(SequenceError, match="feed_forward_lead"):
             SequenceConfig(feed_forward_lead=bad)
+
+
+def test_the_lead_is_a_hoap2_flag_of_deploy_and_refused_for_dart(capsys):
+    """The backend option mechanism offers --feed-forward-lead; a backend without it refuses."""
+    from hoapstack.cli import main
+
+    assert main(["deploy", "--backend", "dart", "--policy", "examples/learned.npz",
+                 "--feed-forward-lead", "0.01", "--no-record"]) != 0
+    assert "--feed-forward-lead is not an option of backend 'dart'" in capsys.readouterr().err
 
 
 def test_force_steps_see_a_lasting_jump_but_not_a_one_tick_contact_spike():
@@ -112,3 +129,16 @@ def test_force_steps_see_a_lasting_jump_but_not_a_one_tick_contact_spike():
     for frame in frames([70.0] * 5 + [74.0] + [70.0] * 10):
         spike.see(frame)
     assert spike.summary()["stop"] == 0.0
+
+
+def test_the_lead_flag_reaches_the_hoap2_backend_of_a_deploy_plan():
+    from hoapstack.cli import build_parser
+    from hoapstack.commands.deploy import _plan
+    from hoapstack.hal.capabilities import feed_forward_lead
+    from hoapstack.hal.registry import make_backend
+
+    args = build_parser().parse_args(["deploy", "--backend", "hoap2", "--port", "loop://",
+                                      "--policy", "examples/learned.npz", "--no-record",
+                                      "--feed-forward-lead", "0.02"])
+    options = _plan(args).robot.backend_options
+    assert feed_forward_lead(make_backend("hoap2", **options)) == 0.02

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 from hoapstack.constants import TICK
 from hoapstack.deploy.nodes.robot_wire import IDLE, SAFE_HOLD, TRACKING, lifecycle_code
-from hoapstack.hal.capabilities import Paced
+from hoapstack.hal.capabilities import Paced, feed_forward_lead
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.registry import make_backend
 from hoapstack.model import Hoap2Model
@@ -46,7 +46,7 @@ def run_no_ball(node: RobotNode) -> dict[str, Any]:
     seq_cfg = SequenceConfig(ramp_time=cfg.ramp, settle_time=cfg.settle, blend_time=cfg.blend,
                              stop_time=cfg.stop_time, held_time=cfg.held_time,
                              v_max=float(T["v_max"]),
-                             feed_forward_lead=cfg.resolved_servo_lead())
+                             feed_forward_lead=feed_forward_lead(robot))
     state: dict[str, Any] = {"k0": None, "t0": None, "fell": None, "falls": None, "stop": None}
 
     def on_event(ev: PhaseEvent) -> None:

@@ -51,10 +51,6 @@ from hoapstack.hal.registry import backend_class
 
 CLOCKS = ("realtime", "lockstep")
 TASKS = ("auto", "punch", "no-ball")
-# Backends whose wire carries joint positions only, and the k_d/k_p of the servos behind it
-# [s] (hoapstack.runtime.sequence: the feed-forward folded into the targets). hoap2: the
-# emulator's DART plant (5 / 400); identify the real robot's from a step response.
-POSITION_ONLY_LEAD = {"hoap2": 0.0125}
 
 
 @dataclass(frozen=True)
@@ -76,8 +72,6 @@ class RobotNodeConfig:
         blend: CoM reference blends (stale, resume, stop) [s].
         stop_time: decelerate and hold before freezing the targets (end, signal).
         held_time: frozen targets before deactivating.
-        servo_lead: k_d/k_p of the servos [s] for a backend that drops the feed-forward
-            velocity (no-ball task); None: ``POSITION_ONLY_LEAD`` of the backend, else 0.
         record: MCAP file to record the run to (None: no recording).
     """
 
@@ -97,7 +91,6 @@ class RobotNodeConfig:
     blend: float = 0.2
     stop_time: float = 0.5
     held_time: float = 0.2
-    servo_lead: float | None = None
     record: str | None = None
 
     def __post_init__(self) -> None:
@@ -105,12 +98,6 @@ class RobotNodeConfig:
             raise ValueError(f"clock must be one of {CLOCKS}, got {self.clock!r}")
         if self.task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {self.task!r}")
-
-    def resolved_servo_lead(self) -> float:
-        """The feed-forward lead [s] the sequence folds into the targets (0: none)."""
-        if self.servo_lead is not None:
-            return self.servo_lead
-        return POSITION_ONLY_LEAD.get(self.backend, 0.0)
 
     def resolved_task(self) -> str:
         """"punch" or "no-ball" for this backend."""

@@ -36,7 +36,7 @@ import numpy as np
 
 from hoapstack.calibration import load_calibration
 from hoapstack.hal.backend import Backend
-from hoapstack.hal.capabilities import Paced
+from hoapstack.hal.capabilities import Paced, PositionOnly
 from hoapstack.hal.config import check_fields
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
@@ -53,7 +53,7 @@ log = logging.getLogger(__name__)
 ON_LOSS = {"hold": P.OnLoss.HOLD, "power_down": P.OnLoss.POWER_DOWN}
 
 
-class SerialBackend(Backend, Paced):
+class SerialBackend(Backend, Paced, PositionOnly):
     """HOAP-2 over a serial link (settings: :class:`~hoapstack.hal.serial.config.SerialConfig`).
 
     Args:
@@ -190,6 +190,11 @@ class SerialBackend(Backend, Paced):
     def late_tick_count(self) -> int:
         """Paced ticks whose work overran the 1 ms period."""
         return int(self.late_ticks)
+
+    def feed_forward_lead(self) -> float:
+        """k_d/k_p of the servos [s] (``SerialConfig.feed_forward_lead``): the wire carries
+        positions only, ``_write`` drops ``dq_ff``."""
+        return float(self.config.feed_forward_lead)
 
     def estop(self) -> None:
         """Engage the device's emergency stop (servos off) and enter ERROR."""

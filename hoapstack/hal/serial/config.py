@@ -1,4 +1,5 @@
-"""The serial backend's settings: the port, the watchdogs, what a fault does, RT options.
+"""The serial backend's settings: the port, the watchdogs, what a fault does, RT options,
+the feed-forward lead of its position-only wire.
 
 Example::
 
@@ -9,15 +10,22 @@ Example::
 from __future__ import annotations
 
 import argparse
+import math
 from dataclasses import dataclass
 
-from hoapstack.argtypes import int_in_range, positive_float
+from hoapstack.argtypes import finite_float, int_in_range, positive_float
 from hoapstack.calibration import Calibration
 from hoapstack.hal.config import BackendConfig, option
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.serial.rt import RtOptions
 
 ON_LOSS_CHOICES = ("hold", "power_down")
+# k_d/k_p [s] of the servos behind the wire: the emulator's DART plant (5 / 400 N m s/rad per
+# N m/rad, hal/dart/servo.py). The calibration's [servo] gains (40, 0.2: 5 ms) are the real
+# robot's nominal ones and are not what the emulator runs; identify the real robot's lead from
+# a step response and pass --feed-forward-lead.
+DEFAULT_FEED_FORWARD_LEAD = 0.0125
+MAX_FEED_FORWARD_LEAD = 0.1
 
 
 def cpu_list(text: str) -> tuple[int, ...]:
@@ -54,6 +62,11 @@ class SerialConfig(BackendConfig):
             as the link answers (lock-step against the emulator).
         rt_priority, lock_memory, cpus: real-time options applied on configure
             (:class:`~hoapstack.hal.serial.rt.RtOptions`).
+        feed_forward_lead: k_d/k_p of the robot's position servos [s]. The wire carries
+            positions only, so a command's feed-forward velocity q'_ff is dropped; a runner
+            that wants its effect sends q_t + lead q'_ff instead, the same servo torque
+            k_p (q_t + (k_d/k_p) q'_ff - q) - k_d q' = k_p (q_t - q) + k_d (q'_ff - q')
+            (:class:`~hoapstack.hal.capabilities.PositionOnly`; 0 sends q_t alone).
     """
 
     port: str | None = option(None, help="serial device or pyserial URL (e.g. the emulator's "
@@ -75,6 +88,10 @@ class SerialConfig(BackendConfig):
     lock_memory: bool = option(False, help="mlockall the process (warns if refused)")
     cpus: tuple[int, ...] | None = option(None, help="pin the process to these CPUs, e.g. 1 "
                                                     "or 0,1", type=cpu_list, metavar="LIST")
+    feed_forward_lead: float = option(DEFAULT_FEED_FORWARD_LEAD,
+                                      help="k_d/k_p of the servos [s]: the feed-forward "
+                                           "velocity folded into the position targets "
+                                           "(0: none)", type=finite_float, metavar="S")
 
     def __post_init__(self):
         if not self.port:
@@ -83,6 +100,10 @@ class SerialConfig(BackendConfig):
         if self.on_loss not in ON_LOSS_CHOICES:
             raise HalError(f"on_loss must be one of {', '.join(ON_LOSS_CHOICES)}, "
                            f"got {self.on_loss!r}")
+        lead = self.feed_forward_lead
+        if not (math.isfinite(lead) and 0.0 <= lead <= MAX_FEED_FORWARD_LEAD):
+            raise HalError(f"feed_forward_lead must be 0..{MAX_FEED_FORWARD_LEAD} s (k_d/k_p "
+                           f"of the servos), got {lead!r}")
 
     @property
     def device_watchdog(self) -> float:
