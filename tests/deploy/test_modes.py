@@ -95,8 +95,8 @@ def robot(procs, ep: str, policy: Path = LEARNED) -> subprocess.Popen:
 
 
 def policy(procs, ep: str, mode: str, path: Path = LEARNED) -> subprocess.Popen:
-    # Through launch.run_policy: the CLI still refuses --mode joint-trajectory (commands/
-    # deploy.py's _plan, not this module's to change).
+    # Through launch.run_policy: a wall-clock duration bounds it (the CLI's policy node runs
+    # until a signal).
     code = ("import json, sys; from pathlib import Path; from hoapstack.deploy.nodes.launch "
             "import BusOptions, DeployPlan, run_policy; print(json.dumps(run_policy(DeployPlan("
             f"Path({str(path)!r}), mode={mode!r}, bus=BusOptions(listen=(), "

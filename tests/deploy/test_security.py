@@ -37,8 +37,35 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def fetch_trajectory(bus, source: str, say) -> None:
+    """Fetch a served joint trajectory as the robot node does (``TrajectoryPlayer.fetch``),
+    check it against the joint limits, and say what came: none, refused or accepted."""
+    from types import SimpleNamespace
+
+    from hoapstack.deploy.nodes.playback import TrajectoryPlayer
+    from hoapstack.deploy.trajectory import TrajectoryRefused, check_trajectory
+    from hoapstack.model import Hoap2Model
+
+    player = TrajectoryPlayer(SimpleNamespace(wire=SimpleNamespace(bus=bus)))  # type: ignore[arg-type]
+    if not player.fetch(timeout=3.0):
+        say("trajectory", source, "none")
+        return
+    if player.refused is not None or player.q is None:
+        say("trajectory", source, "refused")
+        return
+    m = Hoap2Model()
+    try:
+        check_trajectory(player.q, tuple(m.joint_names), m.lower, m.upper, m.velocity_limit)
+    except TrajectoryRefused:
+        say("trajectory", source, "refused")
+        return
+    say("trajectory", source, "accepted", len(player.q))
+
+
 def robot_main(config: str, lifetime: float) -> int:
-    """The robot node: report valid commands, e-stops and policy tokens; publish state."""
+    """The robot node: report valid commands, e-stops and policy tokens; publish state.
+    An e-stop whose source starts with ``fetch`` also fetches a joint trajectory (off
+    Zenoh's thread) and reports it."""
     from hoapstack.deploy.bus import Bus, make_config
     from hoapstack.deploy.messages import ComVelocityCommand, EStop, RobotState
 
@@ -51,9 +78,16 @@ def robot_main(config: str, lifetime: float) -> int:
 
     with Bus(make_config(config_file=config), ROBOT) as bus:
         k = bus.keys
+
+        def on_estop(source: str) -> None:
+            say("estop", source)
+            if source.startswith("fetch"):
+                threading.Thread(target=fetch_trajectory, args=(bus, source, say),
+                                 daemon=True).start()
+
         subs = [bus.subscribe(k.cmd_com_velocity, ComVelocityCommand,
                               lambda m: say("cmd", m.seq)),
-                bus.subscribe(k.estop, EStop, lambda m: say("estop", m.source))]
+                bus.subscribe(k.estop, EStop, lambda m: on_estop(m.source))]
         alive = bus.watch(k.alive_policies, lambda key, up: up and say("alive", key))
         token = bus.token(k.alive_robot)  # kept: dropping it undeclares it
         state = bus.publisher(k.state, RobotState)
@@ -219,6 +253,82 @@ def test_unlisted_lab_certificate_may_read_only(lab, robot, tmp_path):
         _send(s, 3, "rogue")
         seen = robot.drain(1.0)
         assert "cmd 3" not in seen and "estop rogue" not in seen, seen
+
+
+def _serve_and_fetch(node_dir: Path, name: str, robot: Child) -> tuple[str, int]:
+    """A policy node of ``name`` in joint-trajectory mode on ``node_dir``'s identity serves
+    the learned file's trajectory; the robot is asked to fetch it. (What the robot said,
+    how many queries reached the server.)"""
+    from hoapstack.deploy.bus import Bus
+    from hoapstack.deploy.keys import Keys
+    from hoapstack.deploy.messages import EStop
+    from hoapstack.deploy.nodes.policy import PolicyNode
+    from hoapstack.learning.export import load_learned
+
+    with Bus(zenoh.Config.from_file(str(node_dir / "zenoh.json5")), ROBOT) as bus:
+        node = PolicyNode(bus, load_learned(ROOT / "examples" / "learned.npz"),
+                          mode="joint-trajectory", name=name)
+        assert _states(bus.session), f"{name}: no state from the robot"
+        # After the queryable's declaration on the same link: if it passed, the query finds it.
+        bus.session.put(Keys(ROBOT).estop, EStop(ROBOT, 1, 0.0, f"fetch-{name}", "t").encode())
+        prefix = f"trajectory fetch-{name} "
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            said = [ln for ln in robot.drain(0.2) if ln.startswith(prefix)]
+            if said:
+                return said[0][len(prefix):], node.served
+        return "nothing", node.served
+
+
+@pytest.mark.timeout(90)
+def test_policy_serves_a_joint_trajectory_the_robot_accepts(lab, robot):
+    """(a) --mode joint-trajectory over mTLS + ACL: the policy's reply reaches the robot."""
+    out, _ = lab
+    said, served = _serve_and_fetch(out / f"policy.{ROBOT}.policy", "policy", robot)
+    assert said == "accepted 1900" and served == 1, (said, served, robot.seen[-5:])
+
+
+@pytest.mark.timeout(90)
+def test_operator_cannot_serve_a_joint_trajectory(lab, robot):
+    """(c) A lab certificate that is not a policy CN: its trajectory never reaches the robot."""
+    out, _ = lab
+    said, served = _serve_and_fetch(out / f"operator.{ROBOT}.operator", "operator", robot)
+    assert said == "none", (said, served, robot.seen[-5:])
+    assert served == 0, "the robot's query reached the operator's queryable"
+
+
+@pytest.mark.timeout(150)
+def test_joint_trajectory_deploy_over_mtls_is_served_and_played(tmp_path, reap):
+    """Both `hoapstack deploy` nodes with the configs `hoapstack certs` writes: played, stands."""
+    from hoapstack.deploy.security.bundle import write_lab
+    from hoapstack.deploy.security.config import Lab
+
+    write_lab(tmp_path, Lab(ROBOT), robot_listen=[f"tls/127.0.0.1:{free_port()}"])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+    argv = [sys.executable, "-m", "hoapstack.cli", "deploy", "--json", "--yes", "--robot-id",
+            ROBOT, "--policy", str(ROOT / "examples" / "learned.npz"), "--mode",
+            "joint-trajectory", "--no-record"]
+    procs = [subprocess.Popen([*argv, "--role", role, "--zenoh-config",
+                               str(tmp_path / folder / "zenoh.json5"), *extra], env=env,
+                              cwd=tmp_path, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True)
+             for role, folder, extra in (
+                 ("robot", f"robot.{ROBOT}", ["--backend", "dart", "--clock", "lockstep"]),
+                 ("policy", f"policy.{ROBOT}.policy", []))]
+    try:
+        out, err = procs[0].communicate(timeout=120)
+        procs[1].send_signal(signal.SIGINT)
+        _, policy_err = procs[1].communicate(timeout=20)
+    finally:
+        reap(procs)
+    lines = [ln for ln in out.splitlines() if ln.startswith("{")]
+    assert lines, err[-800:]
+    result = json.loads(lines[-1])
+    assert result["trajectory_refused"] is None and result["trajectory_ticks"] == 1900, err
+    assert result["fell"] is False and result["ended_held"] is True and result["ticks"] == 2400
+    assert result["ball_momentum"] > 0.05  # the fist hit the ball
+    assert "served (10 chunks)" in policy_err
 
 
 def _intruders(out: Path, tmp: Path) -> dict[str, dict[str, object]]:

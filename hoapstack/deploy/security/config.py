@@ -11,6 +11,10 @@ access control matches the common name (CN) of the certificate on each link. Def
 
 - ``put`` on ``hoap/<id>/cmd/**``: the policy nodes' CNs only;
 - ``put`` on ``hoap/<id>/estop``: the policy nodes and the operators;
+- ``declare_queryable`` and ``reply`` on ``hoap/<id>/cmd/joint_trajectory`` (exactly that
+  key): the policy nodes only. In ``--mode joint-trajectory`` the robot's get on that key
+  reaches only the queryables the robot was told of, and takes only the replies this rule
+  lets in: a trajectory served by anyone else (an operator, an unlisted CN) never arrives;
 - liveliness tokens under ``hoap/<id>/alive/policy/**``: the policy nodes only (nobody else
   can pose as a live policy);
 - subscribing, querying the status and watching liveliness on ``hoap/<id>/**``: every
@@ -33,6 +37,7 @@ from typing import Any
 from hoapstack.deploy.bus import check_endpoint
 from hoapstack.deploy.errors import InvalidEndpoint, InvalidName
 from hoapstack.deploy.keys import Keys, check_node_name
+from hoapstack.deploy.trajectory import trajectory_key
 
 DEFAULT_PORT = 7447
 """Zenoh's usual port, for the robot's TLS listener."""
@@ -108,6 +113,8 @@ def robot_acl(lab: Lab) -> dict[str, Any]:
     rules = [
         _rule("command", ["put"], [f"{k.prefix}/cmd/**"], ["ingress"]),
         _rule("estop", ["put"], [k.estop], ["ingress"]),
+        _rule("trajectory", ["declare_queryable", "reply"], [trajectory_key(k.prefix)],
+              ["ingress"]),
         _rule("policy-token", ["liveliness_token"], [f"{k.prefix}/alive/policy/**"],
               ["ingress"]),
         _rule("read", _READ, [f"{k.prefix}/**"]),
@@ -122,7 +129,8 @@ def robot_acl(lab: Lab) -> dict[str, Any]:
         {"id": "authenticated"}]
     if not lab.operator_cns:
         subjects = [s for s in subjects if s["id"] != "operator"]
-    policies = [{"rules": ["command", "estop", "policy-token"], "subjects": ["policy"]},
+    policies = [{"rules": ["command", "estop", "trajectory", "policy-token"],
+                 "subjects": ["policy"]},
                 {"rules": ["read", "robot-out"], "subjects": ["authenticated"]}]
     if lab.operator_cns:
         policies.insert(1, {"rules": ["estop"], "subjects": ["operator"]})
