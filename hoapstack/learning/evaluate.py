@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 
 from hoapstack.hal.registry import make_config
-from hoapstack.learning.export import MalformedLearnedFile, load_learned
+from hoapstack.learning.export import MalformedLearnedFile, decision_commands, load_learned
 from hoapstack.learning.features import RbfFeatures
 from hoapstack.learning.policy import GaussianPolicy
-from hoapstack.learning.rollout import EnvSpec, Episode, Job, RolloutPool
+from hoapstack.learning.rollout import EnvSpec, Episode, Job, RolloutPool, run_episode
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,3 +94,20 @@ def learned_task(path: str | Path, backend: str = "dart",
         raise MalformedLearnedFile(path, f"task_json does not describe a punching task "
                                          f"({type(err).__name__}: {err})") from err
     return learned.policy(), EnvSpec.for_backend("punch", env, backend)
+
+
+def nominal_run(path: str | Path, backend: str = "dart") -> tuple[Episode, np.ndarray]:
+    """The learned file's nominal run again, and the CoM velocity command of each of its ticks.
+
+    The nominal run is the deterministic policy from the task's start (CoM offset 0), the run
+    ``hoapstack eval --runs 1 --spread 0`` measures and the file's ``nominal_*`` arrays
+    record. Its commands are :func:`~.export.decision_commands` on the controller's CoM
+    estimate of each tick: exactly what the task applied (the file's ``nominal_command``).
+    """
+    policy, spec = learned_task(path, backend)
+    env = spec.make()
+    try:
+        ep = run_episode(env, Job(policy, False, 1000, {"com_offset": 0.0}, record=True))
+    finally:
+        env.close()
+    return ep, decision_commands(policy, ep.info["trace"]["com_x"], load_learned(path).task)

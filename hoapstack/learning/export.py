@@ -34,7 +34,8 @@ is the policy mean on its axes, and that the hash matches the robot description
 in use; it raises a :class:`LearnedFileError` subclass naming the problem.
 
 ``nominal_command`` came later: a file without it still loads (``Learned.nominal_command``
-is None) and a deployment reconstructs the commands with :func:`decision_commands`.
+is None) and a deployment reconstructs the commands with :func:`decision_commands`;
+:func:`set_optional` adds it to an existing file without touching any other array.
 """
 
 from __future__ import annotations
@@ -196,6 +197,37 @@ _SPEC = {
     "description_hash": ("U", ()),
 }
 _OPTIONAL = {"nominal_command": ("f", ("N",))}  # later additions: absent in older files
+
+
+def set_optional(path, key: str, values) -> Path:
+    """Add (or replace) the optional column ``key`` of the learned file at ``path``.
+
+    Every other array is written back as it was read (same dtype, same bytes); the new
+    file goes to a temporary name, is validated, and only then replaces ``path``: a refused
+    column leaves ``path`` as it was.
+
+    Raises:
+        LearnedFileError: ``path`` is no valid learned file, ``key`` is not an optional
+            column, or ``values`` does not fit it (the subclass names the problem).
+    """
+    path = Path(path)
+    if key not in _OPTIONAL:
+        raise LearnedFileError(path, f"{key!r} is not an optional column (one of "
+                                     f"{', '.join(_OPTIONAL)})")
+    data = _read(path)
+    expected = str(data["description_hash"]) if "description_hash" in data else None
+    load_learned(path, expected_hash=expected)  # only a valid file is rewritten
+    data[key] = np.asarray(values, dtype=float)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **data)  # type: ignore[arg-type]  # numpy's stub: allow_pickle
+        load_learned(tmp, expected_hash=expected)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    os.replace(tmp, path)
+    return path
 
 
 def _read(path: Path) -> dict[str, np.ndarray]:

@@ -41,29 +41,21 @@ pytestmark = [pytest.mark.timeout(120), pytest.mark.skipif(not LEARNED.is_file()
 
 @pytest.fixture(scope="module")
 def nominal():
-    """The learned policy's recorded run (eval's: start offset 0), and the file."""
-    from hoapstack.learning.evaluate import learned_task
-    from hoapstack.learning.rollout import Job, run_episode
+    """The learned policy's nominal run re-run now (eval's: start offset 0), the commands of
+    its ticks, and the shipped file."""
+    from hoapstack.learning.evaluate import nominal_run
 
-    policy, spec = learned_task(LEARNED)
-    env = spec.make()
-    try:
-        ep = run_episode(env, Job(policy, False, 1000, {"com_offset": 0.0}, record=True))
-    finally:
-        env.close()
-    return ep, load_learned(LEARNED)
+    ep, commands = nominal_run(LEARNED)
+    return ep, load_learned(LEARNED), commands
 
 
 @pytest.fixture(scope="module")
-def with_commands(nominal, tmp_path_factory) -> Path:
-    """examples/learned.npz plus the nominal command column, as training now writes it."""
-    ep, L = nominal
-    path = tmp_path_factory.mktemp("learned") / "learned.npz"
-    return save_learned(path, L.policy(), nominal_t=L.nominal_t, nominal_com=L.nominal_com,
-                        nominal_q=L.nominal_q, nominal_q_target=L.nominal_q_target,
-                        joint_names=L.joint_names, task=L.task, meta=L.meta,
-                        nominal_command=decision_commands(L.policy(), ep.info["trace"]["com_x"],
-                                                          L.task))
+def without_commands(tmp_path_factory) -> Path:
+    """examples/learned.npz as files were before the nominal command column."""
+    path = tmp_path_factory.mktemp("learned") / "old.npz"
+    with np.load(LEARNED, allow_pickle=False) as z:
+        np.savez(path, **{k: z[k] for k in z.files if k != "nominal_command"})
+    return path
 
 
 @pytest.fixture
@@ -105,20 +97,50 @@ def policy(procs, ep: str, mode: str, path: Path = LEARNED) -> subprocess.Popen:
 
 
 # -- the command column ------------------------------------------------------------------
-def test_command_column_is_the_runs_commands_and_old_files_still_load(nominal, with_commands):
-    ep, L = nominal
-    assert L.nominal_command is None  # made before the column: loads as before
-    exact = decision_commands(L.policy(), ep.info["trace"]["com_x"], L.task)
+def test_the_shipped_file_holds_the_nominal_runs_commands(nominal):
+    ep, L, exact = nominal
+    assert L.nominal_command is not None and np.array_equal(L.nominal_command, exact)
     assert np.array_equal(exact[500:1900:50], np.clip(ep.a, -0.2, 0.2))  # what eval applied
     assert np.all(exact[:500] == 0) and len(exact) == len(L.nominal_t)
+    assert np.abs(ep.info["trace"]["com"] - L.nominal_com).max() < 1e-9  # the recorded run
+
+
+def test_old_files_without_the_column_still_load(nominal, without_commands):
+    _, _, exact = nominal
+    old = load_learned(without_commands)
+    assert old.nominal_command is None
     # an old file's commands, rebuilt from the recorded true CoM, are within 2e-5 m/s
-    assert np.abs(decision_commands(L.policy(), L.nominal_com[:, 0], L.task) - exact).max() < 2e-5
-    new = load_learned(with_commands)
-    assert new.nominal_command is not None and np.array_equal(new.nominal_command, exact)
+    rebuilt = decision_commands(old.policy(), old.nominal_com[:, 0], old.task)
+    assert np.abs(rebuilt - exact).max() < 2e-5
+
+
+def test_set_optional_adds_the_column_and_keeps_every_other_array(nominal, without_commands,
+                                                                  tmp_path):
+    import shutil
+
+    from hoapstack.learning.export import LearnedFileError, set_optional
+
+    _, _, exact = nominal
+    path = shutil.copy(without_commands, tmp_path / "learned.npz")
+    with np.load(path) as z:
+        before = {k: z[k] for k in z.files}
+    set_optional(path, "nominal_command", exact)
+    with np.load(path) as z, np.load(LEARNED) as shipped:
+        assert sorted(z.files) == sorted([*before, "nominal_command"]) == sorted(shipped.files)
+        for k, a in before.items():
+            assert z[k].dtype == a.dtype and z[k].tobytes() == a.tobytes(), k
+            assert shipped[k].tobytes() == a.tobytes(), k
+        assert z["nominal_command"].tobytes() == shipped["nominal_command"].tobytes()
+    written = Path(path).read_bytes()
+    with pytest.raises(MalformedLearnedFile, match="nominal_command has shape"):
+        set_optional(path, "nominal_command", exact[:-1])
+    with pytest.raises(LearnedFileError, match="not an optional column"):
+        set_optional(path, "theta", np.zeros(100))
+    assert Path(path).read_bytes() == written and not list(tmp_path.glob("*.tmp"))
 
 
 def test_a_command_column_of_the_wrong_length_is_refused(nominal, tmp_path):
-    _, L = nominal
+    _, L, _ = nominal
     with pytest.raises(MalformedLearnedFile, match="nominal_command has shape"):
         save_learned(tmp_path / "bad.npz", L.policy(), nominal_t=L.nominal_t,
                      nominal_com=L.nominal_com, nominal_q=L.nominal_q,
@@ -127,10 +149,10 @@ def test_a_command_column_of_the_wrong_length_is_refused(nominal, tmp_path):
 
 
 # -- com-trajectory ------------------------------------------------------------------------
-def test_com_trajectory_replays_the_nominal_commands_and_stands(procs, nominal, with_commands):
+def test_com_trajectory_replays_the_nominal_commands_and_stands(procs, nominal):
     ep = f"tcp/127.0.0.1:{free_port()}"
-    r = robot(procs, ep, with_commands)
-    p = policy(procs, ep, "com-trajectory", with_commands)
+    r = robot(procs, ep)
+    p = policy(procs, ep, "com-trajectory")
     out, err = summary(r)
     p.kill()
     # Open loop, but the exact commands of a deterministic simulation: the nominal run again.
@@ -175,7 +197,7 @@ def test_joint_trajectory_is_played_without_the_controller_and_stands(procs, nom
 
 
 def test_a_trajectory_beyond_a_joint_limit_is_refused_before_anything_moves(procs, nominal):
-    _, L = nominal
+    _, L, _ = nominal
     q = np.array(L.nominal_q_target)
     q[812, 3] = 3.5  # rad: beyond any HOAP-2 joint's range
     ep = f"tcp/127.0.0.1:{free_port()}"
