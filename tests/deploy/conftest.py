@@ -5,7 +5,9 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
+from pathlib import Path
 
 import pytest
 from hypothesis import strategies as st
@@ -18,6 +20,20 @@ from hoapstack.deploy.messages import (
     RobotState,
     Status,
 )
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(autouse=True)
+def _in_tmp_path(tmp_path, monkeypatch):
+    """Every deploy test runs in its own ``tmp_path``: what a node writes by default into
+    the working directory (``runs/<UTC>-<id>.mcap``, ``hoapstack deploy --record``'s
+    default) lands there, never in the checkout. Child processes still import this
+    checkout's hoapstack (it leads PYTHONPATH), not whatever the new cwd would give."""
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+    monkeypatch.chdir(tmp_path)
+
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
 robot_ids = st.from_regex(r"[a-z0-9_-]{1,32}", fullmatch=True)

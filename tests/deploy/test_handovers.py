@@ -103,7 +103,7 @@ def test_the_lead_is_a_hoap2_flag_of_deploy_and_refused_for_dart(capsys):
     """The backend option mechanism offers --feed-forward-lead; a backend without it refuses."""
     from hoapstack.cli import main
 
-    assert main(["deploy", "--backend", "dart", "--policy", "examples/learned.npz",
+    assert main(["deploy", "--backend", "dart", "--policy", str(LEARNED),
                  "--feed-forward-lead", "0.01", "--no-record"]) != 0
     assert "--feed-forward-lead is not an option of backend 'dart'" in capsys.readouterr().err
 
@@ -138,7 +138,7 @@ def test_the_lead_flag_reaches_the_hoap2_backend_of_a_deploy_plan():
     from hoapstack.hal.registry import make_backend
 
     args = build_parser().parse_args(["deploy", "--backend", "hoap2", "--port", "loop://",
-                                      "--policy", "examples/learned.npz", "--no-record",
+                                      "--policy", str(LEARNED), "--no-record",
                                       "--feed-forward-lead", "0.02"])
     options = _plan(args).robot.backend_options
     assert feed_forward_lead(make_backend("hoap2", **options)) == 0.02
