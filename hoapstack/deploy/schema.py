@@ -72,7 +72,7 @@ class Message:
     def __post_init__(self) -> None:
         # Normalise and check once here, so encode() never fails half-way.
         check_robot_id(self.robot_id)
-        for name, kind in self._header_and_body():
+        for name, kind, n in self._plan(header=True):
             value = getattr(self, name)
             if kind == "string":
                 # CDR strings end at the first NUL; a longer one the receiver would reject.
@@ -89,21 +89,31 @@ class Message:
             elif kind in ("bool", "float64"):
                 object.__setattr__(self, name, bool(value) if kind == "bool" else float(value))
             else:
-                values = tuple(float(v) for v in value)
-                n = _ARRAY.fullmatch(kind).group(1)  # type: ignore[union-attr]
-                if n and len(values) != int(n):
+                values = tuple(map(float, value))
+                if n and len(values) != n:
                     raise ValueError(f"{name} must have {n} elements, got {len(values)}")
                 object.__setattr__(self, name, values)
 
     @classmethod
+    @functools.cache
+    def _plan(cls, header: bool = False) -> tuple[tuple[str, str, int | None], ...]:
+        """The fields in wire order as (name, ROS type, array length): None for a scalar,
+        0 for a ``float64[]`` sequence, N for ``float64[N]``; with ``header``, ``seq`` and
+        ``stamp`` first. Built once per type: constructing and encoding a message at 1 kHz
+        should not re-read the dataclass fields and re-match the array types each time."""
+        out: list[tuple[str, str, int | None]] = \
+            [("seq", "uint64", None), ("stamp", "float64", None)] if header else []
+        for name, kind, _ in cls.body():
+            m = _ARRAY.fullmatch(kind)
+            out.append((name, kind, int(m.group(1) or 0) if m else None))
+        return tuple(out)
+
+    @classmethod
+    @functools.cache
     def body(cls) -> tuple[tuple[str, str, str], ...]:
         """The type's own fields after the header: (name, ROS type, doc) in wire order."""
         return tuple((f.name, f.metadata["ros"], f.metadata["doc"])
                      for f in dataclasses.fields(cls) if "ros" in f.metadata)
-
-    @classmethod
-    def _header_and_body(cls) -> list[tuple[str, str]]:
-        return [("seq", "uint64"), ("stamp", "float64")] + [(n, k) for n, k, _ in cls.body()]
 
     @classmethod
     def definition(cls) -> str:
@@ -122,12 +132,12 @@ class Message:
         w.primitive("uint64", self.seq)
         w.primitive("float64", self.stamp)
         w.primitive("uint16", self.SCHEMA_VERSION)
-        for name, kind, _ in self.body():
+        for name, kind, n in self._plan():
             value = getattr(self, name)
             if kind == "string":
                 w.string(value)
-            elif kind.startswith("float64["):
-                w.float64_array(value, with_count=kind == "float64[]")
+            elif n is not None:
+                w.float64_array(value, with_count=n == 0)
             else:
                 w.primitive(kind, value)
         return w.getvalue()
@@ -152,18 +162,17 @@ class Message:
         if version != cls.SCHEMA_VERSION:
             raise PayloadRejected(Reject.VERSION, f"{cls.NAME}: schema version {version}, "
                                                   f"this build knows {cls.SCHEMA_VERSION}")
-        for name, kind, _ in cls.body():
+        for name, kind, n in cls._plan():
             if kind == "string":
                 values[name] = r.string(name)
             elif kind == "bool":
                 values[name] = r.boolean(name)
-            elif kind.startswith("float64["):
-                n = _ARRAY.fullmatch(kind).group(1)  # type: ignore[union-attr]
-                values[name] = r.float64_array(name, int(n) if n else None, cls.MAX_SEQUENCE)
+            elif n is not None:
+                values[name] = r.float64_array(name, n or None, cls.MAX_SEQUENCE)
             else:
                 values[name] = r.primitive(kind, name)
         r.finish()
-        for name, kind in cls._header_and_body():
+        for name, kind, _ in cls._plan(header=True):
             if kind.startswith("float64"):
                 check_finite(name, values[name])
         try:

@@ -91,10 +91,12 @@ class RobotWire:
     def publish_state(self, t: float, tick: int, com: np.ndarray, com_velocity: np.ndarray,
                       zmp: np.ndarray, q: np.ndarray) -> None:
         f = self.figures
+        # plain lists of floats; RobotState makes them tuples (and checks their lengths)
         msg = RobotState(self.robot_id, self._next("state"), time.time(), t=float(t), tick=tick,
-                         com=tuple(float(v) for v in com),
-                         com_velocity=tuple(float(v) for v in com_velocity),
-                         zmp=tuple(float(v) for v in zmp), q=tuple(float(v) for v in q),
+                         com=np.asarray(com, dtype=float).tolist(),
+                         com_velocity=np.asarray(com_velocity, dtype=float).tolist(),
+                         zmp=np.asarray(zmp, dtype=float).tolist(),
+                         q=np.asarray(q, dtype=float).tolist(),
                          health=f.health, lifecycle=f.lifecycle, mode=f.mode)
         self._state_pub.put(msg.encode())
 
