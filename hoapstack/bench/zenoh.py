@@ -14,7 +14,9 @@ Two parts, both over real Zenoh sessions on loopback, each side its own process:
    Figures: command latency policy -> robot (``time.time()`` at receipt minus the
    command's stamp; one clock on one host) p50/p99/max [us]; ``lost``: states published
    and not received here; the child loop's ``overruns`` (a tick started more than 1 ms
-   late) and their fraction.
+   late) and their fraction. ``rt_priority`` runs that loop under SCHED_FIFO (as a robot
+   host would, ``--rt-priority`` of the serial backend) when the system permits it; the
+   figures say whether it did.
 2. **Deploy**: ``hoapstack deploy --role both`` on DART, realtime, for ``deploy_seconds``
    of robot clock: the robot node's own ``overruns`` out of its ticks, ``tick_rate``.
    DART runs below 1 kHz on a 2-core machine, so there nearly every tick is an overrun:
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -46,8 +49,10 @@ def _stats(us: list[float]) -> dict[str, float]:
             "p99": round(float(np.percentile(a, 99)), 1), "max": round(float(a.max()), 1)}
 
 
-def measure_wire(states: int = 5000, timeout: float = 60.0) -> dict:
-    """Part 1 (module docstring): this process is the policy, a child the robot."""
+def measure_wire(states: int = 5000, timeout: float = 60.0,
+                 rt_priority: int | None = None) -> dict:
+    """Part 1 (module docstring): this process is the policy, a child the robot (under
+    SCHED_FIFO at ``rt_priority`` if given and permitted)."""
     from hoapstack.deploy.bus import Bus, make_config
     from hoapstack.deploy.messages import ComVelocityCommand, RobotState
     from hoapstack.deploy.nodes.launch import free_port
@@ -57,8 +62,9 @@ def measure_wire(states: int = 5000, timeout: float = 60.0) -> dict:
     with Bus(make_config(listen=[ep]), "bench") as bus:
         sub = bus.subscribe(bus.keys.state, RobotState, lambda s: seen.add(s.seq))
         pub = bus.publisher(bus.keys.cmd_com_velocity, ComVelocityCommand)
+        rt = ["--rt-priority", str(rt_priority)] if rt_priority is not None else []
         child = subprocess.Popen([sys.executable, "-m", "hoapstack.bench.zenoh", "--child", ep,
-                                  "--states", str(states)], stdin=subprocess.DEVNULL,
+                                  "--states", str(states), *rt], stdin=subprocess.DEVNULL,
                                  stdout=subprocess.PIPE, text=True)
         try:
             deadline, seq = time.monotonic() + timeout, 0
@@ -84,7 +90,7 @@ def measure_wire(states: int = 5000, timeout: float = 60.0) -> dict:
             "states_published": int(got["ticks"]), "states_received": received,
             "lost": int(got["ticks"]) - received, "loop_overruns": int(got["overruns"]),
             "loop_overrun_fraction": got["overruns"] / ticks,
-            "loop_late_us": got["late_us"]}
+            "loop_late_us": got["late_us"], "loop_scheduling": got["scheduling"]}
 
 
 def measure_deploy(policy: Path, seconds: float = 3.0) -> dict:
@@ -102,11 +108,11 @@ def measure_deploy(policy: Path, seconds: float = 3.0) -> dict:
 
 
 def measure(states: int = 5000, deploy_seconds: float = 3.0,
-            policy: Path | None = Path("examples/learned.npz")) -> dict:
-    """Both parts; ``deploy_seconds`` = 0 or no ``policy`` skips the deploy."""
-    import os
-
-    out: dict = {"wire": measure_wire(states)}
+            policy: Path | None = Path("examples/learned.npz"),
+            rt_priority: int | None = None) -> dict:
+    """Both parts; ``deploy_seconds`` = 0 or no ``policy`` skips the deploy;
+    ``rt_priority``: the wire part's robot loop under SCHED_FIFO."""
+    out: dict = {"wire": measure_wire(states, rt_priority=rt_priority)}
     if deploy_seconds > 0 and policy is not None:
         out["deploy"] = measure_deploy(policy, deploy_seconds)
     out["goals"] = {"command_latency_p99_us": GOAL_P99_US, "lost": GOAL_LOST,
@@ -122,7 +128,7 @@ def format_report(out: dict) -> str:
              f"max {lat['max']} us (goal p99 <= {GOAL_P99_US:g} us)",
              f"states at 1 kHz: {w['states_published']} published, {w['states_received']} "
              f"received, lost {w['lost']} (goal {GOAL_LOST})",
-             f"1 kHz publisher loop: {w['loop_overruns']} overruns "
+             f"1 kHz publisher loop ({w['loop_scheduling']}): {w['loop_overruns']} overruns "
              f"({w['loop_overrun_fraction']:.3%}; goal <= {GOAL_OVERRUN_FRACTION:.1%})"]
     if "deploy" in out:
         d = out["deploy"]
@@ -134,10 +140,22 @@ def format_report(out: dict) -> str:
 
 
 # -- the child: the robot side of the wire part --------------------------------------------
-def _child(endpoint: str, states: int) -> int:
+def _scheduling(rt_priority: int | None) -> str:
+    """Ask for SCHED_FIFO at ``rt_priority`` (None: keep normal scheduling); what we got."""
+    if rt_priority is None:
+        return "normal scheduling"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
+    except OSError as err:  # no CAP_SYS_NICE / rtprio limit: run on, and say so
+        return f"normal scheduling (SCHED_FIFO {rt_priority} refused: {err.strerror})"
+    return f"SCHED_FIFO {rt_priority}"
+
+
+def _child(endpoint: str, states: int, rt_priority: int | None = None) -> int:
     from hoapstack.deploy.bus import Bus, make_config
     from hoapstack.deploy.messages import ComVelocityCommand, RobotState
 
+    scheduling = _scheduling(rt_priority)
     latency: list[float] = []
     with Bus(make_config(listen=[], connect=[endpoint]), "bench") as bus:
         def on_command(cmd: ComVelocityCommand) -> None:
@@ -167,7 +185,7 @@ def _child(endpoint: str, states: int) -> int:
         time.sleep(0.3)  # the last states and commands in flight
         del sub
     print(json.dumps({"ticks": states, "overruns": overruns, "latency_us": latency,
-                      "late_us": _stats(late)}), flush=True)
+                      "late_us": _stats(late), "scheduling": scheduling}), flush=True)
     return 0
 
 
@@ -175,5 +193,6 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser()
     parser.add_argument("--child", required=True)
     parser.add_argument("--states", type=int, default=5000)
+    parser.add_argument("--rt-priority", type=int)
     a = parser.parse_args()
-    sys.exit(_child(a.child, a.states))
+    sys.exit(_child(a.child, a.states, a.rt_priority))

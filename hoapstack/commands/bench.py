@@ -19,6 +19,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from hoapstack.argtypes import int_in_range
 from hoapstack.commands.common import positive_float, positive_int, print_json
 
 
@@ -165,6 +166,9 @@ def _register_zenoh(sub: argparse._SubParsersAction) -> None:
                    help="robot-clock seconds of the deploy part (default 3; 0 skips it)")
     p.add_argument("--policy", type=Path, default=Path("examples/learned.npz"),
                    help="learned.npz of the deploy part (default examples/learned.npz)")
+    p.add_argument("--rt-priority", type=int_in_range(1, 99), metavar="N",
+                   help="run the wire part's 1 kHz robot loop under SCHED_FIFO at N, as a "
+                        "robot host would (reported as refused where not permitted)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_zenoh)
 
@@ -173,7 +177,7 @@ def run_zenoh(args: argparse.Namespace) -> int:
     """``hoapstack bench zenoh``: :func:`hoapstack.bench.zenoh.measure`, printed."""
     from hoapstack.bench import zenoh
 
-    out = zenoh.measure(args.states, args.deploy_seconds, args.policy)
+    out = zenoh.measure(args.states, args.deploy_seconds, args.policy, args.rt_priority)
     if args.json:
         print_json(out)
     else:

@@ -21,6 +21,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+from hoapstack.argtypes import int_in_range
 from hoapstack.commands.common import (
     UsageError,
     add_backend_arguments,
@@ -68,6 +69,9 @@ def register(sub) -> None:
     p.add_argument("--lease", type=positive_float, default=DEFAULT_LEASE,
                    help=f"Zenoh transport lease [s] (default {DEFAULT_LEASE})")
     p.add_argument("--no-listen", action="store_true", help="listen on no endpoint")
+    p.add_argument("--nice", type=int_in_range(0, 19), default=0, metavar="N",
+                   help="lower this node's CPU priority by N first (os.nice; --role both "
+                        "runs the policy node at 5)")
     p.add_argument("--backend-options-json", default="{}", help="(internal) backend options")
     p.add_argument("--yes", action="store_true", help="hoap2: no confirmation before servos on")
     p.add_argument("--record", metavar="FILE", help="robot node: record the run to this MCAP "
@@ -131,7 +135,7 @@ def _plan(args) -> DeployPlan:
     robot = RobotNodeConfig(backend=args.backend, backend_options=options, clock=args.clock,
                             task=args.task, ramp=args.ramp, duration=args.duration,
                             record=_record_path(args))
-    return DeployPlan(args.policy, args.robot_id, robot, args.mode, bus)
+    return DeployPlan(args.policy, args.robot_id, robot, args.mode, bus, nice=args.nice)
 
 
 def run(args) -> int:

@@ -47,3 +47,17 @@ def test_bench_zenoh_json_has_finite_figures():
     assert 0 < w["command_latency_us"]["p50"] <= w["command_latency_us"]["max"]
     assert dep["ticks"] >= 300 and 0 <= dep["overruns"] <= dep["robot_ticks"]  # settles to 0.5 s
     assert set(d["goals"]) == {"command_latency_p99_us", "lost", "overrun_fraction"}
+
+
+def test_the_wire_loop_says_which_scheduling_it_got():
+    """SCHED_FIFO where permitted, else normal scheduling and the refusal: as the kernel says."""
+    code = ("import os; from hoapstack.bench.zenoh import _scheduling; "
+            "print(_scheduling(10)); print(os.sched_getscheduler(0) == os.SCHED_FIFO)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, check=True).stdout.splitlines()
+    assert (out[0] == "SCHED_FIFO 10") == (out[1] == "True"), out
+    assert out[0] == "SCHED_FIFO 10" or out[0].startswith("normal scheduling (SCHED_FIFO 10 "
+                                                            "refused"), out
+    from hoapstack.bench.zenoh import _scheduling
+
+    assert _scheduling(None) == "normal scheduling"

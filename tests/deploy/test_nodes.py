@@ -191,3 +191,20 @@ def test_policy_notices_the_robots_loss_and_picks_up_a_restarted_one(procs):
     assert policy.wait_line("is back", 30) is not None
     out = again.summary()
     assert out["commands_received"] >= 4  # decisions at 0.50 ... 0.75 s answered
+
+
+def test_both_roles_run_the_policy_node_at_a_lower_cpu_priority():
+    """run_both's policy child gets --nice 5, and --nice lowers the process's priority."""
+    import subprocess
+    import sys
+
+    from hoapstack.deploy.nodes.launch import POLICY_NICE, DeployPlan, node_argv
+
+    argv = node_argv(DeployPlan(LEARNED, nice=POLICY_NICE), "policy")
+    assert argv[argv.index("--nice") + 1] == "5"
+    assert "--nice" not in node_argv(DeployPlan(LEARNED), "robot")
+    code = ("import os; from hoapstack.deploy.nodes.launch import _lower_priority; "
+            "before = os.nice(0); _lower_priority(3); print(os.nice(0) - before)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, check=True).stdout
+    assert out.strip() == "3"

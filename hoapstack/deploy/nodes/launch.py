@@ -25,6 +25,10 @@ from hoapstack.deploy.nodes.policy import PolicyNode
 from hoapstack.deploy.nodes.robot import RobotNode, RobotNodeConfig
 from hoapstack.learning.export import load_learned
 
+POLICY_NICE = 5
+"""How much :func:`run_both` lowers the policy node's CPU priority (``os.nice``): on one
+host the two nodes share the cores, and the robot node's 1 kHz loop should win a core over
+the policy's 20 Hz decisions."""
 DEFAULT_LEASE = 0.8
 """Transport lease of the deploy nodes [s]: a silent (frozen, unplugged) peer's tokens go
 within about this long; a killed one's at once (its socket closes)."""
@@ -54,6 +58,7 @@ class DeployPlan:
         robot: the robot node's options; mode: the policy node's mode.
         bus: the robot node's bus (``run_both`` connects the policy to it).
         duration: robot-clock run length [s] (None: the task's end + the hold after).
+        nice: lower this node's CPU priority by this much before it runs (``os.nice``).
     """
 
     policy: Path
@@ -61,11 +66,18 @@ class DeployPlan:
     robot: RobotNodeConfig = field(default_factory=RobotNodeConfig)
     mode: str = "feedback"
     bus: BusOptions = field(default_factory=BusOptions)
+    nice: int = 0
+
+
+def _lower_priority(nice: int) -> None:
+    if nice > 0:
+        os.nice(nice)
 
 
 def run_robot(plan: DeployPlan) -> dict[str, Any]:
     """Run the robot node in this process; its summary."""
     learned = load_learned(plan.policy)  # refuses another robot description's file
+    _lower_priority(plan.nice)
     with plan.bus.open(plan.robot_id) as bus:
         node = RobotNode(bus, learned.task, plan.robot)
         try:
@@ -77,6 +89,7 @@ def run_robot(plan: DeployPlan) -> dict[str, Any]:
 def run_policy(plan: DeployPlan, duration: float | None = None) -> dict[str, Any]:
     """Run the policy node in this process until SIGINT/SIGTERM or ``duration`` [s, wall]."""
     learned = load_learned(plan.policy)
+    _lower_priority(plan.nice)
     stop = threading.Event()
     old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -108,6 +121,8 @@ def node_argv(plan: DeployPlan, role: str) -> list[str]:
         argv += ["--port", str(port)]
     if r.duration is not None:
         argv += ["--duration", repr(r.duration)]
+    if plan.nice:
+        argv += ["--nice", str(plan.nice)]
     if role == "robot":  # the robot node records; the policy node does not
         argv += ["--record", r.record] if r.record is not None else ["--no-record"]
     for e in b.listen if b.listen is not None else ():
@@ -144,13 +159,15 @@ def run_both(plan: DeployPlan, timeout: float = 600.0) -> dict[str, Any]:
     """Start the robot and the policy node as two processes over loopback; merged summary.
 
     The robot node listens on ``plan.bus.listen`` (default: a free loopback port), the
-    policy node connects to its first endpoint. Returns the robot's summary with the
+    policy node connects to its first endpoint and runs :data:`POLICY_NICE` lower in CPU
+    priority. Returns the robot's summary with the
     policy's under ``"policy"``.
     """
     listen = plan.bus.listen or (f"tcp/127.0.0.1:{free_port()}",)
     robot_plan = replace(plan, bus=replace(plan.bus, listen=listen))
     policy_plan = replace(plan, bus=BusOptions(listen=(), connect=(listen[0],),
-                                               lease=plan.bus.lease))
+                                               lease=plan.bus.lease),
+                          nice=max(plan.nice, POLICY_NICE))
     env = dict(os.environ)
     kw: dict[str, Any] = {"stdin": subprocess.DEVNULL, "stdout": subprocess.PIPE, "text": True,
                           "env": env}
