@@ -42,10 +42,10 @@ def figure(study: dict[str, Any], path: Path) -> Path:
                 ha="center", va="bottom", fontsize=7, color=colour)
     ax.set_xticks(x, names, rotation=40, ha="right", fontsize=8)
     ax.set_ylabel("ball momentum [kg m/s]")
-    ax.set_ylim(0, top * 1.3)
+    ax.set_ylim(0, top * 1.5)
     ax.set_title(f"{Path(study['policy']).name}: {study['runs']} runs per preset, starts "
                  f"+-{study['spread'] * 1000:.0f} mm", fontsize=9)
-    ax.legend(loc="upper left", fontsize=8)
+    ax.legend(loc="upper center", ncol=2, fontsize=8)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
