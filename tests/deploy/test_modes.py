@@ -99,7 +99,10 @@ def policy(procs, ep: str, mode: str, path: Path = LEARNED) -> subprocess.Popen:
 # -- the command column ------------------------------------------------------------------
 def test_the_shipped_file_holds_the_nominal_runs_commands(nominal):
     ep, L, exact = nominal
-    assert L.nominal_command is not None and np.array_equal(L.nominal_command, exact)
+    # the same run up to round-off: a controller change that only reorders a sum moves the
+    # last bit (the behaviour reference's tolerance is 1e-9; the commands agree to 1e-16)
+    assert L.nominal_command is not None
+    np.testing.assert_allclose(L.nominal_command, exact, rtol=0, atol=1e-12)
     assert np.array_equal(exact[500:1900:50], np.clip(ep.a, -0.2, 0.2))  # what eval applied
     assert np.all(exact[:500] == 0) and len(exact) == len(L.nominal_t)
     assert np.abs(ep.info["trace"]["com"] - L.nominal_com).max() < 1e-9  # the recorded run
@@ -130,7 +133,8 @@ def test_set_optional_adds_the_column_and_keeps_every_other_array(nominal, witho
         for k, a in before.items():
             assert z[k].dtype == a.dtype and z[k].tobytes() == a.tobytes(), k
             assert shipped[k].tobytes() == a.tobytes(), k
-        assert z["nominal_command"].tobytes() == shipped["nominal_command"].tobytes()
+        np.testing.assert_allclose(z["nominal_command"], shipped["nominal_command"],
+                                   rtol=0, atol=1e-12)  # the same run, up to round-off
     written = Path(path).read_bytes()
     with pytest.raises(MalformedLearnedFile, match="nominal_command has shape"):
         set_optional(path, "nominal_command", exact[:-1])
