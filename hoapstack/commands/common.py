@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from hoapstack.argtypes import finite_float, positive_float, positive_int
+from hoapstack.cluster.executors import EXECUTORS, ExecutorChoice, MissingExtra
 from hoapstack.exceptions import HoapError
 from hoapstack.hal.config import CLI, cli_fields
 from hoapstack.hal.exceptions import HalError
@@ -61,6 +62,35 @@ def print_json(obj: dict[str, Any]) -> None:
     """One strict JSON object on stdout."""
     json.dump(to_jsonable(obj), sys.stdout, allow_nan=False)
     sys.stdout.write("\n")
+
+
+def add_executor_arguments(p: argparse.ArgumentParser) -> None:
+    """``--executor local|ray``, ``--ray-address`` and ``--ray-cpus-per-worker``."""
+    p.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help="local: processes on this machine (default); ray: actors on a Ray "
+                        "cluster (pip install \"hoapstack[cluster]\")")
+    p.add_argument("--ray-address", metavar="ADDR",
+                   help="with --executor ray: auto (default; or $RAY_ADDRESS), HOST:PORT of "
+                        "the head, or ray://HOST:PORT")
+    p.add_argument("--ray-cpus-per-worker", type=positive_float, default=1.0,
+                   help="CPUs each Ray rollout actor reserves (default 1)")
+
+
+def executor_choice(args: argparse.Namespace) -> ExecutorChoice:
+    """The checked executor of ``args`` (a missing Ray is a usage error, exit 2).
+
+    Raises:
+        UsageError: ``--ray-address`` without ``--executor ray``, or Ray not installed.
+        ExecutorError: the Ray address is unreachable (exit 1).
+    """
+    if args.ray_address is not None and args.executor != "ray":
+        raise UsageError("--ray-address needs --executor ray")
+    choice = ExecutorChoice(args.executor, args.ray_address, args.ray_cpus_per_worker)
+    try:
+        choice.check()
+    except MissingExtra as err:
+        raise UsageError(str(err)) from None
+    return choice
 
 
 def _argparse_kwargs(f: dataclasses.Field, cli: dict[str, Any]) -> dict[str, Any]:

@@ -16,7 +16,9 @@ from pathlib import Path
 
 from hoapstack.commands.common import (
     add_backend_arguments,
+    add_executor_arguments,
     backend_options,
+    executor_choice,
     positive_int,
     print_json,
     spread_m,
@@ -36,17 +38,20 @@ def register(sub) -> None:
     p.add_argument("--record", type=Path, metavar="DIR",
                    help="also record the learned policy's episodes to DIR/learned-<k>.mcap "
                         "(run again in this process: the same episodes)")
+    add_executor_arguments(p)
     add_backend_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     options = backend_options(args)
+    pool = executor_choice(args).factory()
     model_error = options.get("model_error", "nominal")
     policy, spec = learned_task(args.policy, args.backend, options)
     print(f"evaluating {args.policy} ({args.runs} runs each, model error {model_error})",
           file=sys.stderr)
-    result = evaluate(policy, spec, args.runs, args.spread, args.workers).as_dict()
+    result = evaluate(policy, spec, args.runs, args.spread, args.workers,
+                      pool=pool).as_dict()
     result |= {"policy": str(args.policy), "model_error": model_error}
     if args.record is not None:
         from hoapstack.deploy.record.episodes import record_episodes

@@ -20,7 +20,9 @@ from pathlib import Path
 
 from hoapstack.commands.common import (
     add_backend_arguments,
+    add_executor_arguments,
     backend_options,
+    executor_choice,
     positive_int,
     print_json,
     spread_m,
@@ -60,6 +62,7 @@ def register(sub) -> None:
                    help="independent runs with seeds SEED, SEED+1, ... (Fig. 5 averages them; "
                         "the best run's policy is exported; default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+    add_executor_arguments(p)
     add_backend_arguments(p)
     p.set_defaults(func=run)
 
@@ -90,14 +93,16 @@ def _configs(args, run_dir: Path) -> list[tuple[TrainConfig, Path, bool]]:
 
 def run(args) -> int:
     run_dir = args.resume or args.run_dir or args.out.with_name(args.out.stem + "_run")
+    pool = executor_choice(args).factory()
     trainers = []
     for config, folder, resume in _configs(args, run_dir):
         trainer = Trainer(config, folder, resume=resume)
         c = trainer.config
         print(f"training {c.algo} for {c.episodes} episodes (seed {c.seed}, {c.workers} "
-              f"workers, model error {c.env.options.get('model_error')}) in {folder}",
+              f"{args.executor} workers, model error {c.env.options.get('model_error')}) "
+              f"in {folder}",
               file=sys.stderr)
-        trainer.train(progress=True)
+        trainer.train(progress=True, pool=pool)
         trainers.append(trainer)
     # the exported policy: the run with the best ball momentum over its last 50 episodes
     best = max(trainers, key=lambda tr: mean_recent(tr.history.momentum))
@@ -109,7 +114,7 @@ def run(args) -> int:
                      meta={"algo": c.algo, "seed": c.seed, "episodes": best.done,
                            "runs": len(trainers), "workers": c.workers,
                            "model_error": c.env.options.get("model_error"),
-                           "train_wall_s": best.history.wall_s}, workers=c.workers)
+                           "train_wall_s": best.history.wall_s}, workers=c.workers, pool=pool)
     summary |= {"episodes": best.done, "runs": len(trainers), "seed": c.seed,
                 "train_wall_s": [tr.history.wall_s for tr in trainers],
                 "falls_in_training": [int(sum(tr.history.fell)) for tr in trainers],

@@ -19,7 +19,7 @@ from hoapstack.hal.registry import make_config
 from hoapstack.learning.export import MalformedLearnedFile, load_learned
 from hoapstack.learning.features import RbfFeatures
 from hoapstack.learning.policy import GaussianPolicy
-from hoapstack.learning.rollout import EnvSpec, Episode, Job, RolloutPool
+from hoapstack.learning.rollout import EnvSpec, Episode, Job, PoolFactory, local_pool
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,15 +51,15 @@ def initial_policy(features: RbfFeatures) -> GaussianPolicy:
 
 
 def evaluate(policy: GaussianPolicy, spec: EnvSpec, runs: int = 5, spread: float = 0.003,
-             workers: int = 1, seed: int = 1000) -> Evaluation:
-    """Run both policies ``runs`` times each from the same starts."""
+             workers: int = 1, seed: int = 1000, pool: PoolFactory = local_pool) -> Evaluation:
+    """Run both policies ``runs`` times each from the same starts (on ``pool``'s executor)."""
     rng = np.random.default_rng(seed)
     offsets = rng.uniform(-spread, spread, runs) if spread > 0 else np.zeros(runs)
     init = initial_policy(policy.features)
     jobs = [Job(p, False, seed + k, {"com_offset": float(offsets[k])})
             for p in (init, policy) for k in range(runs)]
-    with RolloutPool(spec, workers) as pool:
-        eps = pool.run(jobs)
+    with pool(spec, workers) as executor:
+        eps = executor.run(jobs)
     first, second = eps[:runs], eps[runs:]
 
     def arr(episodes: list[Episode], attr: str) -> np.ndarray:

@@ -20,14 +20,14 @@ from hoapstack.learning import plots
 from hoapstack.learning.evaluate import initial_policy
 from hoapstack.learning.export import decision_commands, feedback_table, save_learned
 from hoapstack.learning.policy import GaussianPolicy
-from hoapstack.learning.rollout import EnvSpec, Job, RolloutPool
+from hoapstack.learning.rollout import EnvSpec, Job, PoolFactory, local_pool
 
 STARTS = (-0.02, -0.01, 0.0, 0.01, 0.02)  # initial CoM offsets along psi [m] for Fig. 8
 
 
 def finish(out, run_dir, policy: GaussianPolicy, spec: EnvSpec, runs_returns: list[list[float]],
            runs_momentum: list[list[float]], meta: dict, workers: int = 1,
-           starts: tuple[float, ...] = STARTS) -> dict:
+           starts: tuple[float, ...] = STARTS, pool: PoolFactory = local_pool) -> dict:
     """Record, plot and export; returns a summary of what was written and measured."""
     run_dir = Path(run_dir)
     init = initial_policy(policy.features)
@@ -35,8 +35,8 @@ def finish(out, run_dir, policy: GaussianPolicy, spec: EnvSpec, runs_returns: li
             Job(policy, False, 0, {"com_offset": 0.0}, record=True)]
     others_at = [d for d in starts if d != 0.0]
     jobs += [Job(policy, False, 0, {"com_offset": d}, record=True) for d in others_at]
-    with RolloutPool(spec, workers) as pool:
-        eps = pool.run(jobs)
+    with pool(spec, workers) as executor:
+        eps = executor.run(jobs)
     base, nominal, others = eps[0], eps[1], eps[2:]
     trace = nominal.info["trace"]
     task = nominal.info.get("task", {})

@@ -19,7 +19,7 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -165,6 +165,35 @@ def crashed_episode(ret: float) -> Episode:
     empty2 = np.zeros((0, 2))
     return Episode(empty2, np.zeros(0), np.zeros(0), empty2, np.zeros(0, dtype=bool), ret, 0.0,
                    True, {"crashed": True, "end_reason": "worker crashed"})
+
+
+class Executor(Protocol):
+    """What runs episodes: ``run(jobs)`` gives their episodes in job order.
+
+    Every episode's randomness comes from its job's seed and each one builds a fresh
+    robot on reset, so a learner's result does not depend on which executor ran its
+    jobs, nor where. Implementations: :class:`RolloutPool` (local processes, the
+    default) and ``hoapstack.cluster.ray_pool.RayPool`` (actors on a Ray cluster).
+    """
+
+    def run(self, jobs: list[Job]) -> list[Episode]: ...
+
+    def close(self) -> None: ...
+
+    def __enter__(self) -> Executor: ...
+
+    def __exit__(self, *exc) -> None: ...
+
+
+class PoolFactory(Protocol):
+    """Makes the executor of a run: ``factory(spec, workers)``."""
+
+    def __call__(self, spec: EnvSpec, workers: int) -> Executor: ...
+
+
+def local_pool(spec: EnvSpec, workers: int) -> RolloutPool:
+    """The default executor: :class:`RolloutPool` (nothing else starts)."""
+    return RolloutPool(spec, workers)
 
 
 class RolloutPool:

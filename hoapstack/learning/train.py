@@ -31,7 +31,7 @@ from hoapstack.learning.actor_critic import ActorCritic
 from hoapstack.learning.cmaes import Cmaes
 from hoapstack.learning.features import RbfFeatures
 from hoapstack.learning.policy import GaussianPolicy
-from hoapstack.learning.rollout import EnvSpec, Episode, Job, RolloutPool
+from hoapstack.learning.rollout import EnvSpec, Episode, Executor, Job, PoolFactory, local_pool
 
 CHECKPOINT = "checkpoint.pkl"
 DEFAULT_EPISODES: dict[str, int] = {"ac": 2000, "cmaes": 500}
@@ -168,7 +168,7 @@ class Trainer:
     def done(self) -> int:
         return len(self.history)
 
-    def _batch(self, pool: RolloutPool) -> None:
+    def _batch(self, pool: Executor) -> None:
         c = self.config
         if c.algo == "ac":
             n = min(c.workers, c.episodes - self.done)
@@ -195,8 +195,13 @@ class Trainer:
             return self.done < c.episodes
         return self.done + self.learner.popsize <= c.episodes
 
-    def train(self, progress: bool = True, stop_after: int | None = None) -> GaussianPolicy:
-        """Run until ``episodes`` (or ``stop_after`` more batches); returns the policy."""
+    def train(self, progress: bool = True, stop_after: int | None = None,
+              pool: PoolFactory = local_pool) -> GaussianPolicy:
+        """Run until ``episodes`` (or ``stop_after`` more batches); returns the policy.
+
+        ``pool`` makes the executor that runs the episodes (:func:`.rollout.local_pool`
+        by default); the result does not depend on it, only on seed and worker count.
+        """
         self.run_dir.mkdir(parents=True, exist_ok=True)
         c = self.config
         last_ckpt = self.done
@@ -204,10 +209,10 @@ class Trainer:
                    unit="ep", desc=f"train {c.algo}", dynamic_ncols=True)
         batches = 0
         t0 = time.perf_counter()
-        with RolloutPool(c.env, c.workers) as pool:
+        with pool(c.env, c.workers) as executor:
             while self._remaining_batches() and (stop_after is None or batches < stop_after):
                 before = self.done
-                self._batch(pool)
+                self._batch(executor)
                 batches += 1
                 bar.update(self.done - before)
                 recent = slice(max(0, self.done - 50), self.done)
