@@ -9,7 +9,6 @@ on the run's seed and worker count.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import socket
 from dataclasses import dataclass
@@ -61,9 +60,11 @@ class ExecutorChoice:
         """
         if self.name == "local":
             return
-        if importlib.util.find_spec("ray") is None:
+        try:
+            import ray  # noqa: F401  (the import is the check; the ray executor imports it anyway)
+        except ImportError:
             raise MissingExtra(f"--executor ray needs Ray, which is not installed: "
-                               f"{INSTALL_HINT}")
+                               f"{INSTALL_HINT}") from None
         address = self.address or os.environ.get("RAY_ADDRESS") or "auto"
         if address != "auto":
             reachable(address)
