@@ -21,7 +21,8 @@ from hoapstack.exceptions import HoapError
 
 SUBCOMMANDS: dict[str, str] = {
     name: f"hoapstack.commands.{name}"
-    for name in ("info", "sim", "bench", "plot", "emulate", "train", "eval", "deploy", "replay")
+    for name in ("info", "sim", "bench", "plot", "emulate", "train", "eval", "sweep", "deploy",
+                 "replay")
 } | {
     name: f"hoapstack.commands.deployment.{name}" for name in ("estop", "status", "certs", "log")
 }

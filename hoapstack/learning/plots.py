@@ -41,6 +41,25 @@ def learning_curve(path, runs: list[list[float]], *, ylabel: str = "reward per e
     return _save(fig, path)
 
 
+def condition_curves(path, conditions: dict[str, list[list[float]]], *,
+                     ylabel: str = "ball momentum [kg m/s]", title: str = "learning curves",
+                     window: int = 50) -> Path:
+    """Fig. 5 of a sweep: per condition, the mean over its runs of the ``window``-episode
+    moving average, with a band of +- one standard deviation over the runs."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, runs in conditions.items():
+        n = min(len(r) for r in runs)
+        curves = np.array([moving_average(r[:n], window) for r in runs])
+        ep = np.arange(1, n + 1)
+        mean, std = curves.mean(axis=0), curves.std(axis=0)
+        (line,) = ax.plot(ep, mean, lw=1.5, label=f"{label} ({len(runs)} runs)")
+        ax.fill_between(ep, mean - std, mean + std, color=line.get_color(), alpha=0.2, lw=0)
+    ax.set(xlabel="episode", ylabel=f"{ylabel}\n({window}-episode moving average)", title=title)
+    ax.legend(loc="best", fontsize=7)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
 def policy_heat_map(path, policy: GaussianPolicy, com_axis, t_axis, *,
                     title: str = "learned policy mean") -> Path:
     """Fig. 6: mu(CoM x, t) [m/s] on a grid, with the RBF centres marked."""

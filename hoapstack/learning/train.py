@@ -19,6 +19,7 @@ import os
 import pickle
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -189,6 +190,11 @@ class Trainer:
             for ep in eps:
                 self.history.add(ep)
 
+    @property
+    def finished(self) -> bool:
+        """Whether the run has done all its batches."""
+        return not self._remaining_batches()
+
     def _remaining_batches(self) -> bool:
         c = self.config
         if c.algo == "ac":
@@ -196,11 +202,13 @@ class Trainer:
         return self.done + self.learner.popsize <= c.episodes
 
     def train(self, progress: bool = True, stop_after: int | None = None,
-              pool: PoolFactory = local_pool) -> GaussianPolicy:
+              pool: PoolFactory = local_pool,
+              on_batch: Callable[[int], None] | None = None) -> GaussianPolicy:
         """Run until ``episodes`` (or ``stop_after`` more batches); returns the policy.
 
         ``pool`` makes the executor that runs the episodes (:func:`.rollout.local_pool`
         by default); the result does not depend on it, only on seed and worker count.
+        ``on_batch(n)`` is called after each batch with its number of episodes.
         """
         self.run_dir.mkdir(parents=True, exist_ok=True)
         c = self.config
@@ -215,6 +223,8 @@ class Trainer:
                 self._batch(executor)
                 batches += 1
                 bar.update(self.done - before)
+                if on_batch is not None:
+                    on_batch(self.done - before)
                 recent = slice(max(0, self.done - 50), self.done)
                 bar.set_postfix(reward=f"{np.mean(self.history.returns[recent]):.3f}",
                                 momentum=f"{np.mean(self.history.momentum[recent]):.4f}",

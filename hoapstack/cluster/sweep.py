@@ -1,0 +1,256 @@
+"""What a sweep is: axes of training settings, their product as points, each point's config.
+
+A sweep names values along axes; every combination is a point, one training run. The
+axes map onto :class:`~hoapstack.learning.train.TrainConfig` and the task generically:
+
+| axis | values | becomes |
+|---|---|---|
+| ``algos`` | ac, cmaes | ``TrainConfig.algo`` |
+| ``seeds`` | a list, or a range "0-4" | ``TrainConfig.seed`` |
+| ``model_errors`` | backend presets ("none" = "nominal") | the backend's ``model_error`` |
+| ``plant_errors`` | plant error presets | ``TrainConfig.plant_error`` (if this version has it) |
+| ``tasks`` | :data:`TASKS` presets | the task's timing and the RBF time window |
+| ``ball_placements`` | fractions in (0, 1] | ``TaskConfig.contact_fraction`` (ball place) |
+| ``episodes`` | positive integers | ``TrainConfig.episodes`` (default: per learner) |
+
+A condition is a point without its seed: the results average over the seeds of each
+condition. Every value is checked when the sweep is made, before any point runs.
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from hoapstack.exceptions import HoapError
+from hoapstack.hal.exceptions import HalError
+from hoapstack.hal.registry import make_config
+from hoapstack.learning.rollout import EnvSpec
+from hoapstack.learning.train import ALGOS, DEFAULT_EPISODES, TrainConfig
+
+
+class SweepError(HoapError):
+    """A sweep that cannot be made (an unknown axis or value, a bad seed range)."""
+
+
+@dataclass(frozen=True, slots=True)
+class TaskPreset:
+    """A named task: the decision window [s] and the punch's timing [s]."""
+
+    t_start: float
+    t_end: float
+    punch: dict = field(default_factory=dict)   # PunchParams fields (empty: the task's)
+
+
+TASKS: dict[str, TaskPreset] = {
+    "paper": TaskPreset(0.5, 1.9),
+    # the tests' short episode: punch 0.4 s earlier, 1.2 s long (a third faster to run)
+    "short": TaskPreset(0.3, 1.2, {"t_raise": 0.1, "raise_duration": 0.6, "t_a": 0.9}),
+}
+AXES: dict[str, str] = {"algos": "algo", "seeds": "seed", "model_errors": "model_error",
+                        "plant_errors": "plant_error", "tasks": "task",
+                        "ball_placements": "ball", "episodes": "episodes"}
+"""Sweep axis -> the point's field."""
+NO_ERROR = ("none", "nominal")
+
+
+@dataclass(frozen=True, slots=True)
+class Settings:
+    """What every point shares.
+
+    Attributes:
+        workers: rollout workers of each run.
+        eval_runs: deterministic evaluation runs of each learned policy (starts +-3 mm).
+        init_spread: training start spread [m] (as ``train --init-spread``).
+        cma_popsize: CMA-ES population (None: 4 + 3 ln 100 = 17).
+        backend: the registered backend the task runs on.
+    """
+
+    workers: int = 2
+    eval_runs: int = 5
+    init_spread: float = 0.01
+    cma_popsize: int | None = None
+    backend: str = "dart"
+
+    def __post_init__(self):
+        for name in ("workers", "eval_runs"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise SweepError(f"setting {name} must be a positive integer, got {value!r}")
+        if self.cma_popsize is not None and (not isinstance(self.cma_popsize, int)
+                                             or self.cma_popsize < 2):
+            raise SweepError(f"setting cma_popsize must be an integer >= 2, got "
+                             f"{self.cma_popsize!r}")
+        if not isinstance(self.init_spread, (int, float)) or not 0 <= self.init_spread <= 0.02:
+            raise SweepError(f"setting init_spread must be within [0, 0.02] m, got "
+                             f"{self.init_spread!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class Point:
+    """One training run of the sweep."""
+
+    algo: str = "cmaes"
+    seed: int = 0
+    model_error: str = "nominal"
+    plant_error: str | None = None
+    task: str = "paper"
+    ball: float | None = None
+    episodes: int | None = None
+
+    def condition(self, axes: tuple[str, ...]) -> str:
+        """A readable name of the point's values on ``axes`` except the seed."""
+        parts = [self.algo]
+        for axis in axes:
+            key = AXES[axis]
+            if key in ("algo", "seed"):
+                continue
+            value = getattr(self, key)
+            parts.append(f"{key}={value}" if key != "episodes" else f"{value}ep")
+        return " ".join(parts)
+
+    def name(self, axes: tuple[str, ...]) -> str:
+        """The run folder's name: the condition, then the seed (safe as a file name)."""
+        text = self.condition(axes).replace(" ", "_").replace("=", "-")
+        return re.sub(r"[^A-Za-z0-9_.+-]", "", text) + f"_seed{self.seed}"
+
+
+def parse_seeds(value: Any) -> list[int]:
+    """Seeds from a list, an int, "0,1,2" or an inclusive range "0-4"."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return [value]
+    if isinstance(value, list):
+        if not value or not all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+            raise SweepError(f"seeds must be integers, got {value!r}")
+        return list(value)
+    text = str(value).strip()
+    if m := re.fullmatch(r"(\d+)\s*-\s*(\d+)", text):
+        lo, hi = int(m[1]), int(m[2])
+        if hi < lo:
+            raise SweepError(f"seed range {text!r} runs backwards")
+        return list(range(lo, hi + 1))
+    try:
+        return [int(v) for v in text.split(",")]
+    except ValueError:
+        raise SweepError(f"seeds {text!r}: give a list such as 0,1,2 or a range such as 0-4"
+                         ) from None
+
+
+def _as_list(axis: str, value: Any) -> list:
+    if axis == "seeds":
+        return parse_seeds(value)
+    values = value if isinstance(value, list) else str(value).split(",")
+    values = [v.strip() if isinstance(v, str) else v for v in values]
+    if not values or any(v == "" for v in values):
+        raise SweepError(f"axis {axis}: empty value in {value!r}")
+    return values
+
+
+def _check_value(axis: str, v: Any, settings: Settings) -> Any:
+    """The axis value as the point holds it, or SweepError naming it."""
+    if axis == "algos":
+        if v not in ALGOS:
+            raise SweepError(f"algos: unknown learner {v!r}; valid: {', '.join(ALGOS)}")
+        return v
+    if axis == "model_errors":
+        v = "nominal" if v in NO_ERROR else v
+        try:
+            make_config(settings.backend, **({} if v == "nominal" else {"model_error": v}))
+        except HalError as err:
+            raise SweepError(f"model_errors: {err}") from None
+        return v
+    if axis == "plant_errors":
+        if "plant_error" not in {f.name for f in fields(TrainConfig)}:
+            raise SweepError("axis plant_errors is not supported by this version")
+        return None if v in NO_ERROR else v
+    if axis == "tasks":
+        if v not in TASKS:
+            raise SweepError(f"tasks: unknown task preset {v!r}; valid: {', '.join(TASKS)}")
+        return v
+    try:
+        number = float(v) if axis == "ball_placements" else int(v)
+    except (TypeError, ValueError):
+        raise SweepError(f"{axis}: {v!r} is not a number") from None
+    if axis == "ball_placements" and not 0.0 < number <= 1.0:
+        raise SweepError(f"ball_placements: {v!r} is not a stroke fraction in (0, 1]")
+    if axis == "episodes" and (number < 1 or number != float(v)):
+        raise SweepError(f"episodes: {v!r} is not a positive integer")
+    return number
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """The axes given (in order), their checked values, and the shared settings."""
+
+    axes: dict[str, list]
+    settings: Settings = field(default_factory=Settings)
+
+    @classmethod
+    def make(cls, axes: dict[str, Any], settings: Settings | None = None) -> Sweep:
+        """Check every axis and value (SweepError naming the first bad one)."""
+        settings = settings or Settings()
+        checked: dict[str, list] = {}
+        for axis, value in axes.items():
+            if axis not in AXES:
+                raise SweepError(f"unknown sweep axis {axis!r}; valid: {', '.join(AXES)}")
+            values = [_check_value(axis, v, settings) for v in _as_list(axis, value)]
+            if len(set(values)) != len(values):
+                raise SweepError(f"axis {axis}: a value is given twice in {value!r}")
+            checked[axis] = values
+        sweep = cls(checked, settings)
+        for p in sweep.points():
+            sweep.config(p)  # a point that cannot run fails now, before any runs
+        return sweep
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        return tuple(self.axes)
+
+    def points(self) -> list[Point]:
+        """Every combination of the axes' values (seeds innermost)."""
+        names = [a for a in self.axes if a != "seeds"] + ["seeds"]
+        values = [self.axes.get(a, [0]) for a in names]
+        return [Point(**{AXES[a]: v for a, v in zip(names, combo, strict=True)})
+                for combo in itertools.product(*values)]
+
+    def config(self, p: Point) -> TrainConfig:
+        """The point's training configuration."""
+        from hoapstack.learning.task import TaskConfig, punch_spec  # the task: only now
+
+        s = self.settings
+        preset = TASKS[p.task]
+        options = {} if p.model_error == "nominal" else {"model_error": p.model_error}
+        env = punch_spec(s.backend, options, init_spread=s.init_spread)
+        task = TaskConfig(t_start=preset.t_start, t_end=preset.t_end,
+                          init_spread=s.init_spread,
+                          **({} if p.ball is None else {"contact_fraction": p.ball}))
+        env_options = env.options | {"task": task}
+        if preset.punch:
+            from hoapstack.wholebody.punch import PunchParams
+            env_options["punch"] = PunchParams(**preset.punch)
+        episodes = p.episodes or DEFAULT_EPISODES[p.algo]
+        extra = {} if p.plant_error is None else {"plant_error": p.plant_error}
+        cfg = TrainConfig(algo=p.algo, episodes=episodes, seed=p.seed, workers=s.workers,
+                          env=EnvSpec(env.kind, env_options, env.backend, env.target),
+                          t_range=(preset.t_start, preset.t_end), cma_popsize=s.cma_popsize,
+                          **extra)
+        if cfg.algo == "cmaes":
+            pop = s.cma_popsize or 17
+            if episodes < pop:
+                raise SweepError(f"episodes {episodes} < the CMA-ES population {pop}: no "
+                                 f"generation would run (set cma_popsize or more episodes)")
+        return cfg
+
+    def as_dict(self) -> dict:
+        return {"axes": self.axes, "settings": asdict(self.settings)}
+
+
+def replace_settings(settings: Settings, **changes: Any) -> Settings:
+    """``settings`` with the given (not None) fields changed; unknown ones refused."""
+    known = {f.name for f in fields(Settings)}
+    for key in changes:
+        if key not in known:
+            raise SweepError(f"unknown sweep setting {key!r}; valid: {', '.join(sorted(known))}")
+    return replace(settings, **{k: v for k, v in changes.items() if v is not None})

@@ -1,0 +1,185 @@
+"""Running a sweep: one folder per point, resumable, one progress bar over all points.
+
+``OUT/sweep.json`` holds the sweep; ``OUT/runs/<point>/`` a point's run (``run/`` with the
+checkpoint and the PNGs, ``learned.npz``, and ``result.json``, written last: a point with
+it is complete and is skipped when the sweep runs again; a point with a checkpoint and no
+result resumes from the checkpoint). ``OUT/sweep.log`` records, one line each, which
+point started, resumed, was skipped or finished. At the end :mod:`.sweep_report` writes
+results.json, results.md and the averaged figures.
+
+The executors are shared: points with the same environment (the seeds of a condition)
+use the same pool, so workers start once per condition, not once per run.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from tqdm import tqdm
+
+from hoapstack.cluster.sweep import Point, Sweep, SweepError
+from hoapstack.cluster.sweep_report import write_json, write_report
+from hoapstack.learning.evaluate import evaluate, learned_task
+from hoapstack.learning.report import finish, mean_recent
+from hoapstack.learning.rollout import EnvSpec, Executor, PoolFactory
+from hoapstack.learning.train import CHECKPOINT, Trainer, saved_config
+
+SWEEP_FILE, LOG, RESULT = "sweep.json", "sweep.log", "result.json"
+EVAL_SPREAD = 0.003  # as `hoapstack eval`: starts drawn in +-3 mm
+
+
+class _Borrowed:
+    """A shared executor handed to one user: closing it leaves it open for the next."""
+
+    def __init__(self, pool: Executor):
+        self.pool = pool
+
+    def run(self, jobs):
+        return self.pool.run(jobs)
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+
+class SharedPools:
+    """A pool factory that keeps the last ``keep`` executors open, one per environment."""
+
+    def __init__(self, factory: PoolFactory, keep: int = 2):
+        self.factory, self.keep = factory, keep
+        self.pools: dict[str, Executor] = {}
+
+    def __call__(self, spec: EnvSpec, workers: int) -> Executor:
+        key = f"{workers}:{spec!r}"
+        if key not in self.pools:
+            while len(self.pools) >= self.keep:
+                self.pools.pop(next(iter(self.pools))).close()
+            self.pools[key] = self.factory(spec, workers)
+        else:
+            self.pools[key] = self.pools.pop(key)  # most recently used last
+        return _Borrowed(self.pools[key])
+
+    def close(self) -> None:
+        for pool in self.pools.values():
+            pool.close()
+        self.pools = {}
+
+
+def prepare(sweep: Sweep, out: Path) -> list[tuple[Point, Path]]:
+    """Write (or check) ``OUT/sweep.json``; the points and their folders."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / SWEEP_FILE
+    spec = json.loads(json.dumps(sweep.as_dict()))
+    if path.is_file():
+        if json.loads(path.read_text()) != spec:
+            raise SweepError(f"{out} holds a different sweep ({SWEEP_FILE}); use another --out")
+    else:
+        write_json(path, spec)
+    points = sweep.points()
+    return [(p, out / "runs" / p.name(sweep.axis_names)) for p in points]
+
+
+def _log(out: Path, text: str) -> None:
+    with open(out / LOG, "a") as fh:
+        fh.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} {text}\n")
+
+
+def _planned(sweep: Sweep, p: Point) -> int:
+    """Episodes the point's run will do (CMA-ES: whole generations)."""
+    c = sweep.config(p)
+    if c.algo == "cmaes":
+        pop = c.cma_popsize or 17
+        return c.episodes // pop * pop
+    return c.episodes
+
+
+def _done(folder: Path, planned: int) -> int:
+    if (folder / RESULT).is_file():
+        return planned
+    if (folder / "run" / CHECKPOINT).is_file():
+        return min(planned, len(Trainer(saved_config(folder / "run"), folder / "run",
+                                        resume=True).history))
+    return 0
+
+
+def run_point(sweep: Sweep, p: Point, folder: Path, pools: SharedPools, bar,
+              stop_after: int | None) -> tuple[dict | None, int]:
+    """Train (or resume), export, evaluate; the point's result (None: stopped) and batches."""
+    config, run_dir = sweep.config(p), folder / "run"
+    resume = (run_dir / CHECKPOINT).is_file()
+    trainer = Trainer(config, run_dir, resume=resume)
+    _log(folder.parents[1], f"resume {folder.name} at {trainer.done}" if resume
+         else f"start {folder.name}")
+    batches = [0]
+
+    def on_batch(n: int) -> None:
+        bar.update(n)
+        batches[0] += 1
+
+    trainer.train(progress=False, stop_after=stop_after, pool=pools, on_batch=on_batch)
+    if not trainer.finished:
+        return None, batches[0]
+    s, h = sweep.settings, trainer.history
+    summary = finish(folder / "learned.npz", run_dir, trainer.deterministic_policy(),
+                     config.env, [h.returns], [h.momentum],
+                     meta={"algo": config.algo, "seed": config.seed, "episodes": trainer.done,
+                           "model_error": p.model_error, "sweep_point": folder.name,
+                           "train_wall_s": h.wall_s}, workers=s.workers, starts=(0.0,),
+                     pool=pools)
+    options = {} if p.model_error == "nominal" else {"model_error": p.model_error}
+    policy, spec = learned_task(folder / "learned.npz", s.backend, options)
+    ev = evaluate(policy, spec, s.eval_runs, EVAL_SPREAD, s.workers, pool=pools).as_dict()
+    result = {"name": folder.name, "condition": p.condition(sweep.axis_names),
+              "point": asdict(p), "episodes": trainer.done, "eval": ev,
+              "figures": {"momentum_initial": ev["momentum_initial"],
+                          "momentum_learned": ev["momentum_learned"], "ratio": ev["ratio"],
+                          "fell_rate": ev["fell_rate"],
+                          "train_momentum_50": mean_recent(h.momentum),
+                          "train_fall_rate": sum(h.fell) / len(h.fell)},
+              "nominal_momentum": summary["momentum_learned"], "train_wall_s": h.wall_s,
+              "returns": h.returns, "momentum": h.momentum}
+    write_json(folder / RESULT, result)
+    _log(folder.parents[1], f"done {folder.name}")
+    return result, batches[0]
+
+
+def run_sweep(sweep: Sweep, out: Path, pool: PoolFactory, progress: bool = True,
+              stop_after: int | None = None) -> dict | None:
+    """Run every point not yet complete, then the report (None: stopped by ``stop_after``,
+    a number of training batches over the whole sweep)."""
+    out = Path(out)
+    todo = prepare(sweep, out)
+    planned = [_planned(sweep, p) for p, _ in todo]
+    initial = sum(_done(folder, n) for (_, folder), n in zip(todo, planned, strict=True))
+    bar = tqdm(total=sum(planned), initial=initial, disable=not progress, file=sys.stderr,
+               unit="ep", desc=f"sweep of {len(todo)} runs", dynamic_ncols=True)
+    pools = SharedPools(pool)
+    results, batches = [], 0
+    try:
+        for k, (p, folder) in enumerate(todo):
+            if (folder / RESULT).is_file():
+                _log(out, f"skip {folder.name} (complete)")
+                results.append(json.loads((folder / RESULT).read_text()))
+                continue
+            left = None if stop_after is None else stop_after - batches
+            bar.set_postfix_str(f"run {k + 1}/{len(todo)}: {folder.name}")
+            result, n = run_point(sweep, p, folder, pools, bar, left)
+            batches += n
+            if result is None:
+                return None
+            results.append(result)
+    finally:
+        pools.close()
+        bar.close()
+    summary = write_report(out, sweep.as_dict(), results)
+    _log(out, f"report {len(results)} runs")
+    return summary

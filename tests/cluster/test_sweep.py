@@ -1,0 +1,107 @@
+"""hoapstack sweep: a short sweep on DART, interrupted and resumed; its table; bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hoapstack.cli import main
+from hoapstack.cluster.sweep import Settings, Sweep, parse_seeds
+from hoapstack.cluster.sweep_run import LOG, RESULT, run_sweep
+from hoapstack.learning.rollout import local_pool
+from hoapstack.learning.train import CHECKPOINT, saved_config
+
+
+def test_a_short_sweep_is_interrupted_resumed_and_tabled(tmp_path):
+    """2 seeds x 2 model errors, 2 CMA-ES generations each: stopped inside the second run,
+    resumed without re-running the first, and the table holds the runs' own figures."""
+    sweep = Sweep.make({"model_errors": "none,right_hand_mass_x2", "seeds": "0-1",
+                        "tasks": "short", "episodes": [4]},
+                       Settings(workers=2, eval_runs=1, cma_popsize=2))
+    out = tmp_path / "sw"
+    assert run_sweep(sweep, out, local_pool, progress=False, stop_after=3) is None
+    runs = sorted((out / "runs").iterdir())
+    first, second = (out / "runs" / p.name(sweep.axis_names) for p in sweep.points()[:2])
+    assert (first / RESULT).is_file() and not (second / RESULT).is_file()
+    assert saved_config(second / "run").seed == 1 and (second / "run" / CHECKPOINT).is_file()
+    assert not (out / "results.json").exists() and not (out / "results.md").exists()
+    stamp = {f: (first / f).stat().st_mtime_ns for f in (RESULT, "learned.npz")}
+
+    summary = run_sweep(sweep, out, local_pool, progress=False)
+    assert summary is not None
+    log = (out / LOG).read_text()
+    assert f"skip {first.name}" in log and f"resume {second.name} at 2" in log
+    assert log.count(f"start {first.name}") == 1 and log.count(f"start {second.name}") == 1
+    assert {f: (first / f).stat().st_mtime_ns for f in stamp} == stamp
+    runs = sorted((out / "runs").iterdir())
+    assert len(runs) == 4 and all((r / RESULT).is_file() and (r / "learned.npz").is_file()
+                                  for r in runs)
+
+    results = json.loads((out / "results.json").read_text())
+    table = (out / "results.md").read_text()
+    assert len(results["conditions"]) == 2
+    for row in results["conditions"]:
+        mine = [json.loads((r / RESULT).read_text()) for r in runs]
+        mine = [m for m in mine if m["condition"] == row["condition"]]
+        assert row["runs"] == 2 == len(mine) and sorted(row["seeds"]) == [0, 1]
+        learned = np.array([m["figures"]["momentum_learned"] for m in mine])
+        assert row["momentum_learned"]["mean"] == pytest.approx(learned.mean(), abs=1e-15)
+        assert row["momentum_learned"]["std"] == pytest.approx(learned.std(), abs=1e-15)
+        assert learned.min() > 0
+        line = next(x for x in table.splitlines() if x.startswith(f"| {row['condition']} |"))
+        assert f"{learned.mean():.4f} +- {learned.std():.4f}" in line
+        for m in mine:  # the per-run figure is the run's own evaluation
+            assert m["figures"]["momentum_learned"] == m["eval"]["momentum_learned"]
+            assert m["episodes"] == 4 and len(m["momentum"]) == 4
+    assert "right_hand_mass_x2" in table
+    for png in ("momentum_curve.png", "learning_curve.png"):
+        assert (out / png).stat().st_size > 5000
+
+
+def test_seeds_parse_as_lists_and_ranges():
+    assert parse_seeds("0-4") == [0, 1, 2, 3, 4]
+    assert parse_seeds("0,1,2") == [0, 1, 2] and parse_seeds([3, 5]) == [3, 5]
+    assert parse_seeds(7) == [7]
+
+
+BAD = [
+    ('[axes]\ncolours = ["red"]\n', "unknown sweep axis 'colours'"),
+    ('[axes]\nmodel_errors = ["heavy"]\n', "heavy"),
+    ('[axes]\nseeds = "4-1"\n', "seed range '4-1' runs backwards"),
+    ('[axes]\nseeds = "a-b"\n', "seeds 'a-b'"),
+    ('[axes]\nplant_errors = ["x"]\n', "axis plant_errors is not supported by this version"),
+    ('[axes]\nalgos = ["ppo"]\n', "unknown learner 'ppo'"),
+    ('[axes]\nseeds = [0]\n[settings]\nspeed = 3\n', "unknown sweep setting 'speed'"),
+    ('[axes]\nseeds = [0]\nepisodes = [5]\n', "episodes 5 < the CMA-ES population 17"),
+    ('[axes]\nball_placements = [1.5]\n', "ball_placements: 1.5"),
+    ('[axis]\nseeds = [0]\n', "unknown key 'axis'"),
+    ('[axes\n', "not TOML"),
+]
+
+
+@pytest.mark.parametrize("text, message", BAD)
+def test_bad_sweep_files_fail_in_one_line_and_write_nothing(tmp_path, capsys, text, message):
+    """An unknown axis, value or setting, a bad seed range: one line naming it, exit 1, no
+    sweep folder."""
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and message in err, err
+    assert not out.exists()
+
+
+def test_bad_flags_and_an_unreachable_cluster_write_nothing(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["sweep", "--seeds", "0-x", "--out", str(out)]) == 1
+    assert "seeds '0-x'" in capsys.readouterr().err
+    assert main(["sweep", "--out", str(out)]) == 1
+    assert "at least one axis" in capsys.readouterr().err
+    assert main(["sweep", "--seeds", "0", "--out", str(out), "--executor", "ray",
+                 "--ray-address", "127.0.0.1:9"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "127.0.0.1:9 is unreachable" in err
+    assert not out.exists()
