@@ -19,7 +19,7 @@ def test_a_short_sweep_is_interrupted_resumed_and_tabled(tmp_path):
     resumed without re-running the first, and the table holds the runs' own figures."""
     sweep = Sweep.make({"model_errors": "none,right_hand_mass_x2", "seeds": "0-1",
                         "tasks": "short", "episodes": [4]},
-                       Settings(workers=2, eval_runs=1, cma_popsize=2))
+                       Settings(workers=1, eval_runs=1, cma_popsize=2))
     out = tmp_path / "sw"
     assert run_sweep(sweep, out, local_pool, progress=False, stop_after=3) is None
     runs = sorted((out / "runs").iterdir())
