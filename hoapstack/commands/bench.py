@@ -6,6 +6,7 @@ Example::
     hoapstack bench serial --ticks 5000 --plot rtt.png
     hoapstack bench controller --no-punch
     hoapstack bench zenoh --json
+    hoapstack bench train --executor local,ray --json
 
 The measuring lives in :mod:`hoapstack.bench` (``measure`` / ``bench_serial``
 and ``format_report``); this module only parses the options, shows progress on
@@ -33,6 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _register_controller(inner)
     _register_mcap(inner)
     _register_zenoh(inner)
+    _register_train(inner)
     p.set_defaults(func=lambda args: _missing(p))
 
 
@@ -178,4 +180,48 @@ def run_zenoh(args: argparse.Namespace) -> int:
         print_json(out)
     else:
         print(zenoh.format_report(out))
+    return 0
+
+
+# -- bench train ------------------------------------------------------------------------
+def _register_train(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="rollout episodes/s per executor, 1 -> 2 workers",
+                       description="Time the same exploring episodes (the short task on DART) "
+                                   "on each executor with 1 and 2 workers: episodes/s, the "
+                                   "scaling, and Ray's overhead over the local pool.")
+    p.add_argument("--executor", default="local,ray", metavar="LIST",
+                   help="executors to time, comma-separated: local, ray (default both)")
+    p.add_argument("--episodes", type=positive_int, default=8,
+                   help="episodes per timing (default 8)")
+    p.add_argument("--ray-address", metavar="ADDR",
+                   help="a running Ray cluster (default: a local Ray instance)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_train)
+
+
+def run_train(args: argparse.Namespace) -> int:
+    """``hoapstack bench train``: :func:`hoapstack.bench.train.measure`, printed."""
+    from tqdm import tqdm
+
+    from hoapstack.cluster.executors import EXECUTORS, ExecutorChoice, MissingExtra
+    from hoapstack.commands.common import UsageError
+
+    names = tuple(n.strip() for n in args.executor.split(","))
+    for name in names:
+        if name not in EXECUTORS:
+            raise UsageError(f"--executor: unknown executor {name!r}; valid: "
+                             f"{', '.join(EXECUTORS)}")
+        try:
+            ExecutorChoice(name, args.ray_address).check()
+        except MissingExtra as err:
+            raise UsageError(str(err)) from None
+    from hoapstack.bench import train
+
+    with tqdm(total=2 * len(names), desc="bench train", unit="timing", file=sys.stderr,
+              leave=False) as bar:
+        out = train.measure(names, args.episodes, address=args.ray_address, progress=bar)
+    if args.json:
+        print_json(out)
+    else:
+        print(train.format_report(out))
     return 0
