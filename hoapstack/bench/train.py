@@ -21,6 +21,7 @@ machine's other load shows in ``load_average``; the figures are wall-clock and m
 
 from __future__ import annotations
 
+import logging
 import os
 import secrets
 import tempfile
@@ -79,7 +80,7 @@ def measure(executors: tuple[str, ...] = ("local", "ray"), episodes: int = 8,
 
         if not ray.is_initialized():
             _private_token()
-            ray.init(num_cpus=max(workers), include_dashboard=False, logging_level="WARNING",
+            ray.init(num_cpus=max(workers), include_dashboard=False, logging_level=logging.WARNING,
                      log_to_driver=False)
             started_ray = True
     out: dict = {"load_average": list(os.getloadavg()), "cpus": os.cpu_count(),

@@ -82,7 +82,7 @@ class RayPool:
         actor = self._actor_class.options(num_cpus=self.cpus, scheduling_strategy="SPREAD",
                                           max_restarts=0, max_task_retries=0).remote(self.spec)
         self._all.append(actor)
-        self._starting[actor.where.remote()] = actor
+        self._starting[actor.where.remote()] = actor  # type: ignore[attr-defined]
 
     def _replace(self, actor) -> None:
         ray.kill(actor, no_restart=True)

@@ -231,7 +231,7 @@ class Sweep:
             from hoapstack.wholebody.punch import PunchParams
             env_options["punch"] = PunchParams(**preset.punch)
         episodes = p.episodes or DEFAULT_EPISODES[p.algo]
-        extra = {} if p.plant_error is None else {"plant_error": p.plant_error}
+        extra: dict[str, Any] = {} if p.plant_error is None else {"plant_error": p.plant_error}
         cfg = TrainConfig(algo=p.algo, episodes=episodes, seed=p.seed, workers=s.workers,
                           env=EnvSpec(env.kind, env_options, env.backend, env.target),
                           t_range=(preset.t_start, preset.t_end), cma_popsize=s.cma_popsize,
