@@ -27,6 +27,8 @@ from ray.exceptions import RayError, RayTaskError
 
 from hoapstack.learning.rollout import EnvSpec, Episode, Job, crashed_episode, run_episode
 
+WAIT_WARNING_S = 60.0  # a pool that waited this long for any result says why
+
 
 class RolloutActor:
     """One rollout worker on the cluster: builds its environment once."""
@@ -108,7 +110,13 @@ class RayPool:
             while queue and self._idle:
                 i, actor = queue.popleft(), self._idle.pop()
                 inflight[actor.run.remote(jobs[i])] = (i, actor)
-            (ref,), _ = ray.wait([*inflight, *self._starting], num_returns=1)
+            ready, _ = ray.wait([*inflight, *self._starting], num_returns=1,
+                                timeout=WAIT_WARNING_S)
+            if not ready:
+                print(f"waiting for the Ray cluster: {len(self._starting)} rollout actor(s) "
+                      f"need {self.cpus:g} CPU(s) each and none is free", file=sys.stderr)
+                continue
+            ref = ready[0]
             if ref in self._starting:
                 self._started(ref)
                 continue

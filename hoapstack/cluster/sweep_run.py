@@ -7,8 +7,9 @@ result resumes from the checkpoint). ``OUT/sweep.log`` records, one line each, w
 point started, resumed, was skipped or finished. At the end :mod:`.sweep_report` writes
 results.json, results.md and the averaged figures.
 
-The executors are shared: points with the same environment (the seeds of a condition)
-use the same pool, so workers start once per condition, not once per run.
+The executors are shared: a point trains, exports and is evaluated on one environment,
+and consecutive points with the same environment (the seeds of a condition) use the same
+pool, so workers start once per condition, not once per run.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from tqdm import tqdm
 
 from hoapstack.cluster.sweep import Point, Sweep, SweepError
 from hoapstack.cluster.sweep_report import write_json, write_report
-from hoapstack.learning.evaluate import evaluate, learned_task
+from hoapstack.learning.evaluate import evaluate
+from hoapstack.learning.export import load_learned
 from hoapstack.learning.report import finish, mean_recent
 from hoapstack.learning.rollout import EnvSpec, Executor, PoolFactory
 from hoapstack.learning.train import CHECKPOINT, Trainer, saved_config
@@ -52,9 +54,13 @@ class _Borrowed:
 
 
 class SharedPools:
-    """A pool factory that keeps the last ``keep`` executors open, one per environment."""
+    """A pool factory that keeps the last ``keep`` executors open, one per environment.
 
-    def __init__(self, factory: PoolFactory, keep: int = 2):
+    One by default: an executor is closed (on Ray: its actors' CPUs freed) before the
+    next is made, so that a cluster the sweep fills is not left waiting for CPUs.
+    """
+
+    def __init__(self, factory: PoolFactory, keep: int = 1):
         self.factory, self.keep = factory, keep
         self.pools: dict[str, Executor] = {}
 
@@ -135,9 +141,12 @@ def run_point(sweep: Sweep, p: Point, folder: Path, pools: SharedPools, bar,
                            "model_error": p.model_error, "sweep_point": folder.name,
                            "train_wall_s": h.wall_s}, workers=s.workers, starts=(0.0,),
                      pool=pools)
-    options = {} if p.model_error == "nominal" else {"model_error": p.model_error}
-    policy, spec = learned_task(folder / "learned.npz", s.backend, options)
-    ev = evaluate(policy, spec, s.eval_runs, EVAL_SPREAD, s.workers, pool=pools).as_dict()
+    # evaluated as `hoapstack eval` does (its starts, the learned file's policy), on the
+    # training environment: every evaluation run sets its start, so the training spread
+    # is unused, and the training's workers (on a full cluster: its CPUs) serve again
+    policy = load_learned(folder / "learned.npz").policy()
+    ev = evaluate(policy, config.env, s.eval_runs, EVAL_SPREAD, s.workers,
+                  pool=pools).as_dict()
     result = {"name": folder.name, "condition": p.condition(sweep.axis_names),
               "point": asdict(p), "episodes": trainer.done, "eval": ev,
               "figures": {"momentum_initial": ev["momentum_initial"],

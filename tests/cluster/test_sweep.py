@@ -10,6 +10,7 @@ import pytest
 from hoapstack.cli import main
 from hoapstack.cluster.sweep import Settings, Sweep, parse_seeds
 from hoapstack.cluster.sweep_run import LOG, RESULT, run_sweep
+from hoapstack.learning.evaluate import evaluate, learned_task
 from hoapstack.learning.rollout import local_pool
 from hoapstack.learning.train import CHECKPOINT, saved_config
 
@@ -56,6 +57,11 @@ def test_a_short_sweep_is_interrupted_resumed_and_tabled(tmp_path):
             assert m["figures"]["momentum_learned"] == m["eval"]["momentum_learned"]
             assert m["episodes"] == 4 and len(m["momentum"]) == 4
     assert "right_hand_mass_x2" in table
+    # a run's figures are what `hoapstack eval` gives for its learned.npz
+    last = json.loads((runs[-1] / RESULT).read_text())
+    policy, spec = learned_task(runs[-1] / "learned.npz", "dart",
+                                {"model_error": last["point"]["model_error"]})
+    assert evaluate(policy, spec, runs=1, spread=0.003).as_dict() == last["eval"]
     for png in ("momentum_curve.png", "learning_curve.png"):
         assert (out / png).stat().st_size > 5000
 
