@@ -116,3 +116,17 @@ def test_the_local_default_does_not_import_ray():
 @pytest.fixture(autouse=True)
 def _no_ray_address(monkeypatch):
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
+
+
+def test_actor_critic_on_ray_matches_the_local_pool_with_the_same_k(ray_cluster, tmp_path):
+    """The actor-critic with K = 2 workers: the same learned parameters and history on Ray
+    as on the local pool (K sets which episodes share a policy snapshot, not where they run)."""
+    cfg = TrainConfig(algo="ac", episodes=12, seed=4, workers=2, env=EnvSpec("pointmass"),
+                      t_range=(0.0, 1.0), alpha_actor=0.001)
+    ray_pool = ExecutorChoice("ray", ray_cluster.address, cpus_per_worker=0.5).factory()
+    on_ray = Trainer(cfg, tmp_path / "ray")
+    on_ray.train(progress=False, pool=ray_pool)
+    local = Trainer(cfg, tmp_path / "local")
+    local.train(progress=False)
+    np.testing.assert_array_equal(on_ray.policy.params, local.policy.params)
+    assert on_ray.history.returns == local.history.returns
