@@ -43,15 +43,16 @@ def _spec() -> tuple[EnvSpec, TrainConfig]:
     return cfg.env, cfg
 
 
-def _private_token() -> None:
+def _private_token() -> str | None:
     """A fresh token for the local instance, in a temporary file (Ray would otherwise write
-    one into ~/.ray), unless the environment already names one."""
+    one into ~/.ray), unless the environment already names one; the file's path."""
     if os.environ.get("RAY_AUTH_TOKEN") or os.environ.get("RAY_AUTH_TOKEN_PATH"):
-        return
+        return None
     fd, path = tempfile.mkstemp(prefix="hoapstack-ray-token-")
     os.write(fd, secrets.token_hex(32).encode())
     os.close(fd)
     os.environ["RAY_AUTH_TOKEN_PATH"] = path
+    return path
 
 
 def _time_pool(choice: ExecutorChoice, spec: EnvSpec, jobs: list[Job], workers: int,
@@ -74,12 +75,12 @@ def measure(executors: tuple[str, ...] = ("local", "ray"), episodes: int = 8,
     spec, cfg = _spec()
     policy = GaussianPolicy(cfg.features(), cfg.sigma)  # theta = 0, exploring with sigma
     jobs = [Job(policy, True, seed) for seed in range(episodes)]
-    started_ray = False
+    started_ray, token = False, None
     if "ray" in executors and address is None:
         import ray  # a local instance: one CPU per worker
 
         if not ray.is_initialized():
-            _private_token()
+            token = _private_token()
             ray.init(num_cpus=max(workers), include_dashboard=False, logging_level=logging.WARNING,
                      log_to_driver=False)
             started_ray = True
@@ -96,6 +97,9 @@ def measure(executors: tuple[str, ...] = ("local", "ray"), episodes: int = 8,
         if started_ray:
             import ray
             ray.shutdown()
+        if token is not None:
+            os.unlink(token)
+            del os.environ["RAY_AUTH_TOKEN_PATH"]
     if "local" in out and "ray" in out:
         w = max(workers)
         out["overhead"] = out["local"]["episodes_per_s"][w] / out["ray"]["episodes_per_s"][w] - 1
