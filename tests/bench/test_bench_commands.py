@@ -82,3 +82,16 @@ def test_bench_modules_are_a_library():
     for module in (sim, serial, controller):
         assert not hasattr(module, "register") and not hasattr(module, "run")
         assert "hoapstack.commands" not in open(module.__file__).read()
+
+
+def test_bench_train_json_times_both_executors_on_the_same_episodes():
+    """``bench train``: episodes/s of both executors at 1 and 2 workers, the scaling and
+    Ray's overhead are finite; both executors returned the same episodes."""
+    out = bench("train", "--executor", "local,ray", "--episodes", "2")
+    for name in ("local", "ray"):
+        positive_finite(out[name]["episodes_per_s"], "1", "2")
+        positive_finite(out[name], "scaling")
+        assert [r["workers"] for r in out[name]["runs"]] == [1, 2]
+    assert math.isfinite(out["overhead"]) and out["overhead"] > -1
+    assert out["same_episodes"] is True
+    assert len(out["load_average"]) == 3
