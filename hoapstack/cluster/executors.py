@@ -70,11 +70,19 @@ class ExecutorChoice:
             reachable(address)
 
     def factory(self) -> PoolFactory:
-        """The pool factory of this executor (``local_pool`` or a Ray pool's)."""
+        """The pool factory of this executor (``local_pool`` or a Ray pool's; for Ray this
+        process joins the cluster here and stays joined until it exits)."""
         if self.name == "local":
             return local_pool
         self.check()
-        from hoapstack.cluster.ray_pool import RayPool  # imports ray: only when chosen
+        from hoapstack.cluster.ray_pool import RayPool, connect  # imports ray: only now
+
+        try:  # join the cluster now, before the command writes anything
+            connect(self.address)
+        except Exception as err:  # ray.init: ConnectionError, AuthenticationError, ...
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise ExecutorError(f"cannot join the Ray cluster at {self.address or 'auto'}: "
+                                f"{first}") from None
 
         def ray_pool(spec: EnvSpec, workers: int) -> Executor:
             return RayPool(spec, workers, self.address, self.cpus_per_worker)

@@ -1,8 +1,9 @@
 """A real Ray cluster of two nodes on this host, stopped (every process of it) whatever happens.
 
 Each node reserves one CPU. The cluster lives in its own temporary folder and authenticates
-with a fresh random token; the cleanup kills exactly the processes whose command line names
-that folder, and their children (``ray stop`` would stop every Ray cluster on the machine).
+with a fresh random token (one per test session); the cleanup kills exactly the processes
+whose command line names that folder, and their children (``ray stop`` would stop every Ray
+cluster on the machine).
 Ray's servers listen on every interface whatever ``--node-ip-address`` says (Ray replaces a
 loopback address by the host's); the clients here connect over 127.0.0.1 and the token keeps
 others out.
@@ -82,11 +83,21 @@ def _start(args: list[str], env: dict) -> None:
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
 
 
-@pytest.fixture
-def ray_cluster(monkeypatch):
-    folder = Path(tempfile.mkdtemp(prefix="hsray", dir="/tmp"))  # short: socket path limits
+@pytest.fixture(scope="session")
+def ray_token():
+    """One token file for the session's clusters (Ray keeps the first token it loads for
+    the life of the process, so every cluster this test process joins shares it)."""
+    folder = Path(tempfile.mkdtemp(prefix="hsraytok"))
     token = folder / "token"
     token.write_text(secrets.token_hex(32))
+    yield token
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.fixture
+def ray_cluster(monkeypatch, ray_token):
+    folder = Path(tempfile.mkdtemp(prefix="hsray", dir="/tmp"))  # short: socket path limits
+    token = ray_token
     env = dict(os.environ, RAY_AUTH_TOKEN_PATH=str(token), RAY_USAGE_STATS_ENABLED="0",
                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
                # a lost node is noticed within ~2 s instead of ~15 s

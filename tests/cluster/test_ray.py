@@ -91,6 +91,10 @@ def test_an_unreachable_ray_address_is_one_line_and_writes_nothing(tmp_path, cap
         assert err.count("\n") == 0 and address in err and "unreachable" in err
     assert main(["train", "--executor", "ray", "--ray-address", "nonsense"]) == 1
     assert "'nonsense'" in capsys.readouterr().err
+    # auto with no cluster on this host: Ray's own refusal, in one line
+    assert main(["train", "--executor", "ray", "--out", str(tmp_path / "x.npz")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "cannot join the Ray cluster at auto" in err
     assert list(tmp_path.iterdir()) == []
 
 
