@@ -66,6 +66,8 @@ class Settings:
         init_spread: training start spread [m] (as ``train --init-spread``).
         cma_popsize: CMA-ES population (None: 4 + 3 ln 100 = 17).
         backend: the registered backend the task runs on.
+        checkpoint_every: episodes between a run's checkpoints (an interrupted run resumes
+            from its last one; a checkpoint costs milliseconds, an episode about a second).
     """
 
     workers: int = 2
@@ -73,9 +75,10 @@ class Settings:
     init_spread: float = 0.01
     cma_popsize: int | None = None
     backend: str = "dart"
+    checkpoint_every: int = 10
 
     def __post_init__(self):
-        for name in ("workers", "eval_runs"):
+        for name in ("workers", "eval_runs", "checkpoint_every"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise SweepError(f"setting {name} must be a positive integer, got {value!r}")
@@ -235,7 +238,7 @@ class Sweep:
         cfg = TrainConfig(algo=p.algo, episodes=episodes, seed=p.seed, workers=s.workers,
                           env=EnvSpec(env.kind, env_options, env.backend, env.target),
                           t_range=(preset.t_start, preset.t_end), cma_popsize=s.cma_popsize,
-                          **extra)
+                          checkpoint_every=s.checkpoint_every, **extra)
         if cfg.algo == "cmaes":
             pop = s.cma_popsize or 17
             if episodes < pop:
