@@ -111,3 +111,26 @@ def test_bad_flags_and_an_unreachable_cluster_write_nothing(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "127.0.0.1:9 is unreachable" in err
     assert not out.exists()
+
+
+def test_a_sweep_file_and_flags_make_the_points_and_settings(tmp_path):
+    """The file's axes and settings, a flag overriding an axis; one readable folder per point."""
+    from hoapstack.cli import build_parser
+    from hoapstack.commands.sweep import make_sweep
+
+    path = tmp_path / "s.toml"
+    path.write_text('out = "from_file"\n[axes]\nalgos = ["ac", "cmaes"]\nseeds = "0-4"\n'
+                    'model_errors = ["none", "body_com_x_plus_1cm"]\nepisodes = [34]\n'
+                    '[settings]\nworkers = 3\ncma_popsize = 17\n')
+    args = build_parser().parse_args(["sweep", str(path), "--seeds", "7,8", "--eval-runs", "2"])
+    sweep, out = make_sweep(args)
+    assert out.name == "from_file"
+    assert sweep.settings.workers == 3 and sweep.settings.eval_runs == 2
+    points = sweep.points()
+    assert len(points) == 2 * 2 * 2 and {p.seed for p in points} == {7, 8}
+    names = [p.name(sweep.axis_names) for p in points]
+    assert len(set(names)) == 8
+    assert "ac_model_error-body_com_x_plus_1cm_34ep_seed8" in names
+    cfg = sweep.config(points[-1])
+    assert (cfg.algo, cfg.seed, cfg.episodes, cfg.workers) == ("cmaes", 8, 34, 3)
+    assert cfg.env.options["model_error"] == "body_com_x_plus_1cm"
