@@ -17,8 +17,10 @@ from pathlib import Path
 
 from hoapstack.commands.common import (
     add_backend_arguments,
+    add_executor_arguments,
     add_model_error_argument,
     backend_options,
+    executor_choice,
     positive_int,
     print_json,
     spread_m,
@@ -39,17 +41,20 @@ def register(sub) -> None:
                    help="also record the learned policy's episodes to DIR/learned-<k>.mcap "
                         "(run again in this process: the same episodes)")
     add_model_error_argument(p)
+    add_executor_arguments(p)
     add_backend_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     options = backend_options(args)
+    pool = executor_choice(args).factory()
     plant_error = options.get("plant_error", "nominal")
     policy, spec = learned_task(args.policy, args.backend, options, args.model_error)
     print(f"evaluating {args.policy} ({args.runs} runs each, model error {args.model_error}, "
           f"plant error {plant_error})", file=sys.stderr)
-    result = evaluate(policy, spec, args.runs, args.spread, args.workers).as_dict()
+    result = evaluate(policy, spec, args.runs, args.spread, args.workers,
+                      pool=pool).as_dict()
     result |= {"policy": str(args.policy), "model_error": args.model_error,
                "plant_error": plant_error}
     if args.record is not None:
