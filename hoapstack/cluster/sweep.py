@@ -46,7 +46,8 @@ class TaskPreset:
 
 
 TASKS: dict[str, TaskPreset] = {
-    "paper": TaskPreset(0.5, 1.9),
+    # the default task (docs/learning.md: compressed against the paper's timing)
+    "default": TaskPreset(0.5, 1.9),
     # the tests' short episode: punch 0.4 s earlier, 1.2 s long (a third faster to run)
     "short": TaskPreset(0.3, 1.2, {"t_raise": 0.1, "raise_duration": 0.6, "t_a": 0.9}),
 }
@@ -100,7 +101,7 @@ class Point:
     seed: int = 0
     model_error: str = "nominal"
     plant_error: str | None = None
-    task: str = "paper"
+    task: str = "default"
     ball: float | None = None
     episodes: int | None = None
 
