@@ -28,7 +28,7 @@ from hoapstack.commands.common import (
     print_json,
     spread_m,
 )
-from hoapstack.learning.report import finish, mean_recent
+from hoapstack.learning.report import finish, mean_recent, median_run
 from hoapstack.learning.train import (
     ALGOS,
     CHECKPOINT,
@@ -61,7 +61,7 @@ def register(sub) -> None:
                         "as many as done: just export)")
     p.add_argument("--runs", type=positive_int, default=1,
                    help="independent runs with seeds SEED, SEED+1, ... (Fig. 5 averages them; "
-                        "the best run's policy is exported; default 1)")
+                        "the median run's policy is exported; default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     add_model_error_argument(p)
     add_executor_arguments(p)
@@ -116,8 +116,9 @@ def run(args) -> int:
               file=sys.stderr)
         trainer.train(progress=True, pool=pool)
         trainers.append(trainer)
-    # the exported policy: the run with the best ball momentum over its last 50 episodes
-    best = max(trainers, key=lambda tr: mean_recent(tr.history.momentum))
+    # the exported policy: the median run by ball momentum over its last 50 episodes (the
+    # best of R runs would flatter the learner; the paper reports means over runs)
+    best = median_run(trainers, lambda tr: mean_recent(tr.history.momentum))
     c = best.config
     print("recording the learned policy and writing the pictures ...", file=sys.stderr)
     summary = finish(args.out, run_dir, best.deterministic_policy(), c.env,
@@ -129,6 +130,7 @@ def run(args) -> int:
                            "plant_error": _plant_error(c.env),
                            "train_wall_s": best.history.wall_s}, workers=c.workers, pool=pool)
     summary |= {"episodes": best.done, "runs": len(trainers), "seed": c.seed,
+                "exported": "median run by final_momentum_50",
                 "train_wall_s": [tr.history.wall_s for tr in trainers],
                 "falls_in_training": [int(sum(tr.history.fell)) for tr in trainers],
                 "final_momentum_50": [mean_recent(tr.history.momentum) for tr in trainers]}

@@ -25,14 +25,16 @@ def moving_average(values, window: int = 50) -> np.ndarray:
 def learning_curve(path, runs: list[list[float]], *, ylabel: str = "reward per episode",
                    title: str = "learning curve", window: int = 50,
                    baseline: float | None = None) -> Path:
-    """Fig. 5: mean over runs of the ``window``-episode moving average (band: min-max)."""
+    """Fig. 5: mean over runs of the ``window``-episode moving average (band: +- one std
+    over the runs)."""
     n = min(len(r) for r in runs)
     curves = np.array([moving_average(r[:n], window) for r in runs])
     ep = np.arange(1, n + 1)
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.plot(ep, curves.mean(axis=0), lw=1.5, label=f"mean of {len(runs)} run(s)")
     if len(runs) > 1:
-        ax.fill_between(ep, curves.min(axis=0), curves.max(axis=0), alpha=0.25, lw=0)
+        mean, std = curves.mean(axis=0), curves.std(axis=0)
+        ax.fill_between(ep, mean - std, mean + std, alpha=0.25, lw=0, label="+- 1 std")
     if baseline is not None:
         ax.axhline(baseline, color="k", ls="--", lw=1, label="initial policy")
     ax.set(xlabel="episode", ylabel=f"{ylabel}\n({window}-episode moving average)", title=title)

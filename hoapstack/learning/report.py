@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -69,3 +70,10 @@ def finish(out, run_dir, policy: GaussianPolicy, spec: EnvSpec, runs_returns: li
 
 def mean_recent(values, n: int = 50) -> float:
     return float(np.mean(values[-n:])) if len(values) else float("nan")
+
+
+def median_run(runs: list, score) -> Any:
+    """The run whose ``score`` is the median of all runs (the lower middle one of an even
+    count): what a multi-run exports, so one lucky seed does not stand for the learner."""
+    ranked = sorted(runs, key=score)
+    return ranked[(len(ranked) - 1) // 2]

@@ -145,3 +145,12 @@ def test_file_holds_no_pickles(saved):
         assert all(n.endswith(".npy") for n in z.namelist())
     with np.load(path, allow_pickle=False) as z:
         assert json.loads(str(z["task_json"]))["psi"] == pytest.approx(np.pi / 3)
+
+
+def test_a_multi_run_exports_the_median_run_not_the_best():
+    """Of 5 runs the middle one by score is exported; of 4, the lower middle one."""
+    from hoapstack.learning.report import median_run
+
+    scores = {"a": 0.05, "b": 0.09, "c": 0.07, "d": 0.02, "e": 0.08}
+    assert median_run(list(scores), scores.get) == "c"
+    assert median_run(["a", "b", "c", "d"], scores.get) == "a"  # 0.02 0.05 | 0.07 0.09
