@@ -47,14 +47,14 @@ from hoapstack.constants import GRAVITY, TICK
 from hoapstack.exceptions import HoapError
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
-from hoapstack.wholebody import estimator, ip_pid, zmp, zmp_compensation
+from hoapstack.wholebody import estimator, ip_pid, safety, zmp, zmp_compensation
 from hoapstack.wholebody.com_bias import ComBiasEstimate
 from hoapstack.wholebody.estimator import FlatFeetEstimator
 from hoapstack.wholebody.ik.com_ik import LEFT, ComIk, IkWeights
 from hoapstack.wholebody.ip_pid import InvertedPendulumPid, PidGains
 from hoapstack.wholebody.punch import PunchParams, PunchTrajectory
 from hoapstack.wholebody.references import ComReference
-from hoapstack.wholebody.safety import SafetyLimits, SafetyMonitor
+from hoapstack.wholebody.safety import ChatterMeter, SafetyLimits, SafetyMonitor
 from hoapstack.wholebody.zmp import SoleGeometry, SupportPolygon, zmp_from_forces
 from hoapstack.wholebody.zmp_compensation import ZmpCompensator
 
@@ -83,7 +83,7 @@ def planar_distance(x_r: np.ndarray, x: np.ndarray) -> float:
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) the controller's kernels before its loop."""
-    for module in (estimator, ip_pid, zmp, zmp_compensation):
+    for module in (estimator, ip_pid, zmp, zmp_compensation, safety):
         module.warm_up()
     forces, com = np.zeros(8), np.zeros(3)
     forces.setflags(write=False)  # a sensor frame's arrays are read-only (another numba type)
@@ -169,6 +169,7 @@ class Controller:
         self.compensator = ZmpCompensator(config.dt, config.zmp_gain, config.zmp_feedback)
         self.pid: InvertedPendulumPid | None = None
         self.safety = SafetyMonitor(config.safety, model.total_mass * GRAVITY)
+        self.chatter = ChatterMeter(len(model.joint_names), config.dt, config.safety.chatter_tau)
         self.com_bias = ComBiasEstimate()  # watched, not acted on (.com_bias)
         self.state = TickState(arm_velocity=np.zeros(len(model.joint_names)))
         self.ticks = 0
@@ -263,7 +264,8 @@ class Controller:
         s.zmp_margin = start.polygon.margin(s.zmp)
         ref = reference if reference is not None else start.hold
         s.com_error = self._com_error(ref)
-        if self.safety.check(t, frame.health, s.force_total, s.zmp_margin, s.com_error):
+        chatter = self.chatter.update(frame.dq)
+        if self.safety.check(t, frame.health, s.force_total, s.zmp_margin, s.com_error, chatter):
             return self._hold()
         q_dot = self._control(t, ref, frame.q, est.com, est.com_velocity, s.zmp)
         q_target += q_dot * cfg.dt
