@@ -13,7 +13,7 @@ first that holds naming the fall:
    ``min_total_sole_force`` [N], or every sole sensor below ``min_each_sole_force`` [N]
    (both feet off the ground).
 2. The true CoM outside the support polygon, margin
-   :math:`\\min_i n_i \\cdot (a_i - c) < 0` (:func:`~hoapstack.geometry.polygon_margin`).
+   :math:`\\min_i n_i \\cdot (a_i - c) < 0` (:class:`~hoapstack.geometry.EdgeLines`).
 3. The torso below ``min_torso_height`` [m] or below ``min_height_ratio`` times its
    start height, or tilted more than ``max_tilt`` [rad], with the tilt of the torso's
    unit quaternion :math:`(q_x, q_y, q_z, q_w)` taken as
@@ -36,7 +36,7 @@ import numpy as np
 
 from hoapstack.constants import GRAVITY, TICK
 from hoapstack.exceptions import HoapError
-from hoapstack.geometry import polygon_margin
+from hoapstack.geometry import EdgeLines
 from hoapstack.hal.types import SensorFrame
 from hoapstack.model import Hoap2Model
 
@@ -105,6 +105,7 @@ class FallDetector:
         if criteria.com_in_polygon and polygon is None:
             raise HoapError("the CoM-in-polygon fall criterion needs the support polygon")
         self.criteria, self.model, self.polygon = criteria, model, polygon
+        self._edges = EdgeLines(polygon) if polygon is not None else None
         self.start_height = torso_height(model, first) if first is not None else math.nan
         self.unloaded = 0
         self.coms: deque[np.ndarray] = deque(maxlen=criteria.history)
@@ -128,8 +129,8 @@ class FallDetector:
             if c.min_each_sole_force is not None:
                 return "both feet off the ground"
             return "soles unloaded"
-        if c.com_in_polygon and truth is not None and self.polygon is not None \
-                and polygon_margin(truth.com[:2], self.polygon) < 0.0:
+        if c.com_in_polygon and truth is not None and self._edges is not None \
+                and self._edges.margin(truth.com) < 0.0:
             return "fell (CoM outside the support polygon)"
         if c.min_torso_height is not None or c.max_tilt is not None:
             pose = truth.base_pose if truth is not None else None
@@ -154,8 +155,8 @@ class FallDetector:
 
     def cannot_stop(self) -> str | None:
         """Why a robot that cannot step will fall (capture point outside the polygon), or None."""
-        if self.polygon is None or len(self.coms) < 2:
+        if self._edges is None or len(self.coms) < 2:
             return None
-        if polygon_margin(self.capture_point(), self.polygon) < 0.0:
+        if self._edges.margin(self.capture_point()) < 0.0:
             return "cannot stop (capture point outside the support polygon)"
         return None
