@@ -1,8 +1,9 @@
-"""The simulated HOAP-2 joint servo: explicit PD on each 0.2 ms physics step, plus armature.
+"""The simulated HOAP-2 joint servo: explicit PD on each physics step, plus armature.
 
 The HOAP-2 is position-controlled at 1 kHz. Its servos are modelled as a
-stiff PD law evaluated on every physics step (five per 1 ms command tick),
-with the torque clipped at the actuator limit:
+stiff PD law evaluated on every physics step (two of 0.5 ms per 1 ms command
+tick by default; five of 0.2 ms in the reference fidelity), with the torque
+clipped at the actuator limit:
 
 .. math::
 
@@ -12,11 +13,13 @@ with the torque clipped at the actuator limit:
 Why explicit PD and not DART's alternatives: DART's implicit joint spring
 cannot be torque-limited, large implicit damping gives wrong statics, and
 SERVO actuators add one constraint row per joint to the contact LCP (which
-already dominates the step cost). Explicit PD is stable at dt = 0.2 ms when
+already dominates the step cost); :mod:`.implicit_servo` measures the implicit
+spring (wrong statics, chatter). Explicit PD is stable when
 ``k_d < 2 I / dt`` and ``k_p < 4 I / dt^2`` for the smallest effective
 inertia I about a joint, so each joint gets a reflected rotor inertia
-(armature) ``I_a``: with I_a = 2e-3 kg m^2 the bounds are k_d < 20 N m s/rad
-and k_p < 2e5 N m/rad, far above the gains used.
+(armature) ``I_a``: with I_a = 2e-3 kg m^2 the bounds are k_d < 8 N m s/rad
+and k_p < 3.2e4 N m/rad at dt = 0.5 ms (20 and 2e5 at 0.2 ms; at 1 ms k_d < 4,
+below the default 5: it chatters, and the safety monitor trips on it).
 
 DART has no armature API, so the armature is added to the inertia of the
 joint's child link as a thin disc spinning about the joint axis (moment I_a
@@ -27,7 +30,8 @@ Default sim gains (documented choices, not the robot's data sheet):
 k_p = 400 N m/rad, k_d = 5 N m s/rad, tau_max = 4 N m (the URDF's effort
 limit), I_a = 2e-3 kg m^2 (a small DC rotor ~1e-7 kg m^2 behind a ~1:150
 gear). Per joint alone that is omega_n = sqrt(k_p / I_a) = 447 rad/s
-(omega_n dt = 0.09), k_d dt / (2 I_a) = 0.25 of the damping bound, and the
+(omega_n dt = 0.22 at 0.5 ms), k_d dt / (2 I_a) = 0.63 of the damping bound
+(0.25 at 0.2 ms), and the
 whole-body sway on the ankles (the slowest mode, ~10 Hz) decays in ~0.5 s. The
 crouched stance loads the waist with 1.2 N m and each knee with 0.7 N m, so
 the static sag is at most 0.003 rad: below the HAL's 0.005 rad per-tick step

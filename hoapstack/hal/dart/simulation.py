@@ -5,14 +5,15 @@ one place: the world (the URDF robot of :func:`~hoapstack.hal.dart.world.build_r
 on the rigid floor, the ball on its stand, gravity along -z), the servo law,
 the sole force sensors and the IMU, and the state each tick leaves behind.
 
-One command tick (1 ms) is ``substeps`` physics steps (five of 0.2 ms), each
+One command tick (1 ms) is ``substeps`` physics steps (two of 0.5 ms by default), each
 applying the servo PD law of :mod:`.servo`, the fist-ball contact of
 :mod:`.ball` when the fist is near the ball, and any external push. The mean
 joint-space constraint force over the tick's steps feeds the sole sensors
 (:mod:`.sensors`). The robot starts in a calibration posture with the torso
 placed by ``Hoap2Model.standing_base`` so the soles lie flat on z = 0, at
 rest; the constructor then lets it settle for ``SETTLE_TICKS`` ticks with the
-servos holding and heavily damped (k_d = ``SETTLE_KD``), so at t = 0 the robot
+servos holding and heavily damped (k_d = ``SETTLE_KD``, on 0.2 ms steps for the
+explicit servo: the same t = 0 state at every step length), so at t = 0 the robot
 rests on its servo compliance, the contacts are established and the sway
 excited by the first sag has died out (the ZMP is within 0.3 mm of the CoM
 projection).
@@ -28,9 +29,10 @@ import dartpy as dart
 import numpy as np
 import pinocchio as pin
 
-from hoapstack.constants import GRAVITY_VECTOR, TICK
+from hoapstack.constants import GRAVITY_VECTOR, REFERENCE_PHYSICS_DT, TICK
 from hoapstack.hal.dart import divergence
 from hoapstack.hal.dart.ball import SimulatedBall, add_ball, ball_state_from
+from hoapstack.hal.dart.implicit_servo import ImplicitServoLaw
 from hoapstack.hal.dart.sensors import WORLD, SoleForceSensors
 from hoapstack.hal.dart.servo import ServoLaw, scaled_gains
 from hoapstack.hal.dart.tick import Readings, TickState
@@ -42,7 +44,7 @@ from hoapstack.hal.types import GroundTruth
 from hoapstack.model import Hoap2Model
 
 SETTLE_TICKS = 150  # ticks of servo hold before t = 0
-SETTLE_KD = 12.0  # servo damping while settling [N m s/rad] (stable: < 2 I_a / dt = 20)
+SETTLE_KD = 12.0  # servo damping while settling [N m s/rad] (at most 0.8 x 2 I_a / dt)
 FIST_NEAR = 0.02  # [m]: closer than this at a tick's start, the fist-ball force is evaluated
 
 _FEET = frozenset({"l_foot", "r_foot"})
@@ -72,14 +74,16 @@ class Simulation:
         self.model, self.config = model, config
         robot, self.dof_index = build_robot(model, config, q0)  # dof_index: (21,)
         world = dart.simulation.World()
-        world.setTimeStep(config.physics_dt)
+        world.setTimeStep(config.step)
         world.setGravity(GRAVITY_VECTOR)
         world.addSkeleton(robot)
         world.addSkeleton(make_floor(config.floor_friction))
         self.world, self.robot = world, robot
         self.torso = robot.getBodyNode("torso")
-        self.servo = ServoLaw(scaled_gains(config.servo, resolve_plant(config.plant_error)),
-                              self.dof_index, robot.getNumDofs())
+        gains = scaled_gains(config.servo, resolve_plant(config.plant_error))
+        self.servo = (ImplicitServoLaw(gains, self.dof_index, robot, config.step)
+                      if config.servo_model == "implicit"
+                      else ServoLaw(gains, self.dof_index, robot.getNumDofs()))
         self.soles = SoleForceSensors(SoleForceSplit.from_model(model), robot,
                                       (robot.getBodyNode("l_foot"), robot.getBodyNode("r_foot")))
         self.imu = Imu.from_model(model, TICK)
@@ -108,8 +112,15 @@ class Simulation:
         contacts established (the first frame reads real forces and no sway is left)."""
         kd = self.servo.kd
         self.servo.set_gains(kd=np.maximum(kd, SETTLE_KD))
+        # the explicit PD settles on the reference's 0.2 ms steps, where SETTLE_KD is stable
+        # (k_d < 2 I_a / dt = 20; 8 at 0.5 ms): every explicit step then starts from the
+        # reference's t = 0 state
+        dt = self.config.step if self.config.servo_model == "implicit" \
+            else min(self.config.step, REFERENCE_PHYSICS_DT)
+        self.world.setTimeStep(dt)
         for _ in range(SETTLE_TICKS):
-            self.physics_tick()
+            self.physics_tick(round(TICK / dt))
+        self.world.setTimeStep(self.config.step)
         self.servo.set_gains(kd=kd)
         self.servo.saturated[:] = 0  # count from t = 0
 
@@ -124,8 +135,10 @@ class Simulation:
         self.check(t_end)
         self.sense()
 
-    def physics_tick(self) -> None:
-        """``substeps`` physics steps with the servo law, the fist contact and any push."""
+    def physics_tick(self, substeps: int | None = None) -> None:
+        """``substeps`` physics steps (the config's when None) with the servo law, the fist
+        contact and any push."""
+        steps = self.config.substeps if substeps is None else substeps
         robot, servo, world = self.robot, self.servo, self.world
         contact = self.ball.contact if self.ball is not None else None
         if contact is not None and contact.gap() >= FIST_NEAR:
@@ -134,7 +147,7 @@ class Simulation:
         push = self.pushing if self.push_ticks > 0 else None
         tau_c = self.tau_c
         tau_c[:] = 0.0
-        for _ in range(self.config.substeps):
+        for _ in range(steps):
             robot.setForces(servo.torques(robot.getPositions(), robot.getVelocities()))
             if contact is not None:
                 touched |= contact.apply()
@@ -142,7 +155,7 @@ class Simulation:
                 push.body.addExtForce(push.force)
             world.step()
             tau_c += robot.getConstraintForces()
-        tau_c /= self.config.substeps
+        tau_c /= steps
         self.push_ticks = max(0, self.push_ticks - 1)
         self.ball_touched = touched
 

@@ -17,7 +17,7 @@ from typing import Any
 import dartpy as dart
 import numpy as np
 
-from hoapstack.constants import PHYSICS_DT, SUBSTEPS, TICK
+from hoapstack.constants import PHYSICS_DT, TICK
 from hoapstack.hal.config import BackendConfig, option
 from hoapstack.hal.dart.ball import BallConfig
 from hoapstack.hal.dart.loader import load_skeleton
@@ -27,14 +27,22 @@ from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.plant_errors import PlantErrors, resolve_plant
 from hoapstack.model import Hoap2Model
 
+SERVO_MODELS = {"explicit": PHYSICS_DT, "implicit": TICK}
+"""Servo model -> its physics step [s] (DartConfig.physics_dt = 0)."""
+
 
 @dataclass(frozen=True, slots=True)
 class DartConfig(BackendConfig):
     """Everything that defines a simulated run (same config + commands = same trajectory).
 
     Attributes:
-        physics_dt: physics step [s]; ``substeps * physics_dt`` must be the 1 ms tick.
-        substeps: physics steps per command tick.
+        servo_model: the servo law: "explicit" (PD on every physics step, 0.5 ms by
+            default, :mod:`.servo`; at 0.2 ms the reference fidelity) or "implicit" (DART's
+            implicit joint spring and damper, one 1 ms step per tick,
+            :mod:`.implicit_servo`: fails the fidelity check, see docs/simulation.md).
+        physics_dt: physics step [s], a whole fraction of the 1 ms tick; 0 takes the servo
+            model's (``SERVO_MODELS``). The properties ``step`` (the step in use) and
+            ``substeps`` (= tick / step) resolve it.
         posture: calibration posture to start in.
         initial_q: start angles [rad] (21,) overriding ``posture``.
         servo: servo gains, torque limit and armature.
@@ -49,8 +57,13 @@ class DartConfig(BackendConfig):
         calibration: calibration file (postures), the robot's default when None.
     """
 
-    physics_dt: float = PHYSICS_DT
-    substeps: int = SUBSTEPS
+    servo_model: str = option("explicit", help="the simulated servos: explicit (PD on each "
+                              "physics step) or implicit (DART joint springs, one 1 ms step "
+                              "per tick; fails the fidelity check)", choices=tuple(SERVO_MODELS))
+    physics_dt: float = option(0.0, help="the physics step [s], a whole fraction of the 1 ms "
+                               "tick (default 0: the servo model's, 0.0005 explicit, 0.001 "
+                               "implicit; 0.0002: the reference fidelity)", type=float,
+                               metavar="S")
     posture: str = "crouched"
     initial_q: tuple[float, ...] | None = None
     servo: ServoModel = field(default_factory=ServoModel)
@@ -66,13 +79,26 @@ class DartConfig(BackendConfig):
     calibration: str | None = None
 
     def __post_init__(self):
-        if self.substeps < 1 or not self.physics_dt > 0:
-            raise HalError(f"physics_dt and substeps must be positive, got {self.physics_dt}, "
-                           f"{self.substeps}")
-        if abs(self.physics_dt * self.substeps - TICK) > 1e-12:
-            raise HalError(f"substeps * physics_dt must equal the {TICK} s tick, got "
-                           f"{self.substeps} x {self.physics_dt}")
+        if self.servo_model not in SERVO_MODELS:
+            raise HalError(f"servo_model must be one of {', '.join(SERVO_MODELS)}, got "
+                           f"{self.servo_model!r}")
+        if not (self.physics_dt == 0.0 or 0.0 < self.physics_dt <= TICK):
+            raise HalError(f"physics_dt must be in (0, {TICK}] s (or 0: the servo model's), "
+                           f"got {self.physics_dt}")
+        if abs(self.step * self.substeps - TICK) > 1e-12:
+            raise HalError(f"physics_dt must divide the {TICK} s tick into whole steps, got "
+                           f"{self.physics_dt}")
         resolve_plant(self.plant_error)  # fail early on an unknown preset
+
+    @property
+    def step(self) -> float:
+        """The physics step in use [s]: ``physics_dt``, or the servo model's when it is 0."""
+        return self.physics_dt or SERVO_MODELS[self.servo_model]
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per 1 ms command tick."""
+        return max(1, round(TICK / self.step))
 
 
 def build_robot(model: Hoap2Model, cfg: DartConfig, q0: np.ndarray) -> tuple[Any, np.ndarray]:

@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from hoapstack.constants import REFERENCE_PHYSICS_DT
 from hoapstack.hal.dart.backend import DartBackend
 from hoapstack.hal.types import JointCommand
 from hoapstack.model import Hoap2Model
@@ -13,9 +14,13 @@ from hoapstack.model import Hoap2Model
 
 @pytest.fixture(scope="module")
 def swaying():
-    """The robot swings its waist and right arm; sole readings from both computations."""
+    """The robot swings its waist and right arm; sole readings from both computations.
+
+    On the reference's 0.2 ms steps: the accelerometer check compares velocity and
+    position differences, which the semi-implicit integrator offsets by O(dt) (at the
+    0.5 ms default the 10 ms means differ by up to 0.06 m/s^2, at 0.2 ms by < 0.05)."""
     model = Hoap2Model()
-    backend = DartBackend(model)
+    backend = DartBackend(model, physics_dt=REFERENCE_PHYSICS_DT)
     backend.configure()
     backend.activate()
     q0 = np.array(backend.q_start)
