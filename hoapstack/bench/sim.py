@@ -13,7 +13,10 @@ three ways, each over ``seconds`` of simulated time:
    bookkeeping), and a copy of its loop that times servo and DART apart;
 2. the sensors: the per-tick state fetch, divergence check and sensor sampling;
 3. the HAL in the loop: ``read() -> write(hold) -> step()`` through the
-   public contract, timed per call.
+   public contract, timed per call;
+4. the HAL and the whole-body controller in the loop (quiet stance):
+   ``read() -> Controller.tick -> write -> step()``
+   (``real_time_factor_with_controller``).
 
 real-time factor = simulated time / time spent. Time is the thread's CPU
 time (``time.thread_time``): what one core spends on the loop, even when
@@ -142,15 +145,34 @@ def _hal_loop(backend, ticks: int) -> dict[str, float]:
             "step_us": t_step / ticks * 1e6, "clock_wall": time.perf_counter() - wall_start}
 
 
-def measure(seconds: float = 2.0, progress: Progress | None = None, chunks: int = 10) -> dict:
-    """Run the three timings (see the module docstring); returns the figures.
+class _ControllerLoop:
+    """read -> Controller.tick -> write -> step, one controller across the chunks."""
 
-    Each timing is split into ``chunks`` parts and the fastest part counts.
+    def __init__(self, backend):
+        from hoapstack.wholebody.controller import Controller
+
+        self.controller = Controller(backend.model)
+
+    def __call__(self, backend, ticks: int) -> dict[str, float]:
+        tick, pc = self.controller.tick, CLOCK
+        start = pc()
+        for _ in range(ticks):
+            backend.write(tick(backend.read()))
+            backend.step()
+        return {"wall": pc() - start}
+
+
+def measure(seconds: float = 2.0, progress: Progress | None = None, chunks: int = 10,
+            fields: dict | None = None) -> dict:
+    """Run the four timings (see the module docstring); returns the figures.
+
+    Each timing is split into ``chunks`` parts and the fastest part counts; ``fields``
+    are DartConfig fields (e.g. ``physics_dt``, ``servo_model``).
     """
     from hoapstack.hal.dart.backend import DartBackend
 
     ticks = max(1, int(round(seconds / TICK)))
-    backend = DartBackend()
+    backend = DartBackend(**(fields or {}))
     backend.configure()
     backend.activate()
     _hal_loop(backend, min(200, ticks))  # warm up caches and the allocator
@@ -163,6 +185,9 @@ def measure(seconds: float = 2.0, progress: Progress | None = None, chunks: int 
     if progress:
         progress.update(1)
     hal = _best(_hal_loop, backend, ticks, chunks)
+    if progress:
+        progress.update(1)
+    with_controller = _best(_ControllerLoop(backend), backend, ticks, chunks)
     if progress:
         progress.update(1)
     backend.close()
@@ -182,11 +207,13 @@ def measure(seconds: float = 2.0, progress: Progress | None = None, chunks: int 
     breakdown["other"] = tick_us - sum(breakdown.values())
     return {
         "sim_seconds": sim,
-        "physics_dt_s": backend.config.physics_dt,
+        "physics_dt_s": backend.config.step,
         "dart_step_us": phys["dart_step_us"],
         "dart_only_real_time_factor": 1e6 * TICK / dart_tick,
         "physics_real_time_factor": 1e6 * TICK / physics_tick_us,
         "real_time_factor": sim / hal["wall"],
+        "real_time_factor_with_controller": sim / with_controller["wall"],
+        "servo_model": backend.config.servo_model,
         "wall_real_time_factor": sim / (hal["clock_wall"] * ticks / max(1, ticks // chunks)),
         "tick_us": tick_us,
         "python_us_per_tick": tick_us - dart_tick,  # everything but DART's world.step
@@ -206,7 +233,8 @@ def measure(seconds: float = 2.0, progress: Progress | None = None, chunks: int 
 def format_report(out: dict) -> str:
     """The figures of :func:`measure` as a few lines of text."""
     lines = [
-        f"DART HOAP-2 at {out['physics_dt_s'] * 1e3:.1f} ms, {out['sim_seconds']:.1f} s "
+        f"DART HOAP-2, {out['servo_model']} servo at {out['physics_dt_s'] * 1e3:.1f} ms, "
+        f"{out['sim_seconds']:.1f} s "
         f"simulated per timing (load average {out['load_average']:.2f}, "
         f"{out['cpus']} CPUs)",
         f"  DART world.step:    {out['dart_step_us']:.1f} us/step  "
@@ -214,6 +242,8 @@ def format_report(out: dict) -> str:
         f"  physics + servo:    real-time factor {out['physics_real_time_factor']:.2f}",
         f"  HAL in the loop:    real-time factor {out['real_time_factor']:.2f} "
         f"({out['tick_us']:.0f} us/tick; wall clock {out['wall_real_time_factor']:.2f})",
+        f"  + controller:       real-time factor "
+        f"{out['real_time_factor_with_controller']:.2f}",
         "  where a tick goes [us of CPU] (other: call overhead and cache misses of the",
         f"  interleaved loop; all but DART: {out['python_us_per_tick']:.0f} us):",
     ]

@@ -6,6 +6,7 @@ Example::
     hoapstack bench serial --ticks 5000 --plot rtt.png
     hoapstack bench controller --no-punch
     hoapstack bench zenoh --json
+    hoapstack bench fidelity --physics-dt 0.0005
 
 The measuring lives in :mod:`hoapstack.bench` (``measure`` / ``bench_serial``
 and ``format_report``); this module only parses the options, shows progress on
@@ -34,6 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _register_controller(inner)
     _register_mcap(inner)
     _register_zenoh(inner)
+    _register_fidelity(inner)
     p.set_defaults(func=lambda args: _missing(p))
 
 
@@ -42,12 +44,65 @@ def _missing(parser: argparse.ArgumentParser) -> int:
     return 2
 
 
+def _add_sim_setting(p: argparse.ArgumentParser) -> None:
+    """--servo-model and --physics-dt: the DART setting a benchmark runs."""
+    from hoapstack.hal.dart.world import SERVO_MODELS
+
+    p.add_argument("--servo-model", choices=tuple(SERVO_MODELS), default="explicit",
+                   help="the simulated servos (default explicit: PD on each step)")
+    p.add_argument("--physics-dt", type=positive_float, default=None, metavar="S",
+                   help="the physics step [s] (default: the servo model's)")
+
+
+def _sim_fields(args: argparse.Namespace) -> dict:
+    """The DartConfig fields of --servo-model and --physics-dt (refused early when bad)."""
+    from hoapstack.hal.registry import make_config
+
+    fields: dict = {}
+    if args.servo_model != "explicit":
+        fields["servo_model"] = args.servo_model
+    if args.physics_dt is not None:
+        fields["physics_dt"] = args.physics_dt
+    make_config("dart", **fields)
+    return fields
+
+
+# -- bench fidelity ------------------------------------------------------------------------
+def _register_fidelity(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fidelity", help="a faster DART setting against the reference servo",
+                       description="Punch, push and eval of examples/learned.npz with a DART "
+                                   "setting and with the 0.2 ms explicit servo: survival, ball "
+                                   "momentum (2 %%), eval (3 %%), chatter, saturations.")
+    _add_sim_setting(p)
+    p.add_argument("--runs", type=positive_int, default=2, help="eval runs (default 2)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_fidelity)
+
+
+def run_fidelity(args: argparse.Namespace) -> int:
+    """``hoapstack bench fidelity``: :func:`hoapstack.bench.fidelity.compare`; exit 1 on a
+    failed criterion."""
+    from tqdm import tqdm
+
+    from hoapstack.bench import fidelity
+
+    fields = _sim_fields(args)
+    with tqdm(total=6, desc="bench fidelity", file=sys.stderr, leave=False) as bar:
+        out = fidelity.compare(fields, args.runs, progress=bar)
+    if args.json:
+        print_json(out)
+    else:
+        print(fidelity.format_report(out))
+    return 0 if out["passed"] else 1
+
+
 # -- bench sim --------------------------------------------------------------------------
 def _register_sim(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sim", help="real-time factor of the DART HOAP-2, physics and HAL",
                        description="how fast the DART HOAP-2 runs, and where the time goes.")
     p.add_argument("--seconds", type=positive_float, default=2.0, metavar="S",
                    help="simulated seconds per timing (default 2)")
+    _add_sim_setting(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_sim)
 
@@ -58,8 +113,9 @@ def run_sim(args: argparse.Namespace) -> int:
 
     from hoapstack.bench import sim
 
-    with tqdm(total=3, desc="bench sim", file=sys.stderr, leave=False) as bar:
-        out = sim.measure(args.seconds, bar)
+    fields = _sim_fields(args)
+    with tqdm(total=4, desc="bench sim", file=sys.stderr, leave=False) as bar:
+        out = sim.measure(args.seconds, bar, fields=fields)
     if args.json:
         print_json(out)
     else:

@@ -34,7 +34,8 @@ def test_bench_sim_json():
     out = bench("sim", "--seconds", "0.05")
     positive_finite(out, "sim_seconds", "physics_dt_s", "dart_step_us",
                     "dart_only_real_time_factor", "physics_real_time_factor",
-                    "real_time_factor", "wall_real_time_factor", "tick_us", "cpus")
+                    "real_time_factor", "wall_real_time_factor", "tick_us", "cpus",
+                    "real_time_factor_with_controller")
     assert out["sim_seconds"] == pytest.approx(0.05)
     assert set(out["breakdown_us_per_tick"]) == {
         "dart_step", "servo_law", "physics_bookkeeping", "sensors_and_checks", "read_frame",
@@ -45,7 +46,17 @@ def test_bench_sim_json():
                                                "imu_torso_contacts"}
     positive_finite(out["sensors_us_per_tick"], "fetch_and_checks", "sole_sensors")
     assert {"python_us_per_tick", "timing", "load_average"} <= set(out)
-    assert sim.format_report(out).startswith("DART HOAP-2 at 0.2 ms")
+    assert sim.format_report(out).startswith("DART HOAP-2, explicit servo at")
+
+
+def test_bench_sim_runs_the_setting_asked_for():
+    """--servo-model and --physics-dt reach the world; a bad step is one clear error."""
+    out = bench("sim", "--seconds", "0.02", "--servo-model", "implicit")
+    assert out["servo_model"] == "implicit" and out["physics_dt_s"] == pytest.approx(0.001)
+    bad = subprocess.run([sys.executable, "-m", "hoapstack.cli", "bench", "sim",
+                          "--physics-dt", "0.0003"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "physics_dt must divide" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1, bad.stderr
 
 
 def test_bench_serial_json_and_plot(tmp_path):
