@@ -17,13 +17,14 @@ GRAVITY_VECTOR.setflags(write=False)
 TICK = 0.001
 """Control period [s]: the HOAP-2 servo loop and the whole-body controller run at 1 kHz."""
 
-PHYSICS_DT = 0.0005
-"""The DART physics step [s]: two per control tick (the explicit servo PD is stable up to
-about 0.5 ms with its armature; hoapstack.bench.fidelity holds it against the reference)."""
+PHYSICS_DT = 0.0002
+"""The default DART physics step [s]: five per control tick. ``--physics-dt 0.0005`` (two)
+passes ``hoapstack bench fidelity`` against it; see docs/simulation.md for why it is not
+the default."""
 
 REFERENCE_PHYSICS_DT = 0.0002
-"""The reference fidelity's physics step [s]: five per control tick (the default before
-issue 12; ``--physics-dt 0.0002``)."""
+"""The reference fidelity's physics step [s] (what ``bench fidelity`` compares against),
+whatever the default."""
 
 SUBSTEPS = round(TICK / PHYSICS_DT)
 """Physics steps per control tick."""

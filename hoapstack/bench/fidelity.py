@@ -6,8 +6,8 @@ Example::
     print(format_report(compare({"physics_dt": 0.0005})))
 
 The reference is the DART robot's explicit PD servo on 0.2 ms steps
-(``REFERENCE``, the default before issue 12); a candidate is any set of DartConfig
-fields (``{}``: today's default, 0.5 ms steps; ``servo_model="implicit"``). Both run the same
+(``REFERENCE``, today's default); a candidate is any set of DartConfig fields
+(``physics_dt=0.0005``: passes; ``servo_model="implicit"``: fails). Both run the same
 experiments and a candidate passes when, against the reference,
 
 - stance under a 1 N s torso push and the whole-body punch survive as they do
@@ -22,7 +22,10 @@ Torque saturations are counted too, as time at the limit (physics steps x
 joints x step [s]) so that steps of different lengths compare; they are
 reported, not judged. The figures are what the experiments measure; the
 verdict is ``passed`` (tests/runtime/test_servo_fidelity.py holds it for the
-0.5 ms explicit step, and the implicit servo's failure).
+0.5 ms explicit step, and the implicit servo's failure). What it does not see:
+tests/wholebody/test_dart_wholebody.py's punch with the plant's CoM 1 cm forward reads
+one tick of unloaded heels at 0.5 ms (both physics steps of the tick lost the heel
+contact; five 0.2 ms steps never do), a ZMP on the sole edge for 1 ms.
 """
 
 from __future__ import annotations

@@ -2,11 +2,7 @@
 
 The reference (``tests/data/behaviour_reference.npz``) was recorded at 2b8d986, before the
 package was reorganised, by ``python tools/behaviour_reference.py OUT.npz`` (the same
-scenarios as this test), and re-recorded deliberately for issue 12, when the default
-physics step went from 0.2 ms to 0.5 ms (the explicit servo settled on 0.2 ms steps): the
-joint angles moved by at most 0.76 mrad (punch) and 0.18 mrad (push), the punch's ball
-momentum by -0.02 %, no verdict changed (``hoapstack bench fidelity`` holds the 0.5 ms step
-against the 0.2 ms reference). Joint angles are compared every 5th tick to 1e-9 rad.
+scenarios as this test). Joint angles are compared every 5th tick to 1e-9 rad.
 """
 
 from __future__ import annotations

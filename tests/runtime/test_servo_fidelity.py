@@ -1,5 +1,5 @@
-"""The default simulation setting behaves like the 0.2 ms explicit reference servo; the
-implicit servo does not, and the fidelity check says why (hoapstack.bench.fidelity)."""
+"""The explicit servo on 0.5 ms steps behaves like the 0.2 ms reference servo; the implicit
+servo does not, and the fidelity check says why (hoapstack.bench.fidelity)."""
 
 from __future__ import annotations
 
@@ -18,10 +18,10 @@ def reference():
     return fidelity.measure(REFERENCE, runs=2)
 
 
-def test_the_default_step_passes_against_the_reference(reference):
+def test_the_half_millisecond_step_passes_against_the_reference(reference):
     """Push and punch survive, ball momentum within 2 %, eval of learned.npz within 3 %,
     no chatter; saturated time at the limit within a factor 2 of the reference's."""
-    candidate = fidelity.measure({}, runs=2)
+    candidate = fidelity.measure({"physics_dt": 5e-4}, runs=2)
     ok = fidelity.verdict(candidate, reference, SafetyLimits().chatter_max)
     assert all(ok.values()), ok
     punch, ref = candidate["punch"], reference["punch"]

@@ -1,8 +1,8 @@
 """The simulated HOAP-2 joint servo: explicit PD on each physics step, plus armature.
 
 The HOAP-2 is position-controlled at 1 kHz. Its servos are modelled as a
-stiff PD law evaluated on every physics step (two of 0.5 ms per 1 ms command
-tick by default; five of 0.2 ms in the reference fidelity), with the torque
+stiff PD law evaluated on every physics step (five of 0.2 ms per 1 ms command
+tick by default; two of 0.5 ms with ``physics_dt=0.0005``), with the torque
 clipped at the actuator limit:
 
 .. math::
@@ -30,8 +30,8 @@ Default sim gains (documented choices, not the robot's data sheet):
 k_p = 400 N m/rad, k_d = 5 N m s/rad, tau_max = 4 N m (the URDF's effort
 limit), I_a = 2e-3 kg m^2 (a small DC rotor ~1e-7 kg m^2 behind a ~1:150
 gear). Per joint alone that is omega_n = sqrt(k_p / I_a) = 447 rad/s
-(omega_n dt = 0.22 at 0.5 ms), k_d dt / (2 I_a) = 0.63 of the damping bound
-(0.25 at 0.2 ms), and the
+(omega_n dt = 0.09), k_d dt / (2 I_a) = 0.25 of the damping bound (0.63 at
+0.5 ms), and the
 whole-body sway on the ankles (the slowest mode, ~10 Hz) decays in ~0.5 s. The
 crouched stance loads the waist with 1.2 N m and each knee with 0.7 N m, so
 the static sag is at most 0.003 rad: below the HAL's 0.005 rad per-tick step

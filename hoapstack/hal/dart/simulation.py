@@ -5,7 +5,7 @@ one place: the world (the URDF robot of :func:`~hoapstack.hal.dart.world.build_r
 on the rigid floor, the ball on its stand, gravity along -z), the servo law,
 the sole force sensors and the IMU, and the state each tick leaves behind.
 
-One command tick (1 ms) is ``substeps`` physics steps (two of 0.5 ms by default), each
+One command tick (1 ms) is ``substeps`` physics steps (five of 0.2 ms by default), each
 applying the servo PD law of :mod:`.servo`, the fist-ball contact of
 :mod:`.ball` when the fist is near the ball, and any external push. The mean
 joint-space constraint force over the tick's steps feeds the sole sensors

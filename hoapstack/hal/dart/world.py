@@ -36,8 +36,8 @@ class DartConfig(BackendConfig):
     """Everything that defines a simulated run (same config + commands = same trajectory).
 
     Attributes:
-        servo_model: the servo law: "explicit" (PD on every physics step, 0.5 ms by
-            default, :mod:`.servo`; at 0.2 ms the reference fidelity) or "implicit" (DART's
+        servo_model: the servo law: "explicit" (PD on every physics step, 0.2 ms by
+            default: the reference fidelity, :mod:`.servo`) or "implicit" (DART's
             implicit joint spring and damper, one 1 ms step per tick,
             :mod:`.implicit_servo`: fails the fidelity check, see docs/simulation.md).
         physics_dt: physics step [s], a whole fraction of the 1 ms tick; 0 takes the servo
@@ -61,8 +61,9 @@ class DartConfig(BackendConfig):
                               "physics step) or implicit (DART joint springs, one 1 ms step "
                               "per tick; fails the fidelity check)", choices=tuple(SERVO_MODELS))
     physics_dt: float = option(0.0, help="the physics step [s], a whole fraction of the 1 ms "
-                               "tick (default 0: the servo model's, 0.0005 explicit, 0.001 "
-                               "implicit; 0.0002: the reference fidelity)", type=float,
+                               "tick (default 0: the servo model's, 0.0002 explicit, 0.001 "
+                               "implicit); 0.0005 passes bench fidelity, 2.5x fewer steps",
+                               type=float,
                                metavar="S")
     posture: str = "crouched"
     initial_q: tuple[float, ...] | None = None

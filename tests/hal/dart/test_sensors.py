@@ -16,7 +16,7 @@ from hoapstack.model import Hoap2Model
 def swaying():
     """The robot swings its waist and right arm; sole readings from both computations.
 
-    On the reference's 0.2 ms steps: the accelerometer check compares velocity and
+    On 0.2 ms steps (whatever the default): the accelerometer check compares velocity and
     position differences, which the semi-implicit integrator offsets by O(dt) (at the
     0.5 ms default the 10 ms means differ by up to 0.06 m/s^2, at 0.2 ms by < 0.05)."""
     model = Hoap2Model()

@@ -20,10 +20,10 @@ def model():
 
 
 def test_each_servo_model_has_its_step():
-    assert DartConfig().step == pytest.approx(5e-4) and DartConfig().substeps == 2
+    assert DartConfig().step == pytest.approx(2e-4) and DartConfig().substeps == 5
     implicit = DartConfig(servo_model="implicit")
     assert implicit.step == pytest.approx(1e-3) and implicit.substeps == 1
-    assert DartConfig(physics_dt=2e-4).substeps == 5
+    assert DartConfig(physics_dt=5e-4).substeps == 2
 
 
 @pytest.mark.parametrize("fields, needle", [
@@ -96,8 +96,8 @@ def test_chatter_meter_sees_high_frequencies_only():
 
 def test_an_explicit_pd_past_its_bound_chatters_and_the_monitor_trips(model):
     """k_d = 5 at a 1 ms explicit step (bound 2 I_a / dt = 4): the robot stands, chattering,
-    and the safety monitor names the chatter; on the default step it does not trip."""
-    for fields, chatters in (({"physics_dt": 1e-3}, True), ({}, False)):
+    and the safety monitor names the chatter; at 0.5 ms (bound 8) it does not trip."""
+    for fields, chatters in (({"physics_dt": 1e-3}, True), ({"physics_dt": 5e-4}, False)):
         backend = DartBackend(model, **fields)
         backend.configure()
         backend.activate()
