@@ -25,6 +25,7 @@ a run (sole sensors off, a payload, a wrong calibration).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,12 +48,21 @@ class ComBiasEstimate:
     _sum_sq: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     def see(self, zmp: np.ndarray, com: np.ndarray, com_velocity: np.ndarray) -> None:
-        """One tick: measured ZMP [m], modelled CoM [m] and its velocity [m/s] (x-y used)."""
-        if np.hypot(com_velocity[0], com_velocity[1]) >= self.max_speed:
+        """One tick: measured ZMP [m], modelled CoM [m] and its velocity [m/s] (x-y used).
+
+        On plain floats (the same float64 operations as on the arrays, without a numpy
+        dispatch per operation: a tick's budget is tens of microseconds)."""
+        vx, vy = com_velocity[:2].tolist()
+        if math.hypot(vx, vy) >= self.max_speed:
             return
-        d = zmp[:2] - com[:2]  # p_meas - c_model
-        self._sum += d
-        self._sum_sq += d * d
+        zx, zy = zmp[:2].tolist()
+        cx, cy = com[:2].tolist()
+        dx, dy = zx - cx, zy - cy  # p_meas - c_model
+        s, sq = self._sum, self._sum_sq
+        s[0] += dx
+        s[1] += dy
+        sq[0] += dx * dx
+        sq[1] += dy * dy
         self.samples += 1
 
     @property
