@@ -93,3 +93,11 @@ def test_bench_modules_are_a_library():
     for module in (sim, serial, controller):
         assert not hasattr(module, "register") and not hasattr(module, "run")
         assert "hoapstack.commands" not in open(module.__file__).read()
+
+
+def test_bench_fidelity_refuses_a_bad_step_before_running():
+    """A step that does not divide the tick is one clear line and a non-zero exit."""
+    bad = subprocess.run([sys.executable, "-m", "hoapstack.cli", "bench", "fidelity",
+                          "--physics-dt", "0.0007"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "physics_dt must divide" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1, bad.stderr
