@@ -24,8 +24,9 @@ reported, not judged. The figures are what the experiments measure; the
 verdict is ``passed`` (tests/runtime/test_servo_fidelity.py holds it for the
 0.5 ms explicit step, and the implicit servo's failure). What it does not see:
 tests/wholebody/test_dart_wholebody.py's punch with the plant's CoM 1 cm forward reads
-one tick of unloaded heels at 0.5 ms (both physics steps of the tick lost the heel
-contact; five 0.2 ms steps never do), a ZMP on the sole edge for 1 ms.
+one tick of unloaded heels at 0.5 ms, a ZMP on the sole edge for 1 ms (DART's contact
+set at rest lost the heel's points for one of the tick's two steps; sensors averaged over
+five 0.2 ms steps do not show it).
 """
 
 from __future__ import annotations
