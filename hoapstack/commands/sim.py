@@ -111,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"{verdict} for {out['sim_seconds']:.3f} s ({args.backend}, {args.controller}): "
               f"CoM drift {out['com_drift_m'] * 1000:.2f} mm, {out['clamp_count']} clamps, "
               f"real-time factor {out['real_time_factor']:.2f}")
+        if out.get("safety_trip"):
+            print(f"controller safety trip: {out['safety_trip']}")
         if out["error"]:
             print(f"backend error: {out['error']}")
     return 1 if out["error"] else 0

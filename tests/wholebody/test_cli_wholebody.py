@@ -78,3 +78,13 @@ def test_bench_controller_prints_figures(capsys):
     assert main(["bench", "controller", "--ticks", "50", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["tick_us_p50"] > 0 and out["tick_us_p99"] >= out["tick_us_p50"]
+
+
+def test_sim_says_when_the_servos_chatter(capsys):
+    """An explicit servo past its stability bound (1 ms step): the robot stands, and sim
+    says that the safety monitor tripped on chatter."""
+    assert main(["sim", "--controller", "wholebody", "--duration", "0.3",
+                 "--physics-dt", "0.001"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("stood for 0.300 s")
+    assert "controller safety trip: joint chatter" in out
