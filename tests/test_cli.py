@@ -101,3 +101,14 @@ def test_json_output_is_strict():
         print_json({"a": float("nan"), "b": np.array([1.0, np.inf]), "c": np.float32(2.5)})
     assert json.loads(buf.getvalue(), parse_constant=lambda c: pytest.fail(c)) == {
         "a": None, "b": [1.0, None], "c": 2.5}
+
+
+def test_building_the_parser_imports_no_heavy_library():
+    """Every CLI call builds the whole parser: it must not import the learners' cma (scipy,
+    0.8 s), matplotlib or Ray, which only the commands that use them load when they run."""
+    code = ("import sys; from hoapstack.cli import build_parser; build_parser(); "
+            "print(sorted(m for m in ('cma', 'scipy', 'matplotlib', 'ray') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"

@@ -16,8 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from hoapstack.learning import plots
-
 FIGURES: tuple[tuple[str, str], ...] = (
     ("momentum_initial", "initial [kg m/s]"),
     ("momentum_learned", "learned [kg m/s]"),
@@ -79,6 +77,8 @@ def table(rows: list[dict]) -> str:
 
 
 def _figure(path: Path, curves: dict[str, list[list[float]]], **kw) -> Path:
+    from hoapstack.learning import plots  # matplotlib: only when a figure is drawn
+
     tmp = path.with_name(path.stem + ".tmp.png")
     plots.condition_curves(tmp, curves, **kw)
     os.replace(tmp, path)

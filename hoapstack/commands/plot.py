@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 
 from hoapstack.commands.common import print_json
-from hoapstack.runtime.scenario import load_log
 
 
 def register(sub) -> None:
@@ -77,6 +76,8 @@ def plot_run(log: dict, path: Path, title: str = "") -> None:
 
 
 def run(args) -> int:
+    from hoapstack.runtime.scenario import load_log  # the controller (numba): only to run
+
     log = load_log(args.log)
     out = Path(args.output) if args.output else Path(args.log).with_suffix(".png")
     summary = log["meta"].get("summary", {})

@@ -16,7 +16,6 @@ from __future__ import annotations
 import pickle
 import warnings
 
-import cma
 import numpy as np
 
 from hoapstack.learning.actor_critic import LearnerError
@@ -43,6 +42,9 @@ class Cmaes:
         opts = {"seed": int(seed) + 1, "verbose": -9, "CMA_diagonal": bool(diagonal)}
         if popsize is not None:
             opts["popsize"] = int(popsize)
+        import cma  # here, not at the top: it imports scipy.stats (0.8 s), and every CLI call
+        #             would pay that when the parser imports the train command
+
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             self.es = cma.CMAEvolutionStrategy(policy.params, step, opts)

@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 
-from hoapstack.learning import plots
 from hoapstack.learning.evaluate import initial_policy
 from hoapstack.learning.export import decision_commands, feedback_table, save_learned
 from hoapstack.learning.policy import GaussianPolicy
@@ -30,6 +29,8 @@ def finish(out, run_dir, policy: GaussianPolicy, spec: EnvSpec, runs_returns: li
            runs_momentum: list[list[float]], meta: dict, workers: int = 1,
            starts: tuple[float, ...] = STARTS, pool: PoolFactory = local_pool) -> dict:
     """Record, plot and export; returns a summary of what was written and measured."""
+    from hoapstack.learning import plots  # matplotlib: only when a run is finished
+
     run_dir = Path(run_dir)
     init = initial_policy(policy.features)
     jobs = [Job(init, False, 0, {"com_offset": 0.0}, record=True),
