@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -92,11 +93,16 @@ class PlantErrors:
             raise PlantErrorSpecError(f"latency_ticks must be an integer >= 0, got "
                                       f"{self.latency_ticks}")
 
-    @property
+    @cached_property  # asked every tick by a backend: worked out once
+    def encoders_off(self) -> bool:
+        """True if any encoder has an offset (servo targets and readings are shifted)."""
+        return any(self.encoder_offset)
+
+    @cached_property
     def senses_wrong(self) -> bool:
         """True if any reading differs from the truth (the frame must be rewritten)."""
         return (self.sole_force_gain != (1.0,) * N_SOLE or any(self.sole_force_bias)
-                or any(self.encoder_offset))
+                or self.encoders_off)
 
     def measured(self, q: np.ndarray, sole_forces: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:

@@ -130,7 +130,7 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
 
     def _actuate(self, command: JointCommand) -> None:
         q = command.q_target
-        if any(self.plant.encoder_offset):
+        if self.plant.encoders_off:
             q = self.plant.actuated(q)  # the servo's own encoder is off
         self.simulation.set_target(q, command.dq_ff)
 
