@@ -7,10 +7,10 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 
 import numpy as np
 import pytest
+import ray
 
 from hoapstack.cli import main
 from hoapstack.cluster.executors import ExecutorChoice
@@ -45,16 +45,19 @@ def test_two_node_training_survives_a_lost_node_and_matches_the_local_pool(ray_c
     def killing_pool(spec, workers):
         pool = ray_pool_factory(spec, workers)
         if not pools:  # the training's pool: its actors on both nodes, then lose the second
-            nodes = {p["node_id"] for p in pool.placement()}
-            assert len(nodes) == 2, "the actors did not spread over both nodes"
+            placement = pool.placement()
+            assert len({p["node_id"] for p in placement}) == 2, "the actors did not spread"
+            head = ray.get_runtime_context().get_node_id()
+            doomed = [ray_cluster.second_raylet,
+                      *(p["pid"] for p in placement if p["node_id"] != head)]
             run = pool.run
             calls = []
 
             def run_then_kill(jobs):
                 calls.append(1)
-                if len(calls) == 2:  # the second generation: kill while its episodes run
-                    threading.Timer(1.0, os.kill, (ray_cluster.second_raylet,
-                                                   signal.SIGKILL)).start()
+                if len(calls) == 2:  # the second generation: the second node dies with it
+                    for pid in doomed:  # raylet and actor process, at once (a timer raced
+                        os.kill(pid, signal.SIGKILL)  # fast episodes that ended first)
                 return run(jobs)
 
             pool.run = run_then_kill
