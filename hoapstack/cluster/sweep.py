@@ -64,7 +64,7 @@ class Settings:
 
     Attributes:
         workers: rollout workers of each run.
-        eval_runs: deterministic evaluation runs of each learned policy (starts +-3 mm).
+        eval_runs: deterministic evaluation runs of each learned policy (starts +-10 mm).
         init_spread: training start spread [m] (as ``train --init-spread``).
         cma_popsize: CMA-ES population (None: 4 + 3 ln 100 = 17).
         backend: the registered backend the task runs on.
@@ -97,7 +97,7 @@ class Settings:
 class Point:
     """One training run of the sweep."""
 
-    algo: str = "cmaes"
+    algo: str = "ac"
     seed: int = 0
     model_error: str = "nominal"
     plant_error: str | None = None

@@ -31,7 +31,7 @@ from hoapstack.learning.rollout import EnvSpec, Executor, PoolFactory
 from hoapstack.learning.train import CHECKPOINT, Trainer, saved_config
 
 SWEEP_FILE, LOG, RESULT = "sweep.json", "sweep.log", "result.json"
-EVAL_SPREAD = 0.003  # as `hoapstack eval`: starts drawn in +-3 mm
+EVAL_SPREAD = 0.01  # as `hoapstack eval`: starts drawn in +-10 mm, the training spread
 
 
 class _Borrowed:

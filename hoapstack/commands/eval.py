@@ -33,8 +33,9 @@ def register(sub) -> None:
                        description=__doc__.split("\n\n")[0])
     p.add_argument("--policy", type=Path, required=True, help="learned.npz")
     p.add_argument("--runs", type=positive_int, default=5, help="runs per policy (default 5)")
-    p.add_argument("--spread", type=spread_m, default=0.003,
-                   help="initial CoM offset range along psi [m] (default 0.003)")
+    p.add_argument("--spread", type=spread_m, default=0.01,
+                   help="initial CoM offset range along psi [m] (default 0.01: the training "
+                        "spread)")
     p.add_argument("--workers", type=positive_int, default=1, help="rollout processes")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--record", type=Path, metavar="DIR",

@@ -2,8 +2,9 @@
 
 Example::
 
-    hoapstack train --backend dart                      # CMA-ES, 500 episodes, all cores
-    hoapstack train --backend dart --algo ac --episodes 2000 --seed 1
+    hoapstack train --backend dart                      # actor-critic, 300 episodes, all cores
+    hoapstack train --backend dart --episodes 2000 --seed 1   # the paper's 2000 episodes
+    hoapstack train --backend dart --algo cmaes         # the comparator, 500 episodes
     hoapstack train --backend dart --resume learned_run  # continue an interrupted run
 
 Progress (episode reward and ball momentum, 50-episode means) goes to stderr.
@@ -33,6 +34,7 @@ from hoapstack.learning.train import (
     ALGOS,
     CHECKPOINT,
     DEFAULT_EPISODES,
+    PAPER_EPISODES,
     TrainConfig,
     Trainer,
     saved_config,
@@ -42,10 +44,10 @@ from hoapstack.learning.train import (
 def register(sub) -> None:
     p = sub.add_parser("train", help="learn the CoM policy for the ball punch",
                        description=__doc__.split("\n\n")[0])
-    p.add_argument("--algo", choices=tuple(ALGOS), default="cmaes",
-                   help="ac: the paper's actor-critic; cmaes: CMA-ES (default)")
+    p.add_argument("--algo", choices=tuple(ALGOS), default="ac",
+                   help="ac: the paper's actor-critic (default); cmaes: CMA-ES")
     p.add_argument("--episodes", type=positive_int,
-                   help="episodes (default: 2000 for ac, 500 for cmaes)")
+                   help="episodes (default: 300 for ac, 500 for cmaes; the paper: 2000 for ac)")
     p.add_argument("--seed", type=int, default=0, help="seed of everything random (default 0)")
     p.add_argument("--workers", type=positive_int,
                    help="rollout processes (default: the number of cores; on --resume: the "
@@ -114,6 +116,9 @@ def run(args) -> int:
         print(f"training {c.algo} for {c.episodes} episodes (seed {c.seed}, {c.workers} "
               f"{args.executor} workers, {_errors(c.env)}) in {folder}",
               file=sys.stderr)
+        if c.algo == "ac" and c.episodes < PAPER_EPISODES:
+            print(f"(the paper trains the actor-critic for {PAPER_EPISODES} episodes: "
+                  f"--episodes {PAPER_EPISODES}, about 27 min on 2 cores)", file=sys.stderr)
         trainer.train(progress=True, pool=pool)
         trainers.append(trainer)
     # the exported policy: the median run by ball momentum over its last 50 episodes (the

@@ -57,7 +57,7 @@ def initial_policy(features: RbfFeatures) -> GaussianPolicy:
     return GaussianPolicy(features)
 
 
-def evaluate(policy: GaussianPolicy, spec: EnvSpec, runs: int = 5, spread: float = 0.003,
+def evaluate(policy: GaussianPolicy, spec: EnvSpec, runs: int = 5, spread: float = 0.01,
              workers: int = 1, seed: int = 1000, pool: PoolFactory = local_pool) -> Evaluation:
     """Run both policies ``runs`` times each from the same starts (on ``pool``'s executor)."""
     rng = np.random.default_rng(seed)
