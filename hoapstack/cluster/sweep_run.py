@@ -7,6 +7,12 @@ result resumes from the checkpoint). ``OUT/sweep.log`` records, one line each, w
 point started, resumed, was skipped or finished. At the end :mod:`.sweep_report` writes
 results.json, results.md and the averaged figures.
 
+Several sweep processes may share one folder (on one host, or on hosts that share the
+folder): a process claims a point by creating ``OUT/runs/<point>/claim`` (host and pid)
+before it trains it, and skips points another live process claimed; a claim left by a
+process that died on this host is taken over (the run resumes from its checkpoint). The
+process that completes the last point writes the report.
+
 The executors are shared: a point trains, exports and is evaluated on one environment,
 and consecutive points with the same environment (the seeds of a condition) use the same
 pool, so workers start once per condition, not once per run.
@@ -15,6 +21,8 @@ pool, so workers start once per condition, not once per run.
 from __future__ import annotations
 
 import json
+import os
+import socket
 import sys
 import time
 from dataclasses import asdict
@@ -30,7 +38,7 @@ from hoapstack.learning.report import finish, mean_recent
 from hoapstack.learning.rollout import EnvSpec, Executor, PoolFactory
 from hoapstack.learning.train import CHECKPOINT, Trainer, saved_config
 
-SWEEP_FILE, LOG, RESULT = "sweep.json", "sweep.log", "result.json"
+SWEEP_FILE, LOG, RESULT, CLAIM = "sweep.json", "sweep.log", "result.json", "claim"
 EVAL_SPREAD = 0.01  # as `hoapstack eval`: starts drawn in +-10 mm, the training spread
 
 
@@ -117,6 +125,49 @@ def _done(folder: Path, planned: int) -> int:
     return 0
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    return True
+
+
+def claim(folder: Path) -> bool:
+    """Claim the point in ``folder`` for this process; False if a live process holds it."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path, me = folder / CLAIM, f"{socket.gethostname()} {os.getpid()}"
+    while True:
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                host, pid = path.read_text().split()
+            except (OSError, ValueError):
+                continue  # being written or just released: look again
+            if f"{host} {pid}" == me:
+                return True
+            if host != socket.gethostname() or _alive(int(pid)):
+                return False
+            path.unlink(missing_ok=True)  # its process died here: take the point over
+            continue
+        with os.fdopen(fd, "w") as fh:
+            fh.write(me)
+        return True
+
+
+def release(folder: Path) -> None:
+    """Drop this process's claim on ``folder`` (if it holds one)."""
+    path = folder / CLAIM
+    try:
+        if path.read_text() == f"{socket.gethostname()} {os.getpid()}":
+            path.unlink()
+    except OSError:
+        pass
+
+
 def run_point(sweep: Sweep, p: Point, folder: Path, pools: SharedPools, bar,
               stop_after: int | None) -> tuple[dict | None, int]:
     """Train (or resume), export, evaluate; the point's result (None: stopped) and batches."""
@@ -172,23 +223,39 @@ def run_sweep(sweep: Sweep, out: Path, pool: PoolFactory, progress: bool = True,
     bar = tqdm(total=sum(planned), initial=initial, disable=not progress, file=sys.stderr,
                unit="ep", desc=f"sweep of {len(todo)} runs", dynamic_ncols=True)
     pools = SharedPools(pool)
-    results, batches = [], 0
+    batches = 0
     try:
         for k, (p, folder) in enumerate(todo):
             if (folder / RESULT).is_file():
                 _log(out, f"skip {folder.name} (complete)")
-                results.append(json.loads((folder / RESULT).read_text()))
+                continue
+            if not claim(folder):
+                _log(out, f"skip {folder.name} (another process runs it)")
                 continue
             left = None if stop_after is None else stop_after - batches
             bar.set_postfix_str(f"run {k + 1}/{len(todo)}: {folder.name}")
-            result, n = run_point(sweep, p, folder, pools, bar, left)
+            try:
+                result, n = run_point(sweep, p, folder, pools, bar, left)
+            finally:
+                release(folder)
             batches += n
             if result is None:
                 return None
-            results.append(result)
     finally:
         pools.close()
         bar.close()
+    return _report(sweep, out, todo)
+
+
+def _report(sweep: Sweep, out: Path, todo: list[tuple[Point, Path]]) -> dict:
+    """The report over every point, once all are complete; else what is still running."""
+    done = [folder for _, folder in todo if (folder / RESULT).is_file()]
+    if len(done) < len(todo):
+        pending = [folder.name for _, folder in todo if not (folder / RESULT).is_file()]
+        print(f"{len(pending)} run(s) still held by another sweep process; the process "
+              f"that completes the last one writes the report", file=sys.stderr)
+        return {"pending": pending}
+    results = [json.loads((folder / RESULT).read_text()) for folder in done]
     summary = write_report(out, sweep.as_dict(), results)
     _log(out, f"report {len(results)} runs")
     return summary

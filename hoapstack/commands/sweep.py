@@ -10,7 +10,9 @@ A sweep file (TOML) holds ``[axes]`` (algos, seeds, model_errors, plant_errors, 
 ball_placements, episodes; seeds as a list or a range "0-4") and ``[settings]`` (workers,
 eval_runs, init_spread, cma_popsize, backend), optionally ``out``; flags override it. One
 folder per run under OUT/runs; run the same command again to resume (complete runs are
-skipped, an interrupted one continues from its checkpoint). At the end: OUT/results.json,
+skipped, an interrupted one continues from its checkpoint). Start the same command more
+than once (on one host or on hosts sharing OUT) and the processes share the runs. At the
+end: OUT/results.json,
 OUT/results.md (mean +- std over seeds per condition) and OUT/momentum_curve.png,
 OUT/learning_curve.png (Fig. 5, a std band per condition).
 """
@@ -92,6 +94,10 @@ def run(args) -> int:
           f"in {out}, {args.executor} executor", file=sys.stderr)
     summary = run_sweep(sweep, out, pool)
     assert summary is not None
+    if "pending" in summary:  # runs of another process on the same folder: its report
+        if args.json:
+            print_json({"out": str(out), "pending": summary["pending"]})
+        return 0
     if args.json:
         print_json({"out": str(out), "conditions": summary["conditions"]})
     else:
