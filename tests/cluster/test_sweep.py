@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import json
+import os
+import socket
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
 from hoapstack.cli import main
 from hoapstack.cluster.sweep import Settings, Sweep, parse_seeds
-from hoapstack.cluster.sweep_run import LOG, RESULT, run_sweep
+from hoapstack.cluster.sweep_run import CLAIM, EVAL_SPREAD, LOG, RESULT, claim, run_sweep
 from hoapstack.learning.evaluate import evaluate, learned_task
 from hoapstack.learning.rollout import local_pool
 from hoapstack.learning.train import CHECKPOINT, saved_config
@@ -17,8 +21,9 @@ from hoapstack.learning.train import CHECKPOINT, saved_config
 
 def test_a_short_sweep_is_interrupted_resumed_and_tabled(tmp_path):
     """2 seeds x 2 model errors, 2 CMA-ES generations each: stopped inside the second run,
+    left alone while another live process claims it, taken over once that process died,
     resumed without re-running the first, and the table holds the runs' own figures."""
-    sweep = Sweep.make({"model_errors": "none,tip_mass_x2", "seeds": "0-1",
+    sweep = Sweep.make({"algos": "cmaes", "model_errors": "none,tip_mass_x2", "seeds": "0-1",
                         "tasks": "short", "episodes": [4]},
                        Settings(workers=1, eval_runs=1, cma_popsize=2))
     out = tmp_path / "sw"
@@ -30,11 +35,23 @@ def test_a_short_sweep_is_interrupted_resumed_and_tabled(tmp_path):
     assert not (out / "results.json").exists() and not (out / "results.md").exists()
     stamp = {f: (first / f).stat().st_mtime_ns for f in (RESULT, "learned.npz")}
 
-    summary = run_sweep(sweep, out, local_pool, progress=False)
+    with subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"]) as other:
+        try:  # another sweep process (alive, this host) holds the second run
+            (second / CLAIM).write_text(f"{socket.gethostname()} {other.pid}")
+            checkpoint = (second / "run" / CHECKPOINT).stat().st_mtime_ns
+            assert run_sweep(sweep, out, local_pool, progress=False) == {
+                "pending": [second.name]}
+            assert (second / "run" / CHECKPOINT).stat().st_mtime_ns == checkpoint
+            assert not (out / "results.json").exists()
+        finally:
+            other.kill()
+    assert f"skip {second.name} (another process runs it)" in (out / LOG).read_text()
+    summary = run_sweep(sweep, out, local_pool, progress=False)  # its claim: taken over
     assert summary is not None
     log = (out / LOG).read_text()
     assert f"skip {first.name}" in log and f"resume {second.name} at 2" in log
     assert log.count(f"start {first.name}") == 1 and log.count(f"start {second.name}") == 1
+    assert not any((out / "runs").glob(f"*/{CLAIM}"))  # every claim released
     assert {f: (first / f).stat().st_mtime_ns for f in stamp} == stamp
     runs = sorted((out / "runs").iterdir())
     assert len(runs) == 4 and all((r / RESULT).is_file() and (r / "learned.npz").is_file()
@@ -61,7 +78,7 @@ def test_a_short_sweep_is_interrupted_resumed_and_tabled(tmp_path):
     last = json.loads((runs[-1] / RESULT).read_text())
     policy, spec = learned_task(runs[-1] / "learned.npz", "dart", {},
                                 last["point"]["model_error"])
-    fresh = evaluate(policy, spec, runs=1, spread=0.003).as_dict()
+    fresh = evaluate(policy, spec, runs=1, spread=EVAL_SPREAD).as_dict()
     # JSON holds a ratio over a zero initial momentum (the still robot misses the ball
     # with the hand doubled in the model) as null
     assert {k: None if v == float("inf") else v for k, v in fresh.items()} == last["eval"]
@@ -83,7 +100,8 @@ BAD = [
     ('[axes]\nplant_errors = ["x"]\n', "plant_errors: unknown plant-error preset 'x'"),
     ('[axes]\nalgos = ["ppo"]\n', "unknown learner 'ppo'"),
     ('[axes]\nseeds = [0]\n[settings]\nspeed = 3\n', "unknown sweep setting 'speed'"),
-    ('[axes]\nseeds = [0]\nepisodes = [5]\n', "episodes 5 < the CMA-ES population 17"),
+    ('[axes]\nalgos = ["cmaes"]\nseeds = [0]\nepisodes = [5]\n',
+     "episodes 5 < the CMA-ES population 17"),
     ('[axes]\nball_placements = [1.5]\n', "ball_placements: 1.5"),
     ('[axis]\nseeds = [0]\n', "unknown key 'axis'"),
     ('[axes\n', "not TOML"),
@@ -148,3 +166,19 @@ def test_model_and_plant_error_axes_reach_the_controller_model_and_the_robot():
         assert cfg.env.options["model_error"] == "tip_mass_x2"
     assert "plant_error" not in nominal_robot.env.options.get("backend_options", {})
     assert gap.env.options["backend_options"]["plant_error"] == "reality_gap"
+
+
+def test_a_claim_is_held_by_a_live_process_and_taken_over_from_a_dead_one(tmp_path):
+    """claim(): this process's own claim holds; a live process's or another host's is left
+    alone; a dead process's on this host is taken over."""
+    folder = tmp_path / "point"
+    assert claim(folder) and claim(folder)  # ours, twice
+    (folder / CLAIM).write_text(f"{socket.gethostname()} {os.getppid()}")  # alive
+    assert not claim(folder)
+    (folder / CLAIM).write_text(f"elsewhere.example {os.getpid()}")  # can't tell: respect
+    assert not claim(folder)
+    with subprocess.Popen([sys.executable, "-c", "pass"]) as done:
+        done.wait()
+    (folder / CLAIM).write_text(f"{socket.gethostname()} {done.pid}")  # died here
+    assert claim(folder)
+    assert (folder / CLAIM).read_text() == f"{socket.gethostname()} {os.getpid()}"
