@@ -63,7 +63,7 @@ from dataclasses import asdict, dataclass
 import gymnasium as gym
 import numpy as np
 
-from hoapstack.constants import PHYSICS_DT, TICK
+from hoapstack.constants import TICK
 from hoapstack.hal.backend import Backend
 from hoapstack.hal.capabilities import HasBall, MissingCapability, require, require_class
 from hoapstack.hal.exceptions import HalError
@@ -232,7 +232,16 @@ class PunchEnv(gym.Env):
                 "reward_window": list(self._window),
                 "ball_position": list(self.ball_position), "psi_dir": PSI_DIR.tolist(),
                 "model_error": describe(self.model_error), "plant_error": describe(pe),
-                "tick": TICK, "physics_dt": PHYSICS_DT}
+                "tick": TICK, "physics_dt": self._physics_dt()}
+
+    def _physics_dt(self) -> float | None:
+        """The physics step the backend integrates with [s] (None: not a simulator)."""
+        if self.backend is None:  # not built yet: what the backend's config will use
+            config = make_config(self.backend_name, **self.backend_fields)
+        else:
+            config = getattr(self.backend, "config", None)
+        step = getattr(config, "step", None)
+        return float(step) if isinstance(step, float) else None
 
     # -- gymnasium --------------------------------------------------------------------
     def reset(self, *, seed=None, options=None):

@@ -117,3 +117,10 @@ def test_plant_error_changes_the_simulated_robot_only():
     assert env.controller.model.total_mass == pytest.approx(7.16)
     assert env.task_dict()["plant_error"] == "tip_mass_x2"
     assert env.task_dict()["model_error"] == "nominal"
+
+
+def test_the_task_records_the_physics_step_its_backend_integrates_with():
+    """learned.npz's task parameters name the physics step in use, not the default."""
+    assert PunchEnv().task_dict()["physics_dt"] == pytest.approx(0.0002)
+    half = PunchEnv(backend_options={"physics_dt": 0.0005})
+    assert half.task_dict()["physics_dt"] == pytest.approx(0.0005)
