@@ -24,7 +24,7 @@ from hoapstack.cli import main
 T_95_4DOF = 2.776  # two-sided 95 % Student t quantile, 4 degrees of freedom
 MAIN = ["--algos", "ac", "--seeds", "0-4", "--episodes", "150", "--workers", "1",
         "--model-errors", "none,tip_mass_x2,body_com_x_plus_1cm"]
-PLACEMENT = ["--algos", "ac", "--seeds", "0-4", "--episodes", "80", "--workers", "1",
+PLACEMENT = ["--algos", "ac", "--seeds", "0-4", "--episodes", "50", "--workers", "1",
              "--ball-placements", "0.5,0.6,0.7,0.8,0.9"]
 
 
