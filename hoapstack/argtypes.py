@@ -51,3 +51,11 @@ def int_in_range(low: int, high: int | None = None) -> Callable[[str], int]:
 
 positive_int = int_in_range(1)
 """An integer >= 1."""
+
+
+def unit_fraction(text: str) -> float:
+    """A number within [0, 1] (a share, such as the controller's ZMP feedback beta)."""
+    value = _number(text, float, "a number")
+    if not 0.0 <= value <= 1.0:  # also refuses nan
+        raise argparse.ArgumentTypeError(f"must be a number in [0, 1], got {text!r}")
+    return value

@@ -9,7 +9,7 @@ axes map onto :class:`~hoapstack.learning.train.TrainConfig` and the task generi
 | ``seeds`` | a list, or a range "0-4" | ``TrainConfig.seed`` |
 | ``model_errors`` | ``hoapstack.model_errors`` presets | the controller's model error |
 | ``plant_errors`` | ``hoapstack.hal.plant_errors`` presets | the backend's ``plant_error`` |
-| ``tasks`` | :data:`TASKS` presets | the task's timing and the RBF time window |
+| ``tasks`` | :data:`TASKS` (:mod:`~hoapstack.learning.presets`) | the task, its RBF t window |
 | ``ball_placements`` | fractions in (0, 1] | ``TaskConfig.contact_fraction`` (ball place) |
 | ``episodes`` | positive integers | ``TrainConfig.episodes`` (default: per learner) |
 
@@ -27,30 +27,18 @@ from typing import Any
 from hoapstack.exceptions import HoapError
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.registry import make_config
-from hoapstack.learning.rollout import EnvSpec
+from hoapstack.learning.presets import TASKS, TaskPreset
 from hoapstack.learning.train import ALGOS, DEFAULT_EPISODES, TrainConfig
 from hoapstack.model_errors import resolve
+
+__all__ = ["AXES", "TASKS", "Point", "Settings", "Sweep", "SweepError", "TaskPreset",
+           "parse_seeds", "replace_settings"]
 
 
 class SweepError(HoapError):
     """A sweep that cannot be made (an unknown axis or value, a bad seed range)."""
 
 
-@dataclass(frozen=True, slots=True)
-class TaskPreset:
-    """A named task: the decision window [s] and the punch's timing [s]."""
-
-    t_start: float
-    t_end: float
-    punch: dict = field(default_factory=dict)   # PunchParams fields (empty: the task's)
-
-
-TASKS: dict[str, TaskPreset] = {
-    # the default task (docs/learning.md: compressed against the paper's timing)
-    "default": TaskPreset(0.5, 1.9),
-    # the tests' short episode: punch 0.4 s earlier, 1.2 s long (a third faster to run)
-    "short": TaskPreset(0.3, 1.2, {"t_raise": 0.1, "raise_duration": 0.6, "t_a": 0.9}),
-}
 AXES: dict[str, str] = {"algos": "algo", "seeds": "seed", "model_errors": "model_error",
                         "plant_errors": "plant_error", "tasks": "task",
                         "ball_placements": "ball", "episodes": "episodes"}
@@ -70,6 +58,9 @@ class Settings:
         backend: the registered backend the task runs on.
         checkpoint_every: episodes between a run's checkpoints (an interrupted run resumes
             from its last one; a checkpoint costs milliseconds, an episode about a second).
+        zmp_feedback: beta of the task's controller, the share of measured-ZMP feedback
+            in [0, 1] (as ``train --zmp-feedback``; 1: the paper's pure measured-ZMP law);
+            None: the controller's default (0.25).
     """
 
     workers: int = 2
@@ -78,6 +69,7 @@ class Settings:
     cma_popsize: int | None = None
     backend: str = "dart"
     checkpoint_every: int = 10
+    zmp_feedback: float | None = None
 
     def __post_init__(self):
         for name in ("workers", "eval_runs", "checkpoint_every"):
@@ -91,6 +83,18 @@ class Settings:
         if not isinstance(self.init_spread, (int, float)) or not 0 <= self.init_spread <= 0.02:
             raise SweepError(f"setting init_spread must be within [0, 0.02] m, got "
                              f"{self.init_spread!r}")
+        beta = self.zmp_feedback
+        if beta is not None and (isinstance(beta, bool) or not isinstance(beta, (int, float))
+                                 or not 0.0 <= beta <= 1.0):
+            raise SweepError(f"setting zmp_feedback must be a number in [0, 1], got {beta!r}")
+
+    def as_dict(self) -> dict:
+        """The settings as sweep.json holds them; a later setting left at None is left out,
+        so that a sweep made before it existed resumes as the same sweep."""
+        out = asdict(self)
+        if out["zmp_feedback"] is None:
+            del out["zmp_feedback"]
+        return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -226,24 +230,18 @@ class Sweep:
 
     def config(self, p: Point) -> TrainConfig:
         """The point's training configuration."""
-        from hoapstack.learning.task import TaskConfig, punch_spec  # the task: only now
+        from hoapstack.learning.task import punch_spec  # the task: only now
 
         s = self.settings
         preset = TASKS[p.task]
         options = {} if p.plant_error is None else {"plant_error": p.plant_error}
         env = punch_spec(s.backend, options, init_spread=s.init_spread,
-                         model_error=p.model_error)
-        task = TaskConfig(t_start=preset.t_start, t_end=preset.t_end,
-                          init_spread=s.init_spread,
-                          **({} if p.ball is None else {"contact_fraction": p.ball}))
-        env_options = env.options | {"task": task}
-        if preset.punch:
-            from hoapstack.wholebody.punch import PunchParams
-            env_options["punch"] = PunchParams(**preset.punch)
+                         model_error=p.model_error, task=p.task, contact_fraction=p.ball,
+                         zmp_feedback=s.zmp_feedback)
         episodes = p.episodes or DEFAULT_EPISODES[p.algo]
         cfg = TrainConfig(algo=p.algo, episodes=episodes, seed=p.seed, workers=s.workers,
-                          env=EnvSpec(env.kind, env_options, env.backend, env.target),
-                          t_range=(preset.t_start, preset.t_end), cma_popsize=s.cma_popsize,
+                          env=env, t_range=(preset.t_start, preset.t_end),
+                          cma_popsize=s.cma_popsize,
                           checkpoint_every=s.checkpoint_every)
         if cfg.algo == "cmaes":
             pop = s.cma_popsize or 17
@@ -253,7 +251,7 @@ class Sweep:
         return cfg
 
     def as_dict(self) -> dict:
-        return {"axes": self.axes, "settings": asdict(self.settings)}
+        return {"axes": self.axes, "settings": self.settings.as_dict()}
 
 
 def replace_settings(settings: Settings, **changes: Any) -> Settings:

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from hoapstack.argtypes import finite_float, positive_float, positive_int
+from hoapstack.argtypes import finite_float, positive_float, positive_int, unit_fraction
 from hoapstack.cluster.executors import EXECUTORS, ExecutorChoice, MissingExtra
 from hoapstack.exceptions import HoapError
 from hoapstack.hal.config import CLI, cli_fields
@@ -144,6 +144,14 @@ def add_model_error_argument(p: argparse._ActionsContainer) -> None:
                    help="make the controller's model wrong, the robot stays nominal (the "
                         f"paper's experiment): {', '.join(PRESETS)}; for errors of the "
                         "simulated robot see --plant-error")
+
+
+def add_zmp_feedback_argument(p: argparse._ActionsContainer, default: str) -> None:
+    """``--zmp-feedback BETA``: the task's controller's share of measured-ZMP feedback."""
+    p.add_argument("--zmp-feedback", type=unit_fraction, metavar="BETA",
+                   help="beta of the controller's ZMP compensation, the share of measured-ZMP "
+                        "feedback in [0, 1] (1: the paper's pure measured-ZMP law; default: "
+                        f"{default})")
 
 
 def backend_options(args: argparse.Namespace) -> dict[str, Any]:

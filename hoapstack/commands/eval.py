@@ -5,6 +5,7 @@ Example::
     hoapstack eval --policy examples/learned.npz --backend dart --runs 5 --json
     hoapstack eval --policy learned.npz --model-error body_com_x_plus_1cm
     hoapstack eval --policy learned.npz --plant-error body_com_x_plus_1cm
+    hoapstack eval --policy learned.npz --zmp-feedback 1   # the pure measured-ZMP law
 
 Both policies run deterministically (their mean); runs differ by the initial CoM,
 offset along the psi line by a seeded uniform draw in [-spread, spread].
@@ -19,6 +20,7 @@ from hoapstack.commands.common import (
     add_backend_arguments,
     add_executor_arguments,
     add_model_error_argument,
+    add_zmp_feedback_argument,
     backend_options,
     executor_choice,
     positive_int,
@@ -42,22 +44,32 @@ def register(sub) -> None:
                    help="also record the learned policy's episodes to DIR/learned-<k>.mcap "
                         "(run again in this process: the same episodes)")
     add_model_error_argument(p)
+    add_zmp_feedback_argument(p, "the learned file's")
     add_executor_arguments(p)
     add_backend_arguments(p)
     p.set_defaults(func=run)
+
+
+def zmp_feedback(spec) -> float:
+    """The controller's measured-ZMP share beta the task runs with."""
+    from hoapstack.wholebody.controller import ControllerConfig
+
+    return spec.options.get("controller", ControllerConfig()).zmp_feedback
 
 
 def run(args) -> int:
     options = backend_options(args)
     pool = executor_choice(args).factory()
     plant_error = options.get("plant_error", "nominal")
-    policy, spec = learned_task(args.policy, args.backend, options, args.model_error)
+    policy, spec = learned_task(args.policy, args.backend, options, args.model_error,
+                                args.zmp_feedback)
+    beta = zmp_feedback(spec)
     print(f"evaluating {args.policy} ({args.runs} runs each, model error {args.model_error}, "
-          f"plant error {plant_error})", file=sys.stderr)
+          f"plant error {plant_error}, zmp feedback {beta})", file=sys.stderr)
     result = evaluate(policy, spec, args.runs, args.spread, args.workers,
                       pool=pool).as_dict()
     result |= {"policy": str(args.policy), "model_error": args.model_error,
-               "plant_error": plant_error}
+               "plant_error": plant_error, "zmp_feedback": beta}
     if args.record is not None:
         from hoapstack.deploy.record.episodes import record_episodes
 

@@ -8,7 +8,8 @@ Example::
 
 A sweep file (TOML) holds ``[axes]`` (algos, seeds, model_errors, plant_errors, tasks,
 ball_placements, episodes; seeds as a list or a range "0-4") and ``[settings]`` (workers,
-eval_runs, init_spread, cma_popsize, backend), optionally ``out``; flags override it. One
+eval_runs, init_spread, cma_popsize, backend, checkpoint_every, zmp_feedback), optionally
+``out``; flags override it. One
 folder per run under OUT/runs; run the same command again to resume (complete runs are
 skipped, an interrupted one continues from its checkpoint). At the end: OUT/results.json,
 OUT/results.md (mean +- std over seeds per condition) and OUT/momentum_curve.png,
@@ -25,6 +26,7 @@ from hoapstack.cluster.sweep import Settings, Sweep, SweepError, replace_setting
 from hoapstack.cluster.sweep_run import run_sweep
 from hoapstack.commands.common import (
     add_executor_arguments,
+    add_zmp_feedback_argument,
     executor_choice,
     positive_int,
     print_json,
@@ -48,6 +50,7 @@ def register(sub) -> None:
                    help="evaluation runs per learned policy (default 5)")
     p.add_argument("--cma-popsize", type=positive_int,
                    help="CMA-ES population (default 17)")
+    add_zmp_feedback_argument(p, "the controller's, 0.25")
     p.add_argument("--out", type=Path, help="sweep folder (default: sweep_out)")
     p.add_argument("--json", action="store_true", help="print the per-condition results as JSON")
     add_executor_arguments(p)
@@ -79,7 +82,7 @@ def make_sweep(args) -> tuple[Sweep, Path]:
     file_settings = data.get("settings", {})
     settings = replace_settings(Settings(), **file_settings)
     settings = replace_settings(settings, workers=args.workers, eval_runs=args.eval_runs,
-                                cma_popsize=args.cma_popsize)
+                                cma_popsize=args.cma_popsize, zmp_feedback=args.zmp_feedback)
     out = args.out or Path(data.get("out", "sweep_out"))
     return Sweep.make(axes, settings), out
 

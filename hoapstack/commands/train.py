@@ -6,6 +6,8 @@ Example::
     hoapstack train --backend dart --episodes 2000 --seed 1   # the paper's 2000 episodes
     hoapstack train --backend dart --algo cmaes         # the comparator, 500 episodes
     hoapstack train --backend dart --resume learned_run  # continue an interrupted run
+    hoapstack train --backend dart --task paper         # the paper's timing and stroke
+    hoapstack train --backend dart --zmp-feedback 1     # the pure measured-ZMP law
 
 Progress (episode reward and ball momentum, 50-episode means) goes to stderr.
 The run folder (default: next to --out, ``<out stem>_run``) gets checkpoint.pkl
@@ -23,12 +25,14 @@ from hoapstack.commands.common import (
     add_backend_arguments,
     add_executor_arguments,
     add_model_error_argument,
+    add_zmp_feedback_argument,
     backend_options,
     executor_choice,
     positive_int,
     print_json,
     spread_m,
 )
+from hoapstack.learning.presets import DEFAULT_TASK, TASKS
 from hoapstack.learning.report import finish, mean_recent, median_run
 from hoapstack.learning.train import (
     ALGOS,
@@ -56,6 +60,10 @@ def register(sub) -> None:
                    help="each training episode starts with the CoM offset along psi by a "
                         "uniform draw in [-SPREAD, SPREAD] m, so that the policy learns "
                         "feedback (default 0.01)")
+    p.add_argument("--task", choices=tuple(TASKS), default=DEFAULT_TASK,
+                   help="the task preset: its decision window (the RBF grid's t range), punch "
+                        f"and ball; paper: the paper's timing and stroke (default {DEFAULT_TASK})")
+    add_zmp_feedback_argument(p, "the controller's, 0.25")
     p.add_argument("--out", type=Path, default=Path("learned.npz"), help="learned policy file")
     p.add_argument("--run-dir", type=Path, help="checkpoints and PNGs (default: <out>_run)")
     p.add_argument("--resume", type=Path, metavar="DIR",
@@ -85,11 +93,14 @@ def _configs(args, run_dir: Path) -> list[tuple[TrainConfig, Path, bool]]:
                                  "workers": args.workers or saved.workers})
             out.append((cfg, d, True))
         return out
+    preset = TASKS[args.task]
     base = TrainConfig(algo=args.algo, episodes=args.episodes or DEFAULT_EPISODES[args.algo],
                        seed=args.seed, workers=args.workers or os.cpu_count() or 1,
                        env=punch_spec(args.backend, backend_options(args),
                                       init_spread=args.init_spread,
-                                      model_error=args.model_error))
+                                      model_error=args.model_error, task=args.task,
+                                      zmp_feedback=args.zmp_feedback),
+                       t_range=(preset.t_start, preset.t_end))
     if args.runs == 1:
         return [(base, run_dir, False)]
     return [(replace(base, seed=args.seed + k), run_dir / f"seed{args.seed + k}", False)

@@ -78,7 +78,8 @@ def evaluate(policy: GaussianPolicy, spec: EnvSpec, runs: int = 5, spread: float
 
 def learned_task(path: str | Path, backend: str = "dart",
                  backend_options: dict[str, Any] | None = None,
-                 model_error: object = "nominal") -> tuple[GaussianPolicy, EnvSpec]:
+                 model_error: object = "nominal",
+                 zmp_feedback: float | None = None) -> tuple[GaussianPolicy, EnvSpec]:
     """The policy of a learned file and the task it was learned on, on ``backend``.
 
     Args:
@@ -86,21 +87,30 @@ def learned_task(path: str | Path, backend: str = "dart",
         backend: the registered backend to run on.
         backend_options: its config fields (``plant_error`` perturbs the simulated robot).
         model_error: the controller's model error (:mod:`hoapstack.model_errors`).
+        zmp_feedback: the controller's measured-ZMP share beta in [0, 1]; None: the
+            file's (the default 0.25 for a file from before it was stored).
 
     Raises:
         MalformedLearnedFile: the file is not a learned policy of the punching task.
         HalError: a backend option the backend does not have or refuses.
+        TaskError: a bad ``zmp_feedback``.
     """
-    from hoapstack.learning.task import env_options  # the backend and controller: only now
+    from hoapstack.learning.task import (  # the backend and controller: only now
+        TaskError,
+        check_zmp_feedback,
+        env_options,
+    )
     from hoapstack.model_errors import resolve
 
     options = dict(backend_options or {})
     make_config(backend, **options)  # a bad option fails before the file is read
     resolve(model_error)
+    if zmp_feedback is not None:
+        check_zmp_feedback(zmp_feedback)
     learned = load_learned(path)
     try:
-        env = env_options(learned.task, model_error, options)
-    except (KeyError, TypeError) as err:
+        env = env_options(learned.task, model_error, options, zmp_feedback)
+    except (KeyError, TypeError, TaskError) as err:
         raise MalformedLearnedFile(path, f"task_json does not describe a punching task "
                                          f"({type(err).__name__}: {err})") from err
     return learned.policy(), EnvSpec.for_backend("punch", env, backend)

@@ -50,6 +50,9 @@ polygon, a robot that cannot step will fall, and the episode ends terminated wit
 the penalty (a policy that punches by throwing itself forward just before the end
 must not look like one that stays up).
 
+Named tasks (the decision window, the punch, the ball's stance) are the presets of
+:mod:`.presets`: ``default``, ``short`` (the tests') and ``paper`` (the paper's 4 s task).
+
 Model errors (``model_error``, the paper's section 6, :mod:`hoapstack.model_errors`): the
 controller's model is wrong, the robot nominal; plant errors the other way round (the
 backend option ``plant_error``).
@@ -58,16 +61,18 @@ backend option ``plant_error``).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 
 import gymnasium as gym
 import numpy as np
 
 from hoapstack.constants import PHYSICS_DT, TICK
+from hoapstack.exceptions import HoapError
 from hoapstack.hal.backend import Backend
 from hoapstack.hal.capabilities import HasBall, MissingCapability, require, require_class
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.registry import backend_class, make_backend, make_config
+from hoapstack.learning.presets import DEFAULT_TASK, TASKS
 from hoapstack.learning.rollout import EnvSpec
 from hoapstack.model import Hoap2Model
 from hoapstack.model_errors import describe, resolve
@@ -75,12 +80,28 @@ from hoapstack.runtime.falls import FallCriteria, FallDetector
 from hoapstack.wholebody.controller import Controller, ControllerConfig
 from hoapstack.wholebody.punch import PunchParams
 from hoapstack.wholebody.references import PSI_DIR, ComReference
+from hoapstack.wholebody.stance import still_stance
 
 # The punch of the task: the whole-body controller's fist trajectory, raised and struck
 # 0.8 s earlier than its default (impact near 1.40 s instead of 2.2 s). The paper's
 # horizon (t up to 4 s) holds nothing after the punch; a shorter episode makes the
-# 2000-episode learning run affordable on two cores.
+# 2000-episode learning run affordable on two cores. (The paper's timing and stroke: the
+# "paper" preset, :mod:`.presets`.)
 TASK_PUNCH = PunchParams(t_raise=0.1, raise_duration=0.8, t_a=1.3)
+BALL_STANCES = ("crouched", "contact")
+
+
+class TaskError(HoapError):
+    """A task that cannot be made: an unknown preset, a bad option value."""
+
+
+def check_zmp_feedback(beta: object) -> float:
+    """beta, the controller's share of measured-ZMP feedback, as a float in [0, 1]
+    (:mod:`hoapstack.wholebody.zmp_compensation`; 1 is the paper's pure measured-ZMP law)."""
+    if (isinstance(beta, bool) or not isinstance(beta, (int, float))
+            or not 0.0 <= beta <= 1.0):
+        raise TaskError(f"zmp_feedback (beta) must be a number in [0, 1], got {beta!r}")
+    return float(beta)
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,6 +126,12 @@ class TaskConfig:
         ball_radius: [m]; the CoM moves along psi, so the torso and fist also move
             sideways (y' = cos(psi) a, 0.58 m per m of x): a ball of a few cm still
             meets a fist that came forward 2-3 cm.
+        ball_stance: the stance whose torso turns that contact point into the world:
+            "crouched", the start (the arm down); "contact", the still robot's stance with
+            its fist at the contact point (:mod:`hoapstack.wholebody.stance`: the torso
+            retreats as the arm reaches out, 5.3 mm at the default task's contact point and
+            7.3 mm at the paper preset's, so there the still robot meets the ball at the
+            fraction's point of the stroke, not later).
     """
 
     t_start: float = 0.5
@@ -119,32 +146,67 @@ class TaskConfig:
     init_spread: float = 0.0
     contact_fraction: float = 0.8
     ball_radius: float = 0.035
+    ball_stance: str = "crouched"
+
+    def __post_init__(self):
+        if self.ball_stance not in BALL_STANCES:
+            raise TaskError(f"ball_stance must be one of {', '.join(BALL_STANCES)}, got "
+                            f"{self.ball_stance!r}")
+
+    def __setstate__(self, state: tuple) -> None:
+        """Unpickle (a checkpoint's config): a state from before a field was added at the
+        end (``ball_stance``) gets the field's default, so that old runs resume unchanged."""
+        names = fields(self)
+        values = tuple(state) + tuple(f.default for f in names[len(state):])
+        for f, value in zip(names, values, strict=True):
+            object.__setattr__(self, f.name, value)
 
 
 def env_options(task_dict: dict, model_error: object = "nominal",
-                backend_options: dict | None = None) -> dict:
+                backend_options: dict | None = None, zmp_feedback: float | None = None) -> dict:
     """PunchEnv keyword arguments that rebuild the task of :meth:`PunchEnv.task_dict`
-    (starts not randomised: evaluation sets them)."""
+    (starts not randomised: evaluation sets them); the controller's ZMP feedback share
+    is the task's (a file from before it was stored: the default) unless ``zmp_feedback``
+    is given."""
     task = TaskConfig(**(task_dict["task"] | {"init_spread": 0.0}))
     p = dict(task_dict["punch"])
     p["pre_punch"] = tuple(p["pre_punch"])
     out = {"model_error": model_error, "task": task, "punch": PunchParams(**p)}
     if backend_options:
         out["backend_options"] = dict(backend_options)
+    if zmp_feedback is None and "controller" in task_dict:
+        zmp_feedback = task_dict["controller"]["zmp_feedback"]
+    if zmp_feedback is not None:
+        out["controller"] = ControllerConfig(zmp_feedback=check_zmp_feedback(zmp_feedback))
     return out
 
 
 def punch_spec(backend: str = "dart", backend_options: dict | None = None,
-               init_spread: float = 0.0, model_error: object = "nominal") -> EnvSpec:
-    """The training environment: the task on ``backend`` with ``backend_options``, the
-    controller's model wrong by ``model_error``, starts spread by ``init_spread`` [m];
-    all checked here, before any worker starts."""
+               init_spread: float = 0.0, model_error: object = "nominal",
+               task: str = DEFAULT_TASK, contact_fraction: float | None = None,
+               zmp_feedback: float | None = None) -> EnvSpec:
+    """The training environment: the preset ``task`` (:data:`~.presets.TASKS`) on
+    ``backend`` with ``backend_options``, the controller's model wrong by ``model_error``
+    and its ZMP feedback share ``zmp_feedback`` (None: the controller's default), starts
+    spread by ``init_spread`` [m], the ball at ``contact_fraction`` of the stroke (None:
+    the task's); all checked here, before any worker starts."""
     options = dict(backend_options or {})
     make_config(backend, **options)
     resolve(model_error)
-    env = {"model_error": model_error, "task": TaskConfig(init_spread=init_spread)}
+    if task not in TASKS:
+        raise TaskError(f"unknown task preset {task!r}; valid: {', '.join(TASKS)}")
+    preset = TASKS[task]
+    numbers = preset.task | {"t_start": preset.t_start, "t_end": preset.t_end,
+                             "init_spread": init_spread}
+    if contact_fraction is not None:
+        numbers["contact_fraction"] = contact_fraction
+    env: dict = {"model_error": model_error, "task": TaskConfig(**numbers)}
     if options:
         env["backend_options"] = options
+    if preset.punch:
+        env["punch"] = PunchParams(**preset.punch)
+    if zmp_feedback is not None:
+        env["controller"] = ControllerConfig(zmp_feedback=check_zmp_feedback(zmp_feedback))
     return EnvSpec.for_backend("punch", env, backend)
 
 
@@ -207,16 +269,19 @@ class PunchEnv(gym.Env):
 
     # -- setup ----------------------------------------------------------------------
     def _place_ball(self) -> tuple[float, float, float]:
-        """Ball centre [m], world: the fist's planned contact point (torso frame, crouched
-        start) plus one radius along torso x."""
+        """Ball centre [m], world: the fist's planned contact point (torso frame) plus one
+        radius along torso x, through the torso of the crouched start or of the still
+        robot's stance at the contact (``ball_stance``)."""
         from hoapstack.calibration import load_calibration
         q0 = load_calibration(self.model.joint_names).posture("crouched")
         base = self.model.standing_base(q0)
         self.polygon = self.model.support_polygon(q0, base)[:, :2]  # world, fixed feet
         r = self.task.ball_radius
         y, z = self.punch.pre_punch[1], self.punch.pre_punch[2]
-        contact = np.array([self.punch.contact_x(self.task.contact_fraction) + r, y, z])
-        centre = base.rotation @ contact + base.translation
+        contact = np.array([self.punch.contact_x(self.task.contact_fraction), y, z])
+        if self.task.ball_stance == "contact":  # the robot's own model: the ball is real
+            base = self.model.standing_base(still_stance(self.model, q0, contact))
+        centre = base.rotation @ (contact + [r, 0.0, 0.0]) + base.translation
         return (float(centre[0]), float(centre[1]), float(centre[2]))
 
     def _impact_time(self) -> float:
@@ -229,6 +294,7 @@ class PunchEnv(gym.Env):
         """The task's parameters (JSON-able), for learned.npz."""
         pe = self.backend_fields.get("plant_error", "nominal")
         return {"task": asdict(self.task), "punch": asdict(self.punch), "t_b": self.t_b,
+                "controller": {"zmp_feedback": self.controller_config.zmp_feedback},
                 "reward_window": list(self._window),
                 "ball_position": list(self.ball_position), "psi_dir": PSI_DIR.tolist(),
                 "model_error": describe(self.model_error), "plant_error": describe(pe),
