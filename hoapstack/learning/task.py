@@ -302,10 +302,9 @@ class PunchEnv(gym.Env):
 
     def _physics_dt(self) -> float | None:
         """The physics step the backend integrates with [s] (None: not a simulator)."""
-        if self.backend is None:  # not built yet: what the backend's config will use
-            config = make_config(self.backend_name, **self.backend_fields)
-        else:
-            config = getattr(self.backend, "config", None)
+        config: object = (make_config(self.backend_name, **self.backend_fields)
+                          if self.backend is None  # not built yet: what it will use
+                          else getattr(self.backend, "config", None))
         step = getattr(config, "step", None)
         return float(step) if isinstance(step, float) else None
 
