@@ -47,10 +47,10 @@ from hoapstack.calibration import load_calibration
 from hoapstack.constants import TICK
 from hoapstack.hal.backend import Backend
 from hoapstack.hal.capabilities import HasBall, Paced, Pushable, ServoStatistics, StartPosture
-from hoapstack.hal.dart.ball import BallConfig
 from hoapstack.hal.dart.pacing import WallClockPacer
 from hoapstack.hal.dart.servo import ServoLaw
 from hoapstack.hal.dart.simulation import Simulation
+from hoapstack.hal.dart.targets import BallConfig
 from hoapstack.hal.dart.world import DartConfig
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.plant_errors import resolve_plant
@@ -160,9 +160,10 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         """Simulator ground truth (base pose and twist, CoM, ball, contacts).
 
         ``contacts`` names: "l_foot" / "r_foot" (the sole touches the floor),
-        "ball" (the fist touched the ball during the last tick), "ball_stand" /
-        "ball_floor" (the ball rests on its stand / the floor). Without a ball
-        its position and velocity are NaN.
+        "ball" (the fist touched the punch target during the last tick: the ball, or the
+        car with ``target="car"``), "ball_stand" / "ball_floor" (the ball rests on its
+        stand / the floor). ``ball_position`` and ``ball_velocity`` are the target's (the
+        car's: its bumper's centre); without one they are NaN.
         """
         return self.simulation.truth()
 
@@ -191,7 +192,8 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         return self._pacer.late_ticks
 
     def set_ball_state(self, position, velocity=(0.0, 0.0, 0.0)) -> None:
-        """Place the ball (tests and task resets) [m], [m/s]."""
+        """Place the target (tests and task resets) [m], [m/s]; the car only along its
+        table."""
         self.simulation.set_ball_state(position, velocity)
 
     def push(self, force, duration: float, body: str = "torso") -> None:
@@ -206,12 +208,15 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
 
     @classmethod
     def ball_fields(cls, position, radius: float) -> dict:
-        """The config fields that place a ball of ``radius`` [m] at ``position`` [m]."""
+        """The config fields that place a ball of ``radius`` [m] at ``position`` [m] (or,
+        with ``target="car"``, the car's bumper of that radius there)."""
         x, y, z = (float(v) for v in position)
         return {"ball": BallConfig(position=(x, y, z), radius=radius)}
 
     def ball_mass(self) -> float:
-        """The ball's mass [kg]."""
+        """The target's mass [kg]: the ball's, or the car's."""
+        if self.config.target == "car":
+            return float(self.config.car.mass)
         return float(self.config.ball.mass)
 
     def torque_saturations(self) -> int:

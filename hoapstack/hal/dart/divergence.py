@@ -1,7 +1,7 @@
 """Divergence checks on the state at the end of each tick.
 
 A simulated state has diverged when it is not finite, when a joint turns
-faster than ``max_joint_speed`` or when the torso or the ball moves faster
+faster than ``max_joint_speed`` or when the torso or the punch target (ball, car) moves faster
 than ``max_body_speed``:
 
 .. math::
@@ -27,16 +27,18 @@ from hoapstack.hal.exceptions import SimulationDiverged
 
 
 def check(state: TickState, t: float, *, max_joint_speed: float, max_body_speed: float,
-          joint_names: Sequence[str], dof_name: Callable[[int], str]) -> None:
+          joint_names: Sequence[str], dof_name: Callable[[int], str],
+          target_name: str = "ball") -> None:
     """Raise SimulationDiverged for the first non-finite or exploding joint or body.
 
     Args:
         state: the state at the end of the tick.
         t: the tick's end [s].
         max_joint_speed: joint speed limit [rad/s].
-        max_body_speed: torso and ball speed limit [m/s].
+        max_body_speed: torso and target speed limit [m/s].
         joint_names: the model's joint names, in the order of ``state.dq``.
         dof_name: the joint or body owning a DART DOF index.
+        target_name: what the target is called in the message ("ball", "car").
     """
     p, v = state.positions, state.velocities
     finite = np.isfinite(p) & np.isfinite(v)
@@ -51,10 +53,10 @@ def check(state: TickState, t: float, *, max_joint_speed: float, max_body_speed:
     torso_speed = float(np.linalg.norm(v[3:6]))  # the root's linear velocity
     if torso_speed > max_body_speed:
         raise SimulationDiverged("torso", "speed", torso_speed, t)
-    if state.ball is not None:
-        ball_q, ball_dq = state.ball
-        ball_speed = float(np.linalg.norm(ball_dq[3:]))
-        if not (math.isfinite(ball_speed) and np.isfinite(ball_q).all()):
-            raise SimulationDiverged("ball", "state", float("nan"), t)
-        if ball_speed > max_body_speed:
-            raise SimulationDiverged("ball", "speed", ball_speed, t)
+    if state.target is not None:
+        position, velocity = state.target
+        speed = float(np.linalg.norm(velocity))
+        if not (math.isfinite(speed) and np.isfinite(position).all()):
+            raise SimulationDiverged(target_name, "state", float("nan"), t)
+        if speed > max_body_speed:
+            raise SimulationDiverged(target_name, "speed", speed, t)

@@ -6,8 +6,9 @@ on the rigid floor, the ball on its stand, gravity along -z), the servo law,
 the sole force sensors and the IMU, and the state each tick leaves behind.
 
 One command tick (1 ms) is ``substeps`` physics steps (five of 0.2 ms by default), each
-applying the servo PD law of :mod:`.servo`, the fist-ball contact of
-:mod:`.ball` when the fist is near the ball, and any external push. The mean
+applying the servo PD law of :mod:`.servo`, the fist's contact with the punch target
+(:mod:`.targets`: the ball, or the toy car with its rolling resistance) when the fist is
+near it, and any external push. The mean
 joint-space constraint force over the tick's steps feeds the sole sensors
 (:mod:`.sensors`). The robot starts in a calibration posture with the torso
 placed by ``Hoap2Model.standing_base`` so the soles lie flat on z = 0, at
@@ -31,10 +32,10 @@ import pinocchio as pin
 
 from hoapstack.constants import GRAVITY_VECTOR, REFERENCE_PHYSICS_DT, TICK
 from hoapstack.hal.dart import divergence
-from hoapstack.hal.dart.ball import SimulatedBall, add_ball, ball_state_from
 from hoapstack.hal.dart.implicit_servo import ImplicitServoLaw
 from hoapstack.hal.dart.sensors import WORLD, SoleForceSensors
 from hoapstack.hal.dart.servo import ServoLaw, scaled_gains
+from hoapstack.hal.dart.targets import Target, add_target
 from hoapstack.hal.dart.tick import Readings, TickState
 from hoapstack.hal.dart.world import DartConfig, build_robot, make_floor, named_bodies
 from hoapstack.hal.exceptions import HalError, SimulationDiverged
@@ -87,10 +88,11 @@ class Simulation:
         self.soles = SoleForceSensors(SoleForceSplit.from_model(model), robot,
                                       (robot.getBodyNode("l_foot"), robot.getBodyNode("r_foot")))
         self.imu = Imu.from_model(model, TICK)
-        self.ball: SimulatedBall | None = None
+        self.target: Target | None = None  # what the fist punches: the ball or the car
         if config.ball.enabled:
             fist = frame_offset(model, "r_fist", "r_forearm")[:3, 3]
-            self.ball = add_ball(world, config.ball, robot.getBodyNode("r_forearm"), fist)
+            self.target = add_target(world, config.target, config.ball, config.car,
+                                     robot.getBodyNode("r_forearm"), fist)
         self.contact_bodies = named_bodies(world, _CONTACT_NAMES)
         self.tau_c = np.zeros(robot.getNumDofs())  # constraint forces, mean over a tick [N, N m]
         self.q_start = q0.copy()
@@ -98,12 +100,12 @@ class Simulation:
         self.q_cmd = q0.copy()  # the servo target [rad], (21,)
         self.push_ticks = 0
         self.pushing: ExternalPush | None = None
-        self.ball_touched = False  # the fist touched the ball during the last tick
+        self.target_touched = False  # the fist touched the target during the last tick
         self.diverged = False
         self.servo.set_target(self.q_cmd, None)
         self._settle()
-        if self.ball is not None:  # the ball waited on its stand (or in the air) meanwhile
-            self.ball.place(config.ball.position)
+        if self.target is not None:  # it waited on its stand (or table, or in the air)
+            self.target.place(config.ball.position)
         self.state = self._fetch()
         self.readings = self._sense()
 
@@ -139,8 +141,8 @@ class Simulation:
         """``substeps`` physics steps (the config's when None) with the servo law, the fist
         contact and any push."""
         steps = self.config.substeps if substeps is None else substeps
-        robot, servo, world = self.robot, self.servo, self.world
-        contact = self.ball.contact if self.ball is not None else None
+        robot, servo, world, target = self.robot, self.servo, self.world, self.target
+        contact = target.contact if target is not None else None
         if contact is not None and contact.gap() >= FIST_NEAR:
             contact = None  # too far to touch within the tick
         touched = False
@@ -151,13 +153,15 @@ class Simulation:
             robot.setForces(servo.torques(robot.getPositions(), robot.getVelocities()))
             if contact is not None:
                 touched |= contact.apply()
+            if target is not None:
+                target.apply_forces()
             if push is not None:  # world.step() clears external forces: add them each step
                 push.body.addExtForce(push.force)
             world.step()
             tau_c += robot.getConstraintForces()
         tau_c /= steps
         self.push_ticks = max(0, self.push_ticks - 1)
-        self.ball_touched = touched
+        self.target_touched = touched
 
     def fetch(self) -> None:
         """Take the end-of-tick state once, for the checks, the frame and the ground truth."""
@@ -168,17 +172,21 @@ class Simulation:
         q, dq = p[self.dof_index], v[self.dof_index]  # new arrays: own their data
         q.setflags(write=False)
         dq.setflags(write=False)
-        ball = None
-        if self.ball is not None:
-            ball = (self.ball.skeleton.getPositions(), self.ball.skeleton.getVelocities())
-        return TickState(p, v, q, dq, ball)
+        target = None
+        if self.target is not None:
+            skel = self.target.skeleton
+            target = self.target.state_from(skel.getPositions(), skel.getVelocities())
+            for a in target:
+                a.setflags(write=False)
+        return TickState(p, v, q, dq, target)
 
     def check(self, t: float) -> None:
         """Raise SimulationDiverged (and stop integrating) if the fetched state diverged."""
         try:
             divergence.check(self.state, t, max_joint_speed=self.config.max_joint_speed,
                              max_body_speed=self.config.max_body_speed,
-                             joint_names=self.model.joint_names, dof_name=self._dof_name)
+                             joint_names=self.model.joint_names, dof_name=self._dof_name,
+                             target_name=self.target.name if self.target is not None else "")
         except SimulationDiverged:
             self.diverged = True
             raise
@@ -215,10 +223,10 @@ class Simulation:
         self.servo.set_target(self.q_cmd, None)
 
     def set_ball_state(self, position, velocity=(0.0, 0.0, 0.0)) -> None:
-        """Place the ball [m], [m/s]; the next frame shows its new state."""
-        if self.ball is None:
+        """Place the target (ball or car) [m], [m/s]; the next frame shows its new state."""
+        if self.target is None:
             raise HalError("this simulation has no ball (BallConfig.enabled = False)")
-        self.ball.place(position, velocity)
+        self.target.place(position, velocity)
         self.fetch()
 
     def push(self, force, duration: float, body: str = "torso") -> None:
@@ -240,14 +248,14 @@ class Simulation:
         r = self.readings
         pose = np.concatenate([r.position, pin.Quaternion(r.rotation).coeffs()])  # xyz, xyzw
         twist = np.concatenate([r.linear, r.angular])
-        if self.state.ball is not None:
-            ball_p, ball_v = ball_state_from(*self.state.ball)
+        if self.state.target is not None:
+            ball_p, ball_v = self.state.target  # new read-only arrays each tick: shared
         else:
             ball_p = ball_v = _NO_BALL
         names = set(r.colliding & _FEET)
         if "ball" in r.colliding:  # the stand touches only the ball; else it is the floor
             names.add("ball_stand" if "ball_stand" in r.colliding else "ball_floor")
-        if self.ball_touched:
+        if self.target_touched:  # "ball" for either target: what the task looks for
             names.add("ball")
         com = self.robot.getCOM()
         for a in (pose, twist, com, ball_p, ball_v):  # new arrays: GroundTruth takes them as-is

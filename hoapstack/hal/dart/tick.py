@@ -21,14 +21,15 @@ class TickState:
         velocities: their rates (n_dofs,): root twist (angular, linear; torso frame), joints.
         q: joint angles in model order (21,) [rad], read-only.
         dq: joint velocities in model order (21,) [rad/s], read-only.
-        ball: the ball's FreeJoint positions and velocities, (6,) each; None without a ball.
+        target: the punch target's (ball's or car's) world position [m] and velocity [m/s],
+            (3,) each, read-only; None without one.
     """
 
     positions: np.ndarray
     velocities: np.ndarray
     q: np.ndarray
     dq: np.ndarray
-    ball: tuple[np.ndarray, np.ndarray] | None
+    target: tuple[np.ndarray, np.ndarray] | None
 
 
 @dataclass(frozen=True, slots=True)

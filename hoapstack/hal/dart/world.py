@@ -19,10 +19,10 @@ import numpy as np
 
 from hoapstack.constants import PHYSICS_DT, TICK
 from hoapstack.hal.config import BackendConfig, option
-from hoapstack.hal.dart.ball import BallConfig
 from hoapstack.hal.dart.loader import load_skeleton
 from hoapstack.hal.dart.plant_errors import LinkPerturbation, apply_to_skeleton
 from hoapstack.hal.dart.servo import ServoModel, add_armature
+from hoapstack.hal.dart.targets import TARGETS, BallConfig, CarConfig
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.plant_errors import PlantErrors, resolve_plant
 from hoapstack.model import Hoap2Model
@@ -46,7 +46,12 @@ class DartConfig(BackendConfig):
         posture: calibration posture to start in.
         initial_q: start angles [rad] (21,) overriding ``posture``.
         servo: servo gains, torque limit and armature.
-        ball: the ball and its contact.
+        target: what the fist punches: "ball" (on its stand) or "car" (the toy car of the
+            paper's hardware experiment, rolling on a table where the ball would stand,
+            :mod:`.targets.car`).
+        ball: the ball and its contact; with ``target="car"`` where the car's bumper stands,
+            its radius and contact (``enabled=False``: no target at all).
+        car: the toy car's mass and rolling resistance.
         plant_error: how the simulated robot differs from the model (a
             :mod:`hoapstack.hal.plant_errors` preset name, LinkPerturbations or
             PlantErrors); the controller's model is not touched.
@@ -68,7 +73,11 @@ class DartConfig(BackendConfig):
     posture: str = "crouched"
     initial_q: tuple[float, ...] | None = None
     servo: ServoModel = field(default_factory=ServoModel)
+    target: str = option("ball", help="what the fist punches: ball (on its stand) or car "
+                         "(a 50 g toy car rolling on a table where the ball stands)",
+                         choices=TARGETS)
     ball: BallConfig = field(default_factory=BallConfig)
+    car: CarConfig = field(default_factory=CarConfig)
     plant_error: str | tuple[LinkPerturbation, ...] | PlantErrors = option(
         (), help="make the simulated robot differ from the model (not the controller's "
                  "model): a preset of hoapstack.hal.plant_errors, e.g. body_com_x_plus_1cm, "
@@ -89,6 +98,8 @@ class DartConfig(BackendConfig):
         if abs(self.step * self.substeps - TICK) > 1e-12:
             raise HalError(f"physics_dt must divide the {TICK} s tick into whole steps, got "
                            f"{self.physics_dt}")
+        if self.target not in TARGETS:
+            raise HalError(f"target must be one of {', '.join(TARGETS)}, got {self.target!r}")
         resolve_plant(self.plant_error)  # fail early on an unknown preset
 
     @property

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from hoapstack.hal.dart.backend import DartBackend
-from hoapstack.hal.dart.ball import BallConfig
+from hoapstack.hal.dart.targets import BallConfig
 from hoapstack.hal.types import JointCommand
 from hoapstack.model import Hoap2Model
 
@@ -131,7 +131,7 @@ def _bounce(model, damping: float, speed: float, locked: bool) -> float:
     if locked:
         for k in range(robot.getNumJoints()):
             robot.getJoint(k).setActuatorType(dart.dynamics.ActuatorType.LOCKED)
-    backend.simulation.ball.body.setGravityMode(False)
+    backend.simulation.target.body.setGravityMode(False)
     backend.set_ball_state(fist + np.array([0.03, 0.0, 0.0]), (-speed, 0.0, 0.0))
     hold = backend.hold_command()
     touched = False

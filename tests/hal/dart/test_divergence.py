@@ -12,10 +12,10 @@ from hoapstack.hal.exceptions import SimulationDiverged
 JOINTS = ("a", "b", "c")
 
 
-def _state(p=None, v=None, ball=None) -> TickState:
+def _state(p=None, v=None, target=None) -> TickState:
     p = np.zeros(9) if p is None else np.asarray(p, dtype=float)
     v = np.zeros(9) if v is None else np.asarray(v, dtype=float)
-    return TickState(p, v, p[6:], v[6:], ball)
+    return TickState(p, v, p[6:], v[6:], target)
 
 
 def _check(state: TickState) -> None:
@@ -31,7 +31,7 @@ def _raises(state: TickState, message: str) -> SimulationDiverged:
 
 
 def test_a_quiet_state_passes():
-    _check(_state(ball=(np.zeros(6), np.zeros(6))))
+    _check(_state(target=(np.zeros(3), np.zeros(3))))
 
 
 def test_first_non_finite_dof_is_named_with_its_value():
@@ -53,8 +53,8 @@ def test_torso_and_ball_speeds():
     v = np.zeros(9)
     v[3:6] = (30.0, 40.0, 0.0)
     _raises(_state(v=v), "simulation diverged at t = 0.0010 s: speed of 'torso' is 50")
-    fast = np.array([0, 0, 0, 0.0, 0.0, 21.0])
-    _raises(_state(ball=(np.zeros(6), fast)),
+    fast = np.array([0.0, 0.0, 21.0])
+    _raises(_state(target=(np.zeros(3), fast)),
             "simulation diverged at t = 0.0010 s: speed of 'ball' is 21")
-    _raises(_state(ball=(np.full(6, np.nan), np.zeros(6))),
+    _raises(_state(target=(np.full(3, np.nan), np.zeros(3))),
             "simulation diverged at t = 0.0010 s: state of 'ball' is nan")

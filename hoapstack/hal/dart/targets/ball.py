@@ -1,23 +1,9 @@
-"""The ball of the punching task and the fist-ball spring-damper contact.
+"""The ball of the punching task: a point mass on a stand in front of the right fist.
 
-The ball is a 0.1 kg point mass (a small sphere, its own DART skeleton) that
-rests on a frictionless stand in front of the right fist and falls to the
-floor when knocked off. The stand and the floor touch the ball through DART's
-rigid contacts; the fist touches it through a spring-damper computed here, as
-in the paper. The fist is its tip point (URDF frame ``r_fist``), the ball a
-sphere of radius r. With d = p_ball - p_fist, n = d/|d|:
-
-.. math::
-
-    \\delta = r - |d|, \\qquad \\dot\\delta = -(v_{ball} - v_{fist}) \\cdot n, \\qquad
-    F = \\max(0,\\; k \\delta + c \\dot\\delta)\\; n \\quad (\\delta > 0)
-
-F acts on the ball and -F on the forearm at the fist tip. The force is only
-repulsive (clipped at zero), and the damper only removes energy: over one
-contact the spring returns at most what it stored and the clip only removes
-restoring force, so the contact never creates energy (in continuous time; at
-the 0.2 ms step a spring-only bounce off a rigid fist returns the ball's speed
-to within 0.02 %, see tests/hal/dart/test_ball.py).
+The ball is a 0.1 kg point mass (a small sphere, its own DART skeleton) that rests on a
+frictionless stand in front of the right fist and falls to the floor when knocked off. The
+stand and the floor touch the ball through DART's rigid contacts; the fist touches it
+through the spring-damper of :mod:`.contact`, as in the paper.
 
 Defaults: k = 5000 N/m, c = 2 N s/m. Then the ball's contact frequency is
 sqrt(k/m) = 224 rad/s (a 14 ms contact, 70 physics steps of 0.2 ms), the
@@ -33,6 +19,8 @@ from typing import Any
 import dartpy as dart
 import numpy as np
 import pinocchio as pin
+
+from hoapstack.hal.dart.targets.contact import FistContact
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,56 +118,6 @@ def make_stand(config: BallConfig):
     return skel
 
 
-class FistBallContact:
-    """The spring-damper between the fist tip and the ball (see the module docstring).
-
-    Args:
-        config: stiffness, damping, radius.
-        forearm: the DART r_forearm body.
-        fist_offset: the fist tip in the forearm frame [m], (3,).
-        ball: the DART ball body.
-    """
-
-    def __init__(self, config: BallConfig, forearm, fist_offset: np.ndarray, ball):
-        self.k, self.c, self.r = config.stiffness, config.damping, config.radius
-        self.forearm, self.ball = forearm, ball
-        self._ball_skel = ball.getSkeleton()
-        self._world = dart.dynamics.Frame.World()  # getTransform(World): the world pose
-        self.offset = np.asarray(fist_offset, dtype=float)
-        self.force = np.zeros(3)  # last force on the ball [N]
-        self.touching = False
-
-    def fist_position(self) -> np.ndarray:
-        """World position of the fist tip [m]."""
-        T = self.forearm.getTransform(self._world)
-        return T.rotation() @ self.offset + T.translation()
-
-    def gap(self) -> float:
-        """Distance from the fist tip to the ball's surface [m] (negative: penetrating)."""
-        d = self._ball_skel.getPositions()[3:] - self.fist_position()
-        return float(np.sqrt(d @ d)) - self.r
-
-    def apply(self) -> bool:
-        """Compute the force for this physics step and add it to both bodies; True if touching."""
-        p_f = self.fist_position()
-        d = self.ball.getTransform(self._world).translation() - p_f
-        dist = float(np.linalg.norm(d))
-        delta = self.r - dist
-        if delta <= 0.0 or dist == 0.0:
-            self.force[:] = 0.0
-            self.touching = False
-            return False
-        n = d / dist
-        v_rel = np.asarray(self.ball.getLinearVelocity()) - np.asarray(
-            self.forearm.getLinearVelocity(self.offset))
-        magnitude = max(0.0, self.k * delta - self.c * float(np.dot(v_rel, n)))
-        self.force = magnitude * n
-        self.ball.addExtForce(self.force)
-        self.forearm.addExtForce(-self.force, self.offset, False, True)
-        self.touching = True
-        return True
-
-
 @dataclass(frozen=True, slots=True)
 class SimulatedBall:
     """The ball in a world: its skeleton, its body and its contact with the fist.
@@ -192,7 +130,16 @@ class SimulatedBall:
 
     skeleton: Any
     body: Any
-    contact: FistBallContact
+    contact: FistContact
+    mass: float
+    name = "ball"
+
+    def state_from(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World position [m] and velocity [m/s] from the skeleton's fetched coordinates."""
+        return ball_state_from(q, dq)
+
+    def apply_forces(self) -> None:
+        """Forces of its own on each physics step: none (the stand and floor are DART's)."""
 
     def place(self, position, velocity=(0.0, 0.0, 0.0)) -> None:
         """Put the ball at ``position`` [m] with linear ``velocity`` [m/s], not spinning."""
@@ -211,4 +158,6 @@ def add_ball(world: Any, config: BallConfig, forearm: Any,
     world.addSkeleton(skeleton)
     if config.stand:
         world.addSkeleton(make_stand(config))
-    return SimulatedBall(skeleton, body, FistBallContact(config, forearm, fist_offset, body))
+    contact = FistContact(config.stiffness, config.damping, config.radius, forearm,
+                          fist_offset, body)
+    return SimulatedBall(skeleton, body, contact, float(config.mass))
