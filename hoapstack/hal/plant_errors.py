@@ -10,11 +10,24 @@ holds every kind of difference a real robot shows:
 - sole force sensors: each of the eight reads ``f_meas = g_k f + b_k`` (gain, bias [N]);
 - encoders: each joint reads ``q_meas = q + o_j`` and its servo, closing the loop on the
   same encoder, holds the true angle ``q_cmd - o_j`` (offset [rad]);
-- latency: a command takes effect ``latency_ticks`` ticks (1 ms each) after it is written.
+- latency: a command takes effect ``latency_ticks`` ticks (1 ms each) after it is written;
+- joint friction: each joint feels ``tau_f = -(b q' + f_c tanh(q' / w))``, Coulomb
+  ``joint_coulomb_friction`` f_c [N m] smoothed over w = 0.01 rad/s
+  (:mod:`hoapstack.hal.dart.friction`) and viscous ``joint_viscous_friction`` b
+  [N m s/rad]: gears and bearings the servo's PD must push through;
+- sensor noise: every tick each reading gets zero-mean Gaussian noise of its own standard
+  deviation, ``encoder_noise`` [rad] on q, ``gyro_noise`` [rad/s], ``accel_noise``
+  [m/s^2] and ``sole_force_noise`` [N] on each of the eight sole sensors, drawn from a
+  generator seeded by ``noise_seed`` (:mod:`hoapstack.hal.sensor_noise`): the same seed
+  gives the same noise, tick by tick; another seed, another run. The servos close their
+  loops on the true angle (the noise is on what the host reads); the joint rates dq of a
+  DART frame stay the simulator's (the serial robot sends no rates: its host differences
+  the noisy counts).
 
 Engine-independent: a backend applies them with :meth:`PlantErrors.measured` on its
-frames and :meth:`PlantErrors.actuated` on its targets; the links and the servo gains are
-the engine's (:mod:`hoapstack.hal.dart.plant_errors`).
+frames, :class:`~hoapstack.hal.sensor_noise.SensorNoise` on each tick's readings and
+:meth:`PlantErrors.actuated` on its targets; the links, the servo gains and the friction are
+the engine's (:mod:`hoapstack.hal.dart.plant_errors`, :mod:`hoapstack.hal.dart.friction`).
 
 The presets (:data:`PLANT_PRESETS`), each with why its size is plausible for a HOAP-2:
 
@@ -31,7 +44,17 @@ The presets (:data:`PLANT_PRESETS`), each with why its size is plausible for a H
 - ``latency_2ms``: 2 ms more between a command and its effect: a USB-serial adapter's
   latency timer and a busy RT link;
 - ``reality_gap``: several at once, each smaller: torso CoM +5 mm in x, masses +5 %, servo
-  gains -10 %, the sole sensor and encoder patterns, 1 ms more latency.
+  gains -10 %, the sole sensor and encoder patterns, 1 ms more latency, and (only here)
+  joint friction and sensor noise of :data:`GAP_FRICTION` and :data:`GAP_NOISE`:
+
+  - friction f_c = 0.02 N m (0.5 % of the servos' 4 N m limit: a small servo's gear train;
+    under k_p = 400 N m/rad it holds a joint at most f_c / k_p = 0.05 mrad, 0.6 counts, off
+    its target) and b = 0.01 N m s/rad (0.05 N m at the 5 rad/s joint speed limit);
+  - encoders 0.5 count (0.042 mrad): an optical encoder's count flickering at an edge;
+  - gyro 0.004 rad/s (0.23 deg/s): a MEMS rate gyro of 0.01 deg/s/sqrt(Hz) over the 500 Hz
+    band of a 1 kHz sample;
+  - accelerometer 0.03 m/s^2 (3 mg): 150 ug/sqrt(Hz) over the same band;
+  - sole sensors 0.2 N each (0.3 % of the robot's 70 N weight): the strain-gauge amplifiers.
 """
 
 from __future__ import annotations
@@ -46,6 +69,8 @@ from hoapstack.hal.exceptions import HalError
 from hoapstack.model_errors import LinkPerturbation, resolve
 
 N_JOINTS, N_SOLE = 21, 8
+FRICTION_FIELDS = ("joint_coulomb_friction", "joint_viscous_friction")
+NOISE_FIELDS = ("encoder_noise", "gyro_noise", "accel_noise", "sole_force_noise")
 RAD_PER_COUNT = math.radians(1.0) / 209.0
 """One encoder count [rad] (robots/hoap2/calibration.toml: 209 counts per degree)."""
 
@@ -72,6 +97,11 @@ class PlantErrors:
         sole_force_gain, sole_force_bias: per sole sensor (8,) in SOLE_FORCE_ORDER [-], [N].
         encoder_offset: per joint (21,) in model order [rad].
         latency_ticks: ticks (1 ms) between writing a command and its effect (>= 0).
+        joint_coulomb_friction: f_c of every joint [N m] (>= 0).
+        joint_viscous_friction: b of every joint [N m s/rad] (>= 0).
+        encoder_noise, gyro_noise, accel_noise, sole_force_noise: standard deviations of
+            the readings' noise [rad], [rad/s], [m/s^2], [N] (>= 0).
+        noise_seed: seed of the noise (an integer >= 0).
     """
 
     links: tuple[LinkPerturbation, ...] = ()
@@ -80,6 +110,13 @@ class PlantErrors:
     sole_force_bias: tuple[float, ...] = field(default=(0.0,) * N_SOLE)
     encoder_offset: tuple[float, ...] = field(default=(0.0,) * N_JOINTS)
     latency_ticks: int = 0
+    joint_coulomb_friction: float = 0.0
+    joint_viscous_friction: float = 0.0
+    encoder_noise: float = 0.0
+    gyro_noise: float = 0.0
+    accel_noise: float = 0.0
+    sole_force_noise: float = 0.0
+    noise_seed: int = 0
 
     def __post_init__(self):
         object.__setattr__(self, "links", resolve(self.links))
@@ -89,14 +126,29 @@ class PlantErrors:
         for name, n in (("sole_force_gain", N_SOLE), ("sole_force_bias", N_SOLE),
                         ("encoder_offset", N_JOINTS)):
             object.__setattr__(self, name, _vector(getattr(self, name), n, name))
-        if int(self.latency_ticks) != self.latency_ticks or self.latency_ticks < 0:
-            raise PlantErrorSpecError(f"latency_ticks must be an integer >= 0, got "
-                                      f"{self.latency_ticks}")
+        for name in ("latency_ticks", "noise_seed"):
+            value = getattr(self, name)
+            if int(value) != value or value < 0:
+                raise PlantErrorSpecError(f"{name} must be an integer >= 0, got {value}")
+        for name in (*FRICTION_FIELDS, *NOISE_FIELDS):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise PlantErrorSpecError(f"{name} must be a finite number >= 0, got {value}")
 
     @cached_property  # asked every tick by a backend: worked out once
     def encoders_off(self) -> bool:
         """True if any encoder has an offset (servo targets and readings are shifted)."""
         return any(self.encoder_offset)
+
+    @cached_property
+    def has_friction(self) -> bool:
+        """True if the joints feel friction."""
+        return any(getattr(self, name) for name in FRICTION_FIELDS)
+
+    @cached_property
+    def noisy(self) -> bool:
+        """True if any reading gets noise."""
+        return any(getattr(self, name) for name in NOISE_FIELDS)
 
     @cached_property
     def senses_wrong(self) -> bool:
@@ -138,6 +190,11 @@ def _all_links(scale: float, skip: str = "") -> tuple[LinkPerturbation, ...]:
 SOLE_GAINS = _pattern((1.1, 0.9, 0.95, 1.05), N_SOLE)
 SOLE_BIASES = _pattern((1.5, -1.0, 0.5, -1.5), N_SOLE)
 ENCODER_OFFSETS = tuple(c * RAD_PER_COUNT for c in _pattern((3, -2, 1, -3, 2), N_JOINTS))
+GAP_FRICTION = (0.02, 0.01)
+"""reality_gap's joint friction: f_c [N m], b [N m s/rad] (module docstring)."""
+GAP_NOISE = (0.5 * RAD_PER_COUNT, 0.004, 0.03, 0.2)
+"""reality_gap's sensor noise, standard deviations of the encoders [rad], gyro [rad/s],
+accelerometer [m/s^2] and sole sensors [N] (module docstring)."""
 
 
 def _torso(dx: float = 0.0, dy: float = 0.0) -> tuple[LinkPerturbation, ...]:
@@ -162,7 +219,10 @@ def _presets() -> dict[str, PlantErrors]:
         "reality_gap": replace(
             sensors, links=_all_links(1.05, skip="torso")
             + (LinkPerturbation("torso", mass_scale=1.05, com_shift=(0.005, 0.0, 0.0)),),
-            servo_gain_scale=0.9, encoder_offset=ENCODER_OFFSETS, latency_ticks=1),
+            servo_gain_scale=0.9, encoder_offset=ENCODER_OFFSETS, latency_ticks=1,
+            joint_coulomb_friction=GAP_FRICTION[0], joint_viscous_friction=GAP_FRICTION[1],
+            encoder_noise=GAP_NOISE[0], gyro_noise=GAP_NOISE[1], accel_noise=GAP_NOISE[2],
+            sole_force_noise=GAP_NOISE[3]),
     }
 
 

@@ -30,10 +30,12 @@ not been seen; callers that must survive one anyway (e.g. a CMA-ES sweep over
 wild parameters) should run episodes in ``multiprocessing`` workers, as
 hoapstack.learning's parallel rollouts do.
 
-Plant errors (``plant_error``, :mod:`hoapstack.hal.plant_errors`): the links and servo gains
-are built into the world; the sensor errors rewrite each frame's q and sole forces (the
-ground truth stays true), encoder offsets shift the angle each servo holds, and a latency
-of L ticks applies each command L ticks after it was written.
+Plant errors (``plant_error``, :mod:`hoapstack.hal.plant_errors`): the links, servo gains and
+joint friction are built into the world; the sensor errors rewrite each frame's q and sole
+forces, the sensor noise (drawn once per tick, seeded: :mod:`hoapstack.hal.sensor_noise`)
+q, the sole forces, gyro and accelerometer (the ground truth stays true), encoder offsets
+shift the angle each servo holds, and a latency of L ticks applies each command L ticks
+after it was written.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ from hoapstack.hal.dart.targets import BallConfig
 from hoapstack.hal.dart.world import DartConfig
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.plant_errors import resolve_plant
+from hoapstack.hal.sensor_noise import SensorNoise
 from hoapstack.hal.types import GroundTruth, Health, JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
 
@@ -83,6 +86,7 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         self._pacer = WallClockPacer(TICK, REALTIME_SLACK)
         self.plant = resolve_plant(self.config.plant_error)
         self._in_flight: deque[tuple[int, JointCommand]] = deque()  # (due tick, command)
+        self._noise: SensorNoise | None = None  # made by configure: the stream restarts
 
     @property
     def simulation(self) -> Simulation:
@@ -97,6 +101,9 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         self._sim = Simulation(self.model, self.config, self._start_posture())
         self._servo = self._sim.servo
         self._in_flight.clear()
+        self._noise = SensorNoise(self.plant) if self.plant.noisy else None
+        if self._noise is not None:
+            self._noise.draw()  # the noise of the t = 0 frame
 
     def _start_posture(self) -> np.ndarray:
         if self.config.initial_q is not None:
@@ -141,6 +148,8 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         while self._in_flight and self._in_flight[0][0] <= self.ticks:
             self._actuate(self._in_flight.popleft()[1])
         sim.advance((self.ticks + 1) * TICK)
+        if self._noise is not None:
+            self._noise.draw()  # once per tick, however often the frame is read
         if self.config.realtime:
             self._pacer.wait(self.ticks + 1)
 
@@ -150,10 +159,12 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         if self._pacer.late:
             health |= Health.LATE
         r = sim.readings
-        q, forces = sim.state.q, r.sole_forces
+        q, forces, gyro, accel = sim.state.q, r.sole_forces, r.gyro, r.accel
         if self.plant.senses_wrong:
             q, forces = self.plant.measured(q, forces)
-        return SensorFrame(self.ticks * TICK, q, sim.state.dq, forces, r.gyro, r.accel,
+        if self._noise is not None:
+            q, forces, gyro, accel = self._noise.apply(q, forces, gyro, accel)
+        return SensorFrame(self.ticks * TICK, q, sim.state.dq, forces, gyro, accel,
                            health, sim.truth())
 
     def truth(self) -> GroundTruth:

@@ -6,7 +6,8 @@ on the rigid floor, the ball on its stand, gravity along -z), the servo law,
 the sole force sensors and the IMU, and the state each tick leaves behind.
 
 One command tick (1 ms) is ``substeps`` physics steps (five of 0.2 ms by default), each
-applying the servo PD law of :mod:`.servo`, the fist's contact with the punch target
+applying the servo PD law of :mod:`.servo` (and a plant's joint friction, :mod:`.friction`),
+the fist's contact with the punch target
 (:mod:`.targets`: the ball, or the toy car with its rolling resistance) when the fist is
 near it, and any external push. The mean
 joint-space constraint force over the tick's steps feeds the sole sensors
@@ -32,6 +33,7 @@ import pinocchio as pin
 
 from hoapstack.constants import GRAVITY_VECTOR, REFERENCE_PHYSICS_DT, TICK
 from hoapstack.hal.dart import divergence
+from hoapstack.hal.dart.friction import check_stable, joint_friction
 from hoapstack.hal.dart.implicit_servo import ImplicitServoLaw
 from hoapstack.hal.dart.sensors import WORLD, SoleForceSensors
 from hoapstack.hal.dart.servo import ServoLaw, scaled_gains
@@ -81,10 +83,13 @@ class Simulation:
         world.addSkeleton(make_floor(config.floor_friction))
         self.world, self.robot = world, robot
         self.torso = robot.getBodyNode("torso")
-        gains = scaled_gains(config.servo, resolve_plant(config.plant_error))
-        self.servo = (ImplicitServoLaw(gains, self.dof_index, robot, config.step)
-                      if config.servo_model == "implicit"
+        plant = resolve_plant(config.plant_error)
+        gains = scaled_gains(config.servo, plant)
+        implicit = config.servo_model == "implicit"
+        self.servo = (ImplicitServoLaw(gains, self.dof_index, robot, config.step) if implicit
                       else ServoLaw(gains, self.dof_index, robot.getNumDofs()))
+        check_stable(plant, gains, config.step, implicit)
+        self.friction = joint_friction(plant, self.dof_index, robot.getNumDofs())
         self.soles = SoleForceSensors(SoleForceSplit.from_model(model), robot,
                                       (robot.getBodyNode("l_foot"), robot.getBodyNode("r_foot")))
         self.imu = Imu.from_model(model, TICK)
@@ -142,6 +147,7 @@ class Simulation:
         contact and any push."""
         steps = self.config.substeps if substeps is None else substeps
         robot, servo, world, target = self.robot, self.servo, self.world, self.target
+        friction = self.friction
         contact = target.contact if target is not None else None
         if contact is not None and contact.gap() >= FIST_NEAR:
             contact = None  # too far to touch within the tick
@@ -150,7 +156,11 @@ class Simulation:
         tau_c = self.tau_c
         tau_c[:] = 0.0
         for _ in range(steps):
-            robot.setForces(servo.torques(robot.getPositions(), robot.getVelocities()))
+            v = robot.getVelocities()
+            tau = servo.torques(robot.getPositions(), v)
+            if friction is not None:  # the gears' (plant errors), beside the clipped motor's
+                tau += friction.torques(v)
+            robot.setForces(tau)
             if contact is not None:
                 touched |= contact.apply()
             if target is not None:

@@ -19,7 +19,8 @@ from hoapstack.model import Hoap2Model
 
 G = 9.81
 NOMINAL = PlantErrors()
-# what each preset may change: links, servo, sensors (sole forces), encoders, latency
+# what each preset may change: links, servo, sensors (sole forces), encoders, latency,
+# friction, noise
 KINDS = {
     "nominal": set(), "tip_mass_x2": {"links"}, "body_com_x_plus_1cm": {"links"},
     "body_com_x_minus_1cm": {"links"}, "body_com_y_plus_1cm": {"links"},
@@ -27,7 +28,7 @@ KINDS = {
     "masses_minus_10pct": {"links"}, "servo_gains_minus_20pct": {"servo"},
     "sole_force_errors": {"sensors"}, "encoder_offsets": {"encoders"},
     "latency_2ms": {"latency"},
-    "reality_gap": {"links", "servo", "sensors", "encoders", "latency"},
+    "reality_gap": {"links", "servo", "sensors", "encoders", "latency", "friction", "noise"},
 }
 
 
@@ -36,7 +37,8 @@ def _kinds(p: PlantErrors) -> set[str]:
                "sensors": (p.sole_force_gain, p.sole_force_bias)
                != (NOMINAL.sole_force_gain, NOMINAL.sole_force_bias),
                "encoders": p.encoder_offset != NOMINAL.encoder_offset,
-               "latency": p.latency_ticks != 0}
+               "latency": p.latency_ticks != 0, "friction": p.has_friction,
+               "noise": p.noisy}
     return {k for k, v in changed.items() if v}
 
 
