@@ -5,6 +5,8 @@ Example::
     hoapstack deploy --backend dart --policy examples/learned.npz --json
     hoapstack deploy --backend dart --policy learned.npz --clock lockstep
     hoapstack deploy --backend hoap2 --port /tmp/hoap2 --yes --json   # against the emulator
+    hoapstack deploy --backend hoap2 --port /tmp/hoap2 --yes --task punch \
+        --mode com-trajectory --policy learned.npz        # the paper's toy car (docs/toy_car.md)
     hoapstack deploy --role robot --backend hoap2 --port /dev/ttyUSB0 --listen tcp/0.0.0.0:7447
     hoapstack deploy --role policy --policy learned.npz --connect tcp/192.168.1.10:7447
 
@@ -62,8 +64,9 @@ def register(sub) -> None:
                    help="realtime (the backend paces) or lockstep (simulation: wait for "
                         "each decision's command)")
     p.add_argument("--task", choices=TASKS, default="auto",
-                   help="punch (a simulated ball), no-ball, or auto (default: punch where "
-                        "the backend has a ball, else no-ball)")
+                   help="punch, no-ball, or auto (default: punch where the backend has a "
+                        "ball, else no-ball); punch on hoap2 strikes with the fist, what it "
+                        "hits measured outside (the emulator's --target car --report)")
     p.add_argument("--ramp", type=positive_float, default=3.0,
                    help="realtime: ramp from the measured posture to the stance [s] (default 3)")
     p.add_argument("--lease", type=positive_float, default=DEFAULT_LEASE,

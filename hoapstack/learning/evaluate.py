@@ -121,3 +121,29 @@ def nominal_run(path: str | Path, backend: str = "dart") -> tuple[Episode, np.nd
     finally:
         env.close()
     return ep, decision_commands(policy, ep.info["trace"]["com_x"], load_learned(path).task)
+
+
+def save_initial(path: str | Path, out: str | Path, backend: str = "dart") -> Path:
+    """The initial policy (theta = 0, the CoM held still) of a learned file's task, as a
+    learned file of its own at ``out``: its nominal run recorded again (lock-stepped on
+    ``backend``), its ``nominal_command`` zeros (mu = 0 everywhere). Deployed with
+    ``--mode com-trajectory`` it replays the CoM held still, the paper's baseline."""
+    from hoapstack.learning.export import save_learned
+
+    learned = load_learned(path)
+    policy, spec = learned_task(path, backend)
+    init = initial_policy(policy.features)
+    env = spec.make()
+    try:
+        ep = run_episode(env, Job(init, False, 1000, {"com_offset": 0.0}, record=True))
+    finally:
+        env.close()
+    trace = ep.info["trace"]
+    commands = decision_commands(init, trace["com_x"], learned.task)
+    return save_learned(out, init, nominal_t=trace["t"], nominal_com=trace["com"],
+                        nominal_q=trace["q"], nominal_q_target=trace["q_target"],
+                        joint_names=trace["joint_names"], task=learned.task,
+                        nominal_command=commands,
+                        meta={"algo": "initial", "from": str(path),
+                              "momentum_nominal": ep.momentum},
+                        desc_hash=learned.description_hash)

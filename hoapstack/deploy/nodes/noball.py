@@ -7,6 +7,15 @@ hands over to the controller (``take_over``), which holds; once a policy node is
 along psi every 50 ms until ``t_end``, hold ``hold_after``, then the sequence's stop
 (decelerate, hold, freeze, deactivate). No punch: the arm holds the fist.
 
+With ``punch=True`` (``deploy --task punch`` on a robot without a simulated ball, the
+paper's hardware experiment: a toy car in front of the real robot) the fist strikes as in
+the learned task, the controller running its punch (the learned file's ``punch``) on its
+own clock. That clock starts at the take-over, so the node waits for a policy node before
+it switches the servos on and the task clock starts at the take-over too: the fist then
+strikes at the learned task's times (t_a after the task clock's 0), and a recording replays
+exactly (the punch is in the recorded controller configuration). What the fist hit is
+measured outside (the emulator: ``hoapstack emulate --target car --report FILE``).
+
 There is no ground truth: ``fell`` comes from the fall detector on what the robot senses
 (sole load below 10 % of the weight for 50 ms, the torso below 70 % of its start height by
 the joint angles) and the controller's safety monitor; ``ball_momentum`` is None.
@@ -15,6 +24,7 @@ the joint angles) and the controller's safety monitor; ``ball_momentum`` is None
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 from hoapstack.constants import TICK
@@ -34,8 +44,9 @@ if TYPE_CHECKING:
 _NAMES = {"handover": "start", "stale": "stale", "resume": "resume", "stop": "stop"}
 
 
-def run_no_ball(node: RobotNode) -> dict[str, Any]:
-    """Run the no-ball task on the node's backend; the summary (``ball_momentum`` None)."""
+def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
+    """Run the no-ball task on the node's backend, with the fist's punch if ``punch``; the
+    summary (``ball_momentum`` None: nothing on this robot measures what the fist hit)."""
     cfg, f = node.config, node.figures
     T = node.task_dict["task"]
     first, every = round(T["t_start"] / TICK), round(T["decision_dt"] / TICK)
@@ -48,6 +59,11 @@ def run_no_ball(node: RobotNode) -> dict[str, Any]:
                              stop_time=cfg.stop_time, held_time=cfg.held_time,
                              v_max=float(T["v_max"]),
                              feed_forward_lead=feed_forward_lead(robot))
+    if punch:  # the learned task's fist stroke, timed from the take-over
+        from hoapstack.learning.task import env_options
+
+        seq_cfg = replace(seq_cfg, controller=replace(
+            seq_cfg.controller, punch=env_options(node.task_dict)["punch"]))
     state: dict[str, Any] = {"k0": None, "t0": None, "fell": None, "falls": None, "stop": None}
 
     def on_event(ev: PhaseEvent) -> None:
@@ -59,6 +75,9 @@ def run_no_ball(node: RobotNode) -> dict[str, Any]:
         node.phase(name, t, ev.detail or f"{ev.previous} -> {ev.phase}", level)
         if ev.name == "handover":
             state["falls"] = FallDetector(run_criteria(model), model, first=robot.last_frame)
+            if punch:  # the task clock and the punch's start together, at the take-over
+                state["k0"], state["t0"] = ev.tick, ev.t
+                node.phase("task", ev.t, "the task clock and the punch start")
         if ev.name == "done":
             node.forces.forget()
 
@@ -68,11 +87,18 @@ def run_no_ball(node: RobotNode) -> dict[str, Any]:
     seq = RobotSequence(robot, seq_cfg, on_event=on_event, controller=controller)
     node.t0_wall = time.monotonic()
     try:
+        if punch:
+            node.wire.event("INFO", f"waiting up to {cfg.wait_policy:g} s for a policy node "
+                                    "before the punch")
+            if not node.wait_policy():
+                node.wire.event("WARN", "no policy node: the robot will punch with its CoM "
+                                        "held")
         robot.configure()
         node.start_recording(robot, controller)  # ramp included: every tick is recorded
         node.t0_wall = time.monotonic()  # the rate is the loop's, not the recorder's start
         f.lifecycle = lifecycle_code(State.ACTIVE)
-        node.wire.event("INFO", f"active ({cfg.backend}, clock {cfg.clock}, no-ball task)")
+        task = "punch, nothing sensed of the target" if punch else "no-ball task"
+        node.wire.event("INFO", f"active ({cfg.backend}, clock {cfg.clock}, {task})")
         seq.begin()
         waited: float | None = None
         while not seq.done:
@@ -121,7 +147,7 @@ def run_no_ball(node: RobotNode) -> dict[str, Any]:
     return node.summary(
         fell=fell is not None if state["falls"] is not None else None, fall_reason=fell,
         ticks=k_task, t=round(t_task, 6), robot_ticks=robot_ticks, wall=wall, overruns=overruns,
-        task="no-ball", ball_momentum=None,
+        task="punch" if punch else "no-ball", ball_momentum=None,
         end_reason=fell or ("time" if state["stop"] == "end" else stopped_by),
         stopped_by=stopped_by, estop_receipt_to_stop_ms=stop_ms,
         ended_held=fell is None and seq.done, commands_refused=seq.rejected,

@@ -16,7 +16,8 @@ Lifecycle (every phase change an Event; docs/deploy.md):
 3. the task: the ball punch (:mod:`.scenario`, a backend that can hold a ball) or, on a
    robot without one (``hoap2``), the no-ball task (:mod:`.noball`, on
    :class:`~hoapstack.runtime.sequence.RobotSequence`): hold until ``t_start``, the policy's
-   CoM velocity along psi every 50 ms until ``t_end``, then hold;
+   CoM velocity along psi every 50 ms until ``t_end``, then hold; with ``task="punch"`` the
+   fist strikes there too (the paper's toy car, measured outside);
 4. stop: decelerate the CoM to rest, hold, freeze the targets, deactivate.
 
 In the decision window the newest valid command is used while fresh
@@ -62,7 +63,9 @@ class RobotNodeConfig:
     Attributes:
         backend: registered backend name; backend_options: its config fields.
         clock: "realtime" (the backend paces) or "lockstep" (wait for each decision).
-        task: "punch" (needs a ball), "no-ball", or "auto" (punch where there is a ball).
+        task: "punch", "no-ball", or "auto" (punch where there is a ball). On a robot
+            without a simulated ball (``hoap2``) "punch" strikes with the fist in the
+            no-ball sequence: what it hits is measured outside (:mod:`.noball`).
         ramp: start-up ramp to the stance (robot clock); settle: the stance held after it.
         state_rate: RobotState publication rate [Hz] of robot clock.
         stale_timeout: a command older than this (robot clock) is stale.
@@ -108,7 +111,11 @@ class RobotNodeConfig:
         """"punch" or "no-ball" for this backend."""
         if self.task != "auto":
             return self.task
-        return "punch" if issubclass(backend_class(self.backend), HasBall) else "no-ball"
+        return "punch" if self.has_ball() else "no-ball"
+
+    def has_ball(self) -> bool:
+        """Whether the backend simulates a ball (and measures the punch itself)."""
+        return issubclass(backend_class(self.backend), HasBall)
 
 
 @contextlib.contextmanager
@@ -300,8 +307,9 @@ class RobotNode:
         ``commands_received``, ``commands_rejected``, ``stale_events``, ``ball_momentum``,
         ``handover_max_force_step_n``, ``latency_us_p50``/``p99``, ...)."""
         with _signals(self.inbox):
-            if self.config.resolved_task() == "punch":
+            punch = self.config.resolved_task() == "punch"
+            if punch and self.config.has_ball():
                 from hoapstack.deploy.nodes.punch import run_punch
                 return run_punch(self)
             from hoapstack.deploy.nodes.noball import run_no_ball
-            return run_no_ball(self)
+            return run_no_ball(self, punch=punch)

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hoapstack.constants import GRAVITY, TICK
+from hoapstack.hal.emulator.target_watch import TargetWatch
 from hoapstack.model import Hoap2Model
 
 
@@ -104,15 +105,21 @@ class DartPlant:
 
     Args:
         backend: a configured-or-not DART backend (``hoapstack.hal.dart.backend``).
+        watch: measures the punch target on the ground truth each tick (a lab's eye,
+            :mod:`.target_watch`), or None.
     """
 
     name = "dart"
 
-    def __init__(self, backend):
+    def __init__(self, backend, watch: TargetWatch | None = None):
         self.backend = backend
         backend.configure()
         self.powered = False
         self._hold: np.ndarray | None = None
+        self.watch = watch
+        if watch is not None:
+            frame = backend.read()
+            watch.see(frame.t, frame.truth)
 
     @property
     def q(self) -> np.ndarray:
@@ -137,7 +144,11 @@ class DartPlant:
         if self.powered and q_target is not None:
             self.backend.write(JointCommand(np.asarray(q_target, dtype=float)))
         self.backend.step()
-        return self.reading()
+        frame = self.backend.read()
+        if self.watch is not None:
+            self.watch.see(frame.t, frame.truth)
+        return PlantReading(frame.t, np.array(frame.q), np.array(frame.sole_forces),
+                            np.array(frame.gyro), np.array(frame.accel))
 
     def truth(self) -> dict:
         """The simulator's ground truth now: torso pose [m], CoM [m], bodies in contact."""
