@@ -126,9 +126,12 @@ def plot(path: Path, runs: dict[str, list[dict]], plant_error: str) -> None:
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [2, 1]})
     colours = {"initial": "tab:blue", "learned": "tab:red"}
     for name, rs in runs.items():
+        hits = [r["t_contact"] for r in rs if r["t_contact"] is not None]
+        planned = float(np.median(hits)) if hits else 0.0  # a miss: the others' impact
         for k, r in enumerate(rs):
             tr = r["trace"]
-            t = np.asarray(tr["t"]) - (r["t_contact"] or 0.0)
+            t = np.asarray(tr["t"]) - (r["t_contact"] if r["t_contact"] is not None
+                                       else planned)
             x = (np.asarray(tr["com_x"]) - tr["com_x"][0]) * 1e3
             ax.plot(t, x, color=colours[name], lw=1.2 if k == 0 else 0.6,
                     alpha=1.0 if k == 0 else 0.5,

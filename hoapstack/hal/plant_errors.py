@@ -50,7 +50,12 @@ The presets (:data:`PLANT_PRESETS`), each with why its size is plausible for a H
   - friction f_c = 0.02 N m (0.5 % of the servos' 4 N m limit: a small servo's gear train;
     under k_p = 400 N m/rad it holds a joint at most f_c / k_p = 0.05 mrad, 0.6 counts, off
     its target) and b = 0.01 N m s/rad (0.05 N m at the 5 rad/s joint speed limit);
-  - encoders 0.5 count (0.042 mrad): an optical encoder's count flickering at an edge;
+  - encoders 0.1 count (8 urad): an encoder at rest flickers between two counts only when
+    it sits within a fraction of a count of an edge, so 0.1 count makes a few joints
+    flicker, not all (0.5 count made every joint flicker; the serial host's joint rates are
+    differences of the counts, and the CoM-bias watch, which needs |c'| < 2 mm/s, then saw
+    36 quiet ticks in a run instead of 660 and gave no estimate; 0.1 count: 436, the same
+    estimate within 0.4 mm);
   - gyro 0.004 rad/s (0.23 deg/s): a MEMS rate gyro of 0.01 deg/s/sqrt(Hz) over the 500 Hz
     band of a 1 kHz sample;
   - accelerometer 0.03 m/s^2 (3 mg): 150 ug/sqrt(Hz) over the same band;
@@ -192,7 +197,7 @@ SOLE_BIASES = _pattern((1.5, -1.0, 0.5, -1.5), N_SOLE)
 ENCODER_OFFSETS = tuple(c * RAD_PER_COUNT for c in _pattern((3, -2, 1, -3, 2), N_JOINTS))
 GAP_FRICTION = (0.02, 0.01)
 """reality_gap's joint friction: f_c [N m], b [N m s/rad] (module docstring)."""
-GAP_NOISE = (0.5 * RAD_PER_COUNT, 0.004, 0.03, 0.2)
+GAP_NOISE = (0.1 * RAD_PER_COUNT, 0.004, 0.03, 0.2)
 """reality_gap's sensor noise, standard deviations of the encoders [rad], gyro [rad/s],
 accelerometer [m/s^2] and sole sensors [N] (module docstring)."""
 

@@ -3,11 +3,13 @@
 The host never learns what its fist did (a serial HOAP-2 has no ball sensor); the lab
 measures it outside, and so does this watch, on the plant's ground truth, tick by tick:
 
-- ``speed``: the target's peak horizontal speed |v_xy| after the fist first touched it
-  [m/s]. For the toy car that is its speed as the fist lets go: from then on rolling
-  resistance only slows it (c_rr g = 0.29 m/s^2), so the peak is what a speed gate just in
-  front of the car, or a video's first frames after the blow, would read. It is the
-  paper's "car speed" (sec. 7: 0.42 m/s initial, 0.71 m/s learned).
+- ``speed``: the target's peak speed after the fist first touched it [m/s]: the car's
+  forward speed v_x (it rolls along x, away from the robot), the ball's horizontal speed
+  |v_xy| (the learning task's measure). For the toy car that is its speed as the fist lets
+  go: from then on rolling resistance only slows it (c_rr g = 0.29 m/s^2), so the peak is
+  what a speed gate just in front of the car, or a video's first frames after the blow,
+  would read. It is the paper's "car speed" (sec. 7: 0.42 m/s initial, 0.71 m/s learned).
+  (Signed for the car, so that a car rolled into the fist is measured by its rebound.)
 - ``t_contact``, ``contact_ticks``, ``t_peak``: when the fist first touched it, for how many
   ticks in all, when the peak came (plant time [s]).
 - ``rolled``: how far it moved from where it stood when the report was made [m].
@@ -63,7 +65,7 @@ class TargetWatch:
             if self.t_contact is None:
                 self.t_contact = t
         if self.t_contact is not None:
-            s = math.hypot(float(v[0]), float(v[1]))
+            s = float(v[0]) if self.target == "car" else math.hypot(float(v[0]), float(v[1]))
             if s > self.speed:
                 self.speed, self.t_peak = s, t
         if self.ticks % TRACE_EVERY == 0:
