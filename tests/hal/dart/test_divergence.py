@@ -58,3 +58,10 @@ def test_torso_and_ball_speeds():
             "simulation diverged at t = 0.0010 s: speed of 'ball' is 21")
     _raises(_state(target=(np.full(3, np.nan), np.zeros(3))),
             "simulation diverged at t = 0.0010 s: state of 'ball' is nan")
+
+
+def test_the_car_is_named_as_the_car():
+    with pytest.raises(SimulationDiverged, match="speed of 'car' is 25"):
+        check(_state(target=(np.zeros(3), np.array([25.0, 0.0, 0.0]))), 0.001,
+              max_joint_speed=100.0, max_body_speed=20.0, joint_names=JOINTS,
+              dof_name=lambda i: "torso", target_name="car")
