@@ -1,7 +1,8 @@
 """The figures of docs/results.md from the sweep folders that made them.
 
     python tools/paper_results.py --main runs/main --placement runs/placement \
-        [--paper runs/paper] --out docs/figures [--export examples/learned.npz]
+        [--paper runs/paper] --out docs/figures [--export examples/learned.npz] \
+        [--zmp-feedback 1.0]
 
 Prints the Markdown rows (5-run mean +- std of each figure, the 95 % interval of the mean) and
 writes: fig5_momentum.png (the paper's Fig. 5: per condition the mean over runs of the
@@ -9,7 +10,9 @@ writes: fig5_momentum.png (the paper's Fig. 5: per condition the mean over runs 
 learned / initial against where the ball stands), and the median nominal run's policy.png
 (Fig. 6) as fig6_policy.png. ``--export FILE`` writes the median nominal run's policy as FILE
 with FILE's run folder as ``train --runs 5`` makes them (Fig. 5 over the 5 runs, Fig. 6, and
-Fig. 8 from five starts): the shipped examples/learned.npz.
+Fig. 8 from five starts): the shipped examples/learned.npz. ``--zmp-feedback BETA``
+evaluates every run of the main sweep again (5 runs from +-10 mm starts, its own model error)
+with the controller's measured-ZMP share set to BETA (1.0: the pure measured-ZMP law).
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ from hoapstack.learning.plots import condition_curves, moving_average  # noqa: E
 
 T_95_4DOF = 2.776
 FIGURES = ("momentum_initial", "momentum_learned", "ratio", "fell_rate", "train_fall_rate")
+EVAL_SPREAD = 0.01  # as the sweep's evaluation
+MISSED = 1e-4  # kg m/s: an initial momentum below this is a fist that missed the ball
 
 
 def load(folder: Path) -> dict[str, list[dict]]:
@@ -65,6 +70,9 @@ def row(condition: str, runs: list[dict]) -> dict:
            "episodes": runs[0]["episodes"], "plateau_episode": plateau(runs)}
     for key in FIGURES:
         out[key] = stats([r["figures"][key] for r in runs])
+    if out["momentum_initial"]["mean"] < MISSED:  # the still robot misses: no ratio
+        out["ratio"] = stats([])
+    out["train_return_50"] = stats([np.mean(r["returns"][-50:]) for r in runs])
     return out
 
 
@@ -74,8 +82,8 @@ def fmt(s: dict, digits: int = 4) -> str:
 
 def print_rows(rows: list[dict]) -> None:
     print("| condition | runs | episodes | initial [kg m/s] | learned [kg m/s] | ratio "
-          "(95 % interval) | eval falls | training falls | plateau [episode] |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "(95 % interval) | eval falls | training falls | plateau [episode] | reward, last 50 |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ratio = r["ratio"]
         interval = f"{fmt(ratio, 2)} ({ratio['lo']:.2f}-{ratio['hi']:.2f})" if ratio["n"] \
@@ -83,7 +91,7 @@ def print_rows(rows: list[dict]) -> None:
         print(f"| {r['condition']} | {r['runs']} | {r['episodes']} | "
               f"{fmt(r['momentum_initial'])} | {fmt(r['momentum_learned'])} | {interval} | "
               f"{r['fell_rate']['mean']:.2f} | {r['train_fall_rate']['mean']:.2f} | "
-              f"{r['plateau_episode']} |")
+              f"{r['plateau_episode']} | {fmt(r['train_return_50'], 2)} |")
 
 
 def median_run(runs: list[dict]) -> dict:
@@ -145,6 +153,30 @@ def export(folder: Path, runs: list[dict], med: dict, out: Path) -> dict:
                   [r["returns"] for r in runs], [r["momentum"] for r in runs], meta, workers=2)
 
 
+def zmp_feedback_rows(by: dict[str, list[dict]], beta: float) -> list[dict]:
+    """Every run's learned.npz evaluated again with the measured-ZMP share ``beta``."""
+    from hoapstack.learning.evaluate import evaluate, learned_task
+
+    rows = []
+    for condition, runs in by.items():
+        figures = []
+        for r in runs:
+            policy, spec = learned_task(r["folder"] / "learned.npz", "dart", {},
+                                        r["point"]["model_error"], zmp_feedback=beta)
+            figures.append(evaluate(policy, spec, 5, EVAL_SPREAD, workers=2).as_dict())
+            print(f"  {r['folder'].name}: beta {beta}: {figures[-1]['momentum_learned']:.4f} "
+                  f"kg m/s, falls {figures[-1]['fell_rate']:.2f}", file=sys.stderr)
+        rows.append({"condition": f"{condition} beta={beta:g}", "runs": len(runs),
+                     "episodes": runs[0]["episodes"], "plateau_episode": "-",
+                     "train_return_50": stats([np.nan]), "train_fall_rate": stats([np.nan]),
+                     **{k: stats([f[k] for f in figures])
+                        for k in ("momentum_initial", "momentum_learned", "ratio",
+                                  "fell_rate")}})
+        if rows[-1]["momentum_initial"]["mean"] < MISSED:
+            rows[-1]["ratio"] = stats([])
+    return rows
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--main", type=Path, required=True)
@@ -152,6 +184,7 @@ def main() -> int:
     p.add_argument("--paper", type=Path)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--export", type=Path, help="write the median nominal run's policy here")
+    p.add_argument("--zmp-feedback", type=float, help="evaluate the main runs again with it")
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     summary = {}
@@ -176,6 +209,11 @@ def main() -> int:
                 done = export(folder, next(iter(by.values())), med, args.export)
                 print(f"exported {done['out']}: momentum {done['momentum_learned']:.4f} "
                       f"kg m/s (initial {done['momentum_initial']:.4f})")
+            if args.zmp_feedback is not None:
+                blend = zmp_feedback_rows(by, args.zmp_feedback)
+                print(f"\nmain, evaluated with zmp_feedback {args.zmp_feedback}:\n")
+                print_rows(blend)
+                summary["zmp_feedback"] = blend
         if name == "placement":
             placement_figure(args.out / "placement.png", by)
     (args.out / "results.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")
