@@ -2,7 +2,7 @@
 
     python tools/paper_results.py --main runs/main --placement runs/placement \
         [--paper runs/paper] --out docs/figures [--export examples/learned.npz] \
-        [--zmp-feedback 1.0]
+        [--zmp-feedback 1.0[,0.01]]
 
 Prints the Markdown rows (5-run mean +- std of each figure, the 95 % interval of the mean) and
 writes: fig5_momentum.png (the paper's Fig. 5: per condition the mean over runs of the
@@ -10,9 +10,11 @@ writes: fig5_momentum.png (the paper's Fig. 5: per condition the mean over runs 
 learned / initial against where the ball stands), and the median nominal run's policy.png
 (Fig. 6) as fig6_policy.png. ``--export FILE`` writes the median nominal run's policy as FILE
 with FILE's run folder as ``train --runs 5`` makes them (Fig. 5 over the 5 runs, Fig. 6, and
-Fig. 8 from five starts): the shipped examples/learned.npz. ``--zmp-feedback BETA``
+Fig. 8 from five starts): the shipped examples/learned.npz. ``--zmp-feedback BETA[,K]``
 evaluates every run of the main sweep again (5 runs from +-10 mm starts, its own model error)
-with the controller's measured-ZMP share set to BETA (1.0: the pure measured-ZMP law).
+with the controller's measured-ZMP share set to BETA (1.0: the pure measured-ZMP law) and,
+if given, the ZMP compensation's gain to K (default 0.05; at beta 1 that gain rocks the
+robot at 8 Hz, docs/learning.md).
 """
 
 from __future__ import annotations
@@ -153,9 +155,13 @@ def export(folder: Path, runs: list[dict], med: dict, out: Path) -> dict:
                   [r["returns"] for r in runs], [r["momentum"] for r in runs], meta, workers=2)
 
 
-def zmp_feedback_rows(by: dict[str, list[dict]], beta: float) -> list[dict]:
-    """Every run's learned.npz evaluated again with the measured-ZMP share ``beta``."""
+def zmp_feedback_rows(by: dict[str, list[dict]], beta: float, gain: float) -> list[dict]:
+    """Every run's learned.npz evaluated again with the measured-ZMP share ``beta`` and the
+    compensation gain ``gain``."""
+    from dataclasses import replace
+
     from hoapstack.learning.evaluate import evaluate, learned_task
+    from hoapstack.wholebody.controller import ControllerConfig
 
     rows = []
     for condition, runs in by.items():
@@ -163,10 +169,12 @@ def zmp_feedback_rows(by: dict[str, list[dict]], beta: float) -> list[dict]:
         for r in runs:
             policy, spec = learned_task(r["folder"] / "learned.npz", "dart", {},
                                         r["point"]["model_error"], zmp_feedback=beta)
+            controller = ControllerConfig(zmp_feedback=beta, zmp_gain=gain)
+            spec = replace(spec, options=spec.options | {"controller": controller})
             figures.append(evaluate(policy, spec, 5, EVAL_SPREAD, workers=2).as_dict())
             print(f"  {r['folder'].name}: beta {beta}: {figures[-1]['momentum_learned']:.4f} "
                   f"kg m/s, falls {figures[-1]['fell_rate']:.2f}", file=sys.stderr)
-        rows.append({"condition": f"{condition} beta={beta:g}", "runs": len(runs),
+        rows.append({"condition": f"{condition} beta={beta:g} k={gain:g}", "runs": len(runs),
                      "episodes": runs[0]["episodes"], "plateau_episode": "-",
                      "train_return_50": stats([np.nan]), "train_fall_rate": stats([np.nan]),
                      **{k: stats([f[k] for f in figures])
@@ -184,7 +192,8 @@ def main() -> int:
     p.add_argument("--paper", type=Path)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--export", type=Path, help="write the median nominal run's policy here")
-    p.add_argument("--zmp-feedback", type=float, help="evaluate the main runs again with it")
+    p.add_argument("--zmp-feedback", metavar="BETA[,K]",
+                   help="evaluate the main runs again with this measured-ZMP share (and gain)")
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     summary = {}
@@ -210,7 +219,8 @@ def main() -> int:
                 print(f"exported {done['out']}: momentum {done['momentum_learned']:.4f} "
                       f"kg m/s (initial {done['momentum_initial']:.4f})")
             if args.zmp_feedback is not None:
-                blend = zmp_feedback_rows(by, args.zmp_feedback)
+                beta, _, gain = args.zmp_feedback.partition(",")
+                blend = zmp_feedback_rows(by, float(beta), float(gain or 0.05))
                 print(f"\nmain, evaluated with zmp_feedback {args.zmp_feedback}:\n")
                 print_rows(blend)
                 summary["zmp_feedback"] = blend
