@@ -24,7 +24,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from hoapstack.exceptions import HoapError
-from hoapstack.learning.actor_critic import Transition
+from hoapstack.learning.learners.actor_critic import Transition
 from hoapstack.learning.policy import GaussianPolicy
 
 

@@ -28,9 +28,9 @@ import numpy as np
 from tqdm import tqdm
 
 from hoapstack.exceptions import HoapError
-from hoapstack.learning.actor_critic import ActorCritic
-from hoapstack.learning.cmaes import Cmaes
 from hoapstack.learning.features import RbfFeatures
+from hoapstack.learning.learners.actor_critic import ActorCritic
+from hoapstack.learning.learners.cmaes import Cmaes
 from hoapstack.learning.policy import GaussianPolicy
 from hoapstack.learning.rollout import EnvSpec, Episode, Executor, Job, PoolFactory, local_pool
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from hoapstack.learning.actor_critic import ActorCritic, LearnerError, TdCritic, Transition
-from hoapstack.learning.cmaes import Cmaes
 from hoapstack.learning.features import RbfFeatures
+from hoapstack.learning.learners.actor_critic import ActorCritic, LearnerError, TdCritic, Transition
+from hoapstack.learning.learners.cmaes import Cmaes
 from hoapstack.learning.policy import GaussianPolicy
 
 TOY = RbfFeatures(com_range=(-0.04, 0.04), t_range=(0.0, 1.0))

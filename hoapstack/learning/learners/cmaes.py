@@ -18,7 +18,7 @@ import warnings
 
 import numpy as np
 
-from hoapstack.learning.actor_critic import LearnerError
+from hoapstack.learning.learners.actor_critic import LearnerError
 from hoapstack.learning.policy import GaussianPolicy
 
 
