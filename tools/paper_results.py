@@ -210,12 +210,13 @@ def main() -> int:
             condition_curves(args.out / "fig5_momentum.png",
                              {c: [r["momentum"] for r in runs] for c, runs in by.items()},
                              title="ball momentum per episode (actor-critic)")
-            med = median_run(next(iter(by.values())))
+            nominal = next(runs for c, runs in by.items() if "model_error=nominal" in c)
+            med = median_run(nominal)
             shutil.copy(med["folder"] / "run" / "policy.png", args.out / "fig6_policy.png")
             summary["median_nominal_run"] = str(med["folder"])
             print(f"\nmedian nominal run: {med['folder']}")
             if args.export:
-                done = export(folder, next(iter(by.values())), med, args.export)
+                done = export(folder, nominal, med, args.export)
                 print(f"exported {done['out']}: momentum {done['momentum_learned']:.4f} "
                       f"kg m/s (initial {done['momentum_initial']:.4f})")
             if args.zmp_feedback is not None:
