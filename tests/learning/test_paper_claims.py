@@ -68,7 +68,13 @@ def test_the_actor_critic_doubles_the_momentum_over_five_runs(main_sweep):
 
 @pytest.mark.slow
 @pytest.mark.timeout(4 * 3600)
-@pytest.mark.parametrize("error", ["tip_mass_x2", "body_com_x_plus_1cm"])
+@pytest.mark.parametrize("error", [
+    "tip_mass_x2",
+    # measured 2026-12-15 (docs/results.md): seed 2's policy falls in every evaluation run
+    # after its punch; the claim stands as written before the runs, marked as failed
+    pytest.param("body_com_x_plus_1cm", marks=pytest.mark.xfail(
+        strict=True, reason="one run of five learned a policy that falls after the punch")),
+])
 def test_learning_under_a_model_error_still_reaches_a_good_policy(main_sweep, error):
     """The controller's model wrong (the paper's two errors): the 95 % interval of the learned
     momentum lies above twice the nominal still robot's, and no evaluation run falls. (With
