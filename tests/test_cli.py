@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from hoapstack.cli import build_parser
+from hoapstack.cli import build_parser, main
 from hoapstack.geometry import polygon_margin
 
 
@@ -47,17 +47,18 @@ def test_info_text_shows_joints_and_mass():
     assert "21 joints" in out.stdout and "total mass: 7.160 kg" in out.stdout
 
 
-def test_help_lists_every_subcommand():
+def test_help_lists_every_subcommand(capsys):
     """`hoapstack --help` lists each subcommand, and each has its own --help."""
     top = hoapstack("--help")
     assert top.returncode == 0
     names = subcommands()
     assert "info" in names
-    for name in names:
+    for name in names:  # in this process: one interpreter start per subcommand cost 15 s
         assert name in top.stdout
-        sub = hoapstack(name, "--help")
-        assert sub.returncode == 0, (name, sub.stderr)
-        assert "usage:" in sub.stdout
+        with pytest.raises(SystemExit) as done:
+            main([name, "--help"])
+        assert done.value.code == 0, name
+        assert "usage:" in capsys.readouterr().out, name
 
 
 @pytest.mark.parametrize("args", [["bogus"], ["info", "--jsn"]])

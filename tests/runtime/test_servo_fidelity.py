@@ -8,7 +8,9 @@ import pytest
 from hoapstack.bench import fidelity
 from hoapstack.wholebody.safety import SafetyLimits
 
-pytestmark = pytest.mark.timeout(900)
+# slow (about a minute: three measurements of push, punch and eval): the 0.5 ms step and the
+# implicit servo are opt-in; `hoapstack bench fidelity` makes the same check by hand
+pytestmark = [pytest.mark.timeout(900), pytest.mark.slow]
 
 REFERENCE = fidelity.REFERENCE  # the explicit PD at 0.2 ms
 
