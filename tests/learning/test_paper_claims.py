@@ -91,8 +91,13 @@ def test_learning_under_a_model_error_still_reaches_a_good_policy(main_sweep, er
 @pytest.mark.timeout(4 * 3600)
 def test_learning_helps_wherever_the_ball_stands(runs):
     """Every ball placement 0.5-0.9 of the stroke: the 95 % interval of the ratio lies
-    above 1 (how far above is the placement's doing: docs/results.md)."""
+    above 1 (how far above is the placement's doing: docs/results.md). Where the still robot
+    misses the ball (its momentum 0, the ratio undefined: at 0.9), the interval of the
+    learned momentum lies above 0 instead."""
     by = _sweep(runs / "placement", PLACEMENT)
     assert len(by) == 5
     for condition, points in by.items():
-        assert lower_end([r["ratio"] for r in points]) > 1.0, condition
+        if max(r["momentum_initial"] for r in points) < 1e-4:  # the still robot misses
+            assert lower_end([r["momentum_learned"] for r in points]) > 0.0, condition
+        else:
+            assert lower_end([r["ratio"] for r in points]) > 1.0, condition
