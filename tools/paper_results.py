@@ -185,6 +185,18 @@ def zmp_feedback_rows(by: dict[str, list[dict]], beta: float, gain: float) -> li
     return rows
 
 
+def blend(text: str) -> tuple[float, float]:
+    """``BETA[,K]``: the measured-ZMP share in [0, 1] and the compensation gain (> 0)."""
+    beta, _, gain = text.partition(",")
+    try:
+        b, k = float(beta), float(gain or 0.05)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected BETA[,K] numbers, got {text!r}") from None
+    if not (0.0 <= b <= 1.0 and k > 0.0):
+        raise argparse.ArgumentTypeError(f"need 0 <= BETA <= 1 and K > 0, got {text!r}")
+    return b, k
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--main", type=Path, required=True)
@@ -192,7 +204,7 @@ def main() -> int:
     p.add_argument("--paper", type=Path)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--export", type=Path, help="write the median nominal run's policy here")
-    p.add_argument("--zmp-feedback", metavar="BETA[,K]",
+    p.add_argument("--zmp-feedback", type=blend, metavar="BETA[,K]",
                    help="evaluate the main runs again with this measured-ZMP share (and gain)")
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -220,11 +232,10 @@ def main() -> int:
                 print(f"exported {done['out']}: momentum {done['momentum_learned']:.4f} "
                       f"kg m/s (initial {done['momentum_initial']:.4f})")
             if args.zmp_feedback is not None:
-                beta, _, gain = args.zmp_feedback.partition(",")
-                blend = zmp_feedback_rows(by, float(beta), float(gain or 0.05))
+                rows = zmp_feedback_rows(by, *args.zmp_feedback)
                 print(f"\nmain, evaluated with zmp_feedback {args.zmp_feedback}:\n")
-                print_rows(blend)
-                summary["zmp_feedback"] = blend
+                print_rows(rows)
+                summary["zmp_feedback"] = rows
         if name == "placement":
             placement_figure(args.out / "placement.png", by)
     (args.out / "results.json").write_text(json.dumps(summary, indent=1, default=str) + "\n")

@@ -39,6 +39,7 @@ from hoapstack.learning.rollout import EnvSpec, Executor, PoolFactory
 from hoapstack.learning.train import CHECKPOINT, Trainer, saved_config
 
 SWEEP_FILE, LOG, RESULT, CLAIM = "sweep.json", "sweep.log", "result.json", "claim"
+CLAIM_WRITE_S = 5.0  # a claim still unreadable after this was left by a process that died
 EVAL_SPREAD = 0.01  # as `hoapstack eval`: starts drawn in +-10 mm, the training spread
 
 
@@ -135,6 +136,14 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _age(path: Path) -> float:
+    """Seconds since ``path`` was last written (0 if it is gone)."""
+    try:
+        return time.time() - path.stat().st_mtime
+    except OSError:
+        return 0.0
+
+
 def claim(folder: Path) -> bool:
     """Claim the point in ``folder`` for this process; False if a live process holds it."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -145,8 +154,11 @@ def claim(folder: Path) -> bool:
         except FileExistsError:
             try:
                 host, pid = path.read_text().split()
-            except (OSError, ValueError):
-                continue  # being written or just released: look again
+            except (OSError, ValueError):  # being written, just released, or left unwritten
+                if _age(path) > CLAIM_WRITE_S:  # by a process that died between the two
+                    path.unlink(missing_ok=True)
+                time.sleep(0.01)
+                continue
             if f"{host} {pid}" == me:
                 return True
             if host != socket.gethostname() or _alive(int(pid)):

@@ -98,6 +98,11 @@ class TaskConfig:
             object.__setattr__(self, f.name, value)
 
 
+def controller_with(zmp_feedback: object) -> ControllerConfig:
+    """The task's controller with the measured-ZMP share ``zmp_feedback`` (checked)."""
+    return ControllerConfig(zmp_feedback=check_zmp_feedback(zmp_feedback))
+
+
 def env_options(task_dict: dict, model_error: object = "nominal",
                 backend_options: dict | None = None, zmp_feedback: float | None = None) -> dict:
     """PunchEnv keyword arguments that rebuild the task of :meth:`PunchEnv.task_dict`
@@ -113,7 +118,7 @@ def env_options(task_dict: dict, model_error: object = "nominal",
     if zmp_feedback is None and "controller" in task_dict:
         zmp_feedback = task_dict["controller"]["zmp_feedback"]
     if zmp_feedback is not None:
-        out["controller"] = ControllerConfig(zmp_feedback=check_zmp_feedback(zmp_feedback))
+        out["controller"] = controller_with(zmp_feedback)
     return out
 
 
@@ -142,5 +147,5 @@ def punch_spec(backend: str = "dart", backend_options: dict | None = None,
     if preset.punch:
         env["punch"] = PunchParams(**preset.punch)
     if zmp_feedback is not None:
-        env["controller"] = ControllerConfig(zmp_feedback=check_zmp_feedback(zmp_feedback))
+        env["controller"] = controller_with(zmp_feedback)
     return EnvSpec.for_backend("punch", env, backend)

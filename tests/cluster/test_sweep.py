@@ -182,3 +182,6 @@ def test_a_claim_is_held_by_a_live_process_and_taken_over_from_a_dead_one(tmp_pa
     (folder / CLAIM).write_text(f"{socket.gethostname()} {done.pid}")  # died here
     assert claim(folder)
     assert (folder / CLAIM).read_text() == f"{socket.gethostname()} {os.getpid()}"
+    (folder / CLAIM).write_text("")  # created, never written: its process died in between
+    os.utime(folder / CLAIM, (0, 0))
+    assert claim(folder)
