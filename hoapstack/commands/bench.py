@@ -6,7 +6,8 @@ Example::
     hoapstack bench serial --ticks 5000 --plot rtt.png
     hoapstack bench controller --no-punch
     hoapstack bench zenoh --json
-    hoapstack bench train --executor local,ray --json
+    hoapstack bench train --baseline 2b8d986
+    hoapstack bench train --baseline none --executor local,ray --json
     hoapstack bench fidelity --physics-dt 0.0005
 
 The measuring lives in :mod:`hoapstack.bench` (``measure`` / ``bench_serial``
@@ -245,14 +246,29 @@ def run_zenoh(args: argparse.Namespace) -> int:
 
 # -- bench train ------------------------------------------------------------------------
 def _register_train(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("train", help="rollout episodes/s per executor, 1 -> 2 workers",
-                       description="Time the same exploring episodes (the short task on DART) "
+    from hoapstack.bench.baseline import BASELINE
+
+    p = sub.add_parser("train", help="training episodes per core-second against a baseline "
+                                     "revision; rollout episodes/s per executor",
+                       description="Episodes per core-second of the default task, this tree "
+                                   "beside a baseline revision, alternating (--baseline; the "
+                                   "issue-12 goal is 2x against " + BASELINE + "), and with "
+                                   "--executor the same exploring episodes of the short task "
                                    "on each executor with 1 and 2 workers: episodes/s, the "
                                    "scaling, and Ray's overhead over the local pool.")
-    p.add_argument("--executor", default="local,ray", metavar="LIST",
-                   help="executors to time, comma-separated: local, ray (default both)")
+    p.add_argument("--baseline", default=BASELINE, metavar="REV|DIR",
+                   help=f"git revision or source folder to compare with (default {BASELINE}; "
+                        "none: skip)")
+    p.add_argument("--rounds", type=positive_int, default=2,
+                   help="alternating rounds of this tree and the baseline (default 2)")
+    p.add_argument("--probe-episodes", type=positive_int, default=3, metavar="N",
+                   help="timed episodes per side and round (default 3)")
+    p.add_argument("--physics-dt", type=positive_float, default=None, metavar="S",
+                   help="this tree's physics step [s] (default: its default)")
+    p.add_argument("--executor", default="", metavar="LIST",
+                   help="executors to time too, comma-separated: local, ray (default none)")
     p.add_argument("--episodes", type=positive_int, default=8,
-                   help="episodes per timing (default 8)")
+                   help="episodes per executor timing (default 8)")
     p.add_argument("--ray-address", metavar="ADDR",
                    help="a running Ray cluster (default: a local Ray instance)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -260,13 +276,55 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    """``hoapstack bench train``: :func:`hoapstack.bench.train.measure`, printed."""
+    """``hoapstack bench train``: :func:`hoapstack.bench.baseline.compare` and
+    :func:`hoapstack.bench.train.measure`, printed."""
     from tqdm import tqdm
 
+    from hoapstack.bench import baseline
+    from hoapstack.commands.common import UsageError
+
+    names = _executors(args)
+    tree = None
+    if args.baseline != "none":
+        if args.physics_dt is not None:  # a bad step is refused before anything runs
+            from hoapstack.hal.registry import make_config
+
+            make_config("dart", physics_dt=args.physics_dt)
+        try:
+            tree = baseline.source_tree(args.baseline)
+        except baseline.BaselineError as err:
+            raise UsageError(f"--baseline: {err}") from None
+    if tree is None and not names:
+        raise UsageError("nothing to time: --baseline none and no --executor")
+    out: dict = {}
+    timings = (2 * args.rounds if tree is not None else 0) + 2 * len(names)
+    with tqdm(total=timings, desc="bench train", unit="timing", file=sys.stderr,
+              leave=False) as bar:
+        if tree is not None:
+            out["per_core"] = baseline.compare(tree, args.probe_episodes, args.rounds,
+                                               args.physics_dt or 0.0, progress=bar)
+        if names:
+            from hoapstack.bench import train
+
+            out |= train.measure(names, args.episodes, address=args.ray_address, progress=bar)
+    if args.json:
+        print_json(out)
+        return 0
+    if "per_core" in out:
+        print(baseline.format_report(out["per_core"]))
+    if names:
+        from hoapstack.bench import train
+
+        print(train.format_report(out))
+    return 0
+
+
+def _executors(args: argparse.Namespace) -> tuple[str, ...]:
+    """--executor's names, each checked (missing Ray is a usage error naming the extra)."""
     from hoapstack.cluster.executors import EXECUTORS, ExecutorChoice, MissingExtra
     from hoapstack.commands.common import UsageError
 
-    names = tuple(n.strip() for n in args.executor.split(","))
+    names = tuple(n.strip() for n in args.executor.split(",") if n.strip())
     for name in names:
         if name not in EXECUTORS:
             raise UsageError(f"--executor: unknown executor {name!r}; valid: "
@@ -275,13 +333,4 @@ def run_train(args: argparse.Namespace) -> int:
             ExecutorChoice(name, args.ray_address).check()
         except MissingExtra as err:
             raise UsageError(str(err)) from None
-    from hoapstack.bench import train
-
-    with tqdm(total=2 * len(names), desc="bench train", unit="timing", file=sys.stderr,
-              leave=False) as bar:
-        out = train.measure(names, args.episodes, address=args.ray_address, progress=bar)
-    if args.json:
-        print_json(out)
-    else:
-        print(train.format_report(out))
-    return 0
+    return names

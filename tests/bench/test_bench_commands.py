@@ -5,14 +5,17 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from hoapstack.bench import controller, serial, sim
 
 pytestmark = pytest.mark.timeout(180)
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def bench(*args: str) -> dict:
@@ -98,7 +101,7 @@ def test_bench_modules_are_a_library():
 def test_bench_train_json_times_both_executors_on_the_same_episodes():
     """``bench train``: episodes/s of both executors at 1 and 2 workers, the scaling and
     Ray's overhead are finite; both executors returned the same episodes."""
-    out = bench("train", "--executor", "local,ray", "--episodes", "2")
+    out = bench("train", "--baseline", "none", "--executor", "local,ray", "--episodes", "2")
     for name in ("local", "ray"):
         positive_finite(out[name]["episodes_per_s"], "1", "2")
         positive_finite(out[name], "scaling")
@@ -106,6 +109,32 @@ def test_bench_train_json_times_both_executors_on_the_same_episodes():
     assert math.isfinite(out["overhead"]) and out["overhead"] > -1
     assert out["same_episodes"] is True
     assert len(out["load_average"]) == 3
+
+
+def test_bench_train_per_core_times_both_trees_on_the_same_episodes(tmp_path):
+    """``bench train --baseline DIR``: the probe runs in each tree (a copy of this one's
+    package, so a probe that imported the wrong tree fails) on the same episodes, and the
+    episodes per core-second and the speedup are positive finite numbers."""
+    copy = tmp_path / "tree"
+    shutil.copytree(ROOT / "hoapstack", copy / "hoapstack",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(ROOT / "robots", copy / "robots")
+    out = bench("train", "--baseline", str(copy), "--rounds", "1", "--probe-episodes", "1")
+    per_core = out["per_core"]
+    assert per_core["baseline"]["tree"] == str(copy.resolve())
+    assert per_core["this"]["tree"] == str(ROOT)
+    for side in ("this", "baseline"):
+        positive_finite(per_core[side], "episodes_per_core_s")
+        assert len(per_core[side]["cpu_s_per_episode"]) == 1
+    positive_finite(per_core, "speedup")
+    assert per_core["same_episodes"] is True
+
+
+def test_bench_train_refuses_an_unknown_baseline_in_one_line():
+    bad = subprocess.run([sys.executable, "-m", "hoapstack.cli", "bench", "train", "--baseline",
+                          "no-such-revision"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "no-such-revision" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1, bad.stderr
 
 
 def test_bench_fidelity_refuses_a_bad_step_before_running():
