@@ -47,6 +47,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 
 from hoapstack.constants import GRAVITY_VECTOR
 from hoapstack.hal.types import SOLE_FORCE_ORDER
@@ -70,6 +71,51 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
+@njit(cache=True)
+def bilinear_split(F: float, px: float, py: float, box: np.ndarray) -> np.ndarray:
+    """Corner forces (fl, fr, rl, rr) [N] of a normal force F at the CoP (px, py) [m], foot
+    frame, over the sole rectangle box = (x_rear, x_front, y_right, y_left): the module
+    docstring's bilinear weights u, v, clipped to [0, 1]."""
+    x_rear, x_front, y_right, y_left = box
+    u = min(max((px - x_rear) / (x_front - x_rear), 0.0), 1.0)
+    v = min(max((py - y_right) / (y_left - y_right), 0.0), 1.0)
+    return np.array([F * (u * v), F * (u * (1 - v)), F * ((1 - u) * v), F * ((1 - u) * (1 - v))])
+
+
+@njit(cache=True)
+def corner_forces(rotations: np.ndarray, wrenches: np.ndarray, centres: np.ndarray,
+                  box: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Both feet's ground wrenches to the eight sensor forces (the module docstring):
+    n = R^T n_o, F = (R^T f)_z, p = o + (-n_y / F, n_x / F), then :func:`bilinear_split`.
+
+    Args:
+        rotations: each foot's R, foot to world, (2, 3, 3); wrenches: (n_o, f) per foot
+            about its sole centre, world axes, (2, 6); centres: the sole centres o in the
+            foot frames, (2, 3); box: the sole rectangle of :func:`bilinear_split`.
+
+    Returns:
+        The forces (8,) [N] in SOLE_FORCE_ORDER and, per foot, F > MIN_NORMAL_FORCE (2,).
+    """
+    out = np.zeros(8)
+    contact = np.zeros(2, dtype=np.bool_)
+    for k in range(2):
+        R = rotations[k]
+        n = wrenches[k, :3] @ R  # n^T = n_o^T R, i.e. n = R^T n_o
+        F = (wrenches[k, 3:] @ R)[2]  # F = (R^T f)_z
+        if F <= MIN_NORMAL_FORCE:
+            continue
+        contact[k] = True
+        out[4 * k:4 * k + 4] = bilinear_split(F, centres[k, 0] - n[1] / F,
+                                              centres[k, 1] + n[0] / F, box)
+    return out, contact
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the sole-force kernels."""
+    corner_forces(np.tile(np.eye(3), (2, 1, 1)), np.zeros((2, 6)), np.zeros((2, 3)),
+                  np.array([-1.0, 1.0, -1.0, 1.0]))
+
+
 class SoleForceSplit:
     """The split of each foot's ground wrench onto its four corner sensors (module docstring).
 
@@ -85,10 +131,10 @@ class SoleForceSplit:
         if self.corners.shape != (2, 4, 3) or self.centres.shape != (2, 3):
             raise ValueError(f"sole corners must be (2, 4, 3) and centres (2, 3), got "
                              f"{self.corners.shape} and {self.centres.shape}")
-        self._centres = self.centres.tolist()  # floats: the split runs on Python scalars
         fl, fr, rl, _ = self.corners[0].tolist()
         self.x_rear, self.x_front = rl[0], fl[0]
         self.y_right, self.y_left = fr[1], fl[1]
+        self.box = np.array([self.x_rear, self.x_front, self.y_right, self.y_left])
 
     @classmethod
     def from_model(cls, model: Hoap2Model) -> SoleForceSplit:
@@ -105,13 +151,12 @@ class SoleForceSplit:
     def split(self, F: float, px: float, py: float) -> tuple[float, float, float, float]:
         """Corner forces (fl, fr, rl, rr) [N] of a normal force F [N] at the CoP (px, py)
         [m] in the foot frame: the bilinear weights, clipped to the sole."""
-        u = min(max((px - self.x_rear) / (self.x_front - self.x_rear), 0.0), 1.0)
-        v = min(max((py - self.y_right) / (self.y_left - self.y_right), 0.0), 1.0)
-        return F * (u * v), F * (u * (1 - v)), F * ((1 - u) * v), F * ((1 - u) * (1 - v))
+        fl, fr, rl, rr = bilinear_split(F, px, py, self.box).tolist()
+        return fl, fr, rl, rr
 
-    def from_wrenches(self, rotations: Sequence[np.ndarray], wrenches: np.ndarray
+    def from_wrenches(self, rotations: Sequence[np.ndarray] | np.ndarray, wrenches: np.ndarray
                       ) -> tuple[np.ndarray, tuple[bool, bool]]:
-        """The eight sensor forces from each foot's ground wrench.
+        """The eight sensor forces from each foot's ground wrench (:func:`corner_forces`).
 
         Args:
             rotations: each foot's rotation R, foot to world (3, 3), left then right.
@@ -122,20 +167,10 @@ class SoleForceSplit:
             The forces (8,) [N] in :data:`SOLE_FORCE_ORDER` (a new read-only array) and,
             per foot, whether it is in contact (F above :data:`MIN_NORMAL_FORCE`).
         """
-        out = np.zeros(8)
-        contact = [False, False]
-        for k, (R, wrench) in enumerate(zip(rotations, wrenches, strict=True)):
-            # two matrix-vector products, not one matrix product: BLAS sums the latter in
-            # another order (last-bit differences in the sensor values)
-            n0, n1, _ = (R.T @ wrench[:3]).tolist()
-            F = (R.T @ wrench[3:]).tolist()[2]
-            if F <= MIN_NORMAL_FORCE:
-                continue
-            contact[k] = True
-            x, y, _ = self._centres[k]
-            out[4 * k:4 * k + 4] = self.split(F, x + -n1 / F, y + n0 / F)
+        out, contact = corner_forces(np.asarray(rotations, dtype=float),
+                                     np.asarray(wrenches, dtype=float), self.centres, self.box)
         out.setflags(write=False)
-        return out, (contact[0], contact[1])
+        return out, (bool(contact[0]), bool(contact[1]))
 
     def corner_positions(self, rotations: Sequence[np.ndarray],
                          translations: Sequence[np.ndarray]) -> np.ndarray:

@@ -37,13 +37,31 @@ from typing import Any
 
 import dartpy as dart
 import numpy as np
+from numba import njit
 
+from hoapstack.hal import sensor_models
 from hoapstack.hal.sensor_models import SoleForceSplit
 
 # the world frame, for Frame.getTransform(WORLD) (the same matrix as getWorldTransform(),
 # through the cheaper binding: the no-argument overload converts its defaults)
 WORLD = dart.dynamics.Frame.World()
 LEG_JOINTS = ("hip_yaw", "hip_pitch", "hip_roll", "knee", "ankle_pitch", "ankle_roll")
+
+
+@njit(cache=True)
+def leg_wrenches(JT: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """w = J_leg^{-T} tau_c,leg for both legs (the module docstring): (2, 6) wrenches
+    (n_o, f) from J_leg^T (2, 6, 6) and the legs' constraint forces tau (12,), left first."""
+    w = np.empty((2, 6))
+    for k in range(2):
+        w[k] = np.linalg.solve(JT[k], tau[6 * k:6 * k + 6])
+    return w
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the sensors' kernels."""
+    leg_wrenches(np.tile(np.eye(6), (2, 1, 1)), np.zeros(12))
+    sensor_models.warm_up()
 
 
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:
@@ -78,7 +96,9 @@ class SoleForceSensors:
         self._leg_dofs = _as_slice(np.concatenate(dofs))  # both legs' DOFs, left then right
         self._leg_cols = [_as_slice(c) for c in cols]  # the legs' columns of each foot Jacobian
         self._JT = np.zeros((2, 6, 6))  # J_leg^T per foot, filled in place each update
+        self._R = np.zeros((2, 3, 3))  # each foot's rotation, foot to world
         self.in_contact = (False, False)
+        warm_up()
 
     def update(self, tau_c: np.ndarray | None = None) -> np.ndarray:
         """Sensor forces [N] (8,) from the legs' constraint forces (a new read-only array).
@@ -89,14 +109,13 @@ class SoleForceSensors:
         """
         if tau_c is None:
             tau_c = self.robot.getConstraintForces()
-        JT = self._JT  # (2, 6, 6); solve copies it
+        JT, R = self._JT, self._R  # (2, 6, 6), (2, 3, 3), filled in place
         centres = self.split.centres
         for k, foot in enumerate(self.feet):
             JT[k] = foot.getWorldJacobian(centres[k])[:, self._leg_cols[k]].T
-        tau = tau_c[self._leg_dofs].reshape(2, 6, 1)
-        wrenches = np.linalg.solve(JT, tau)[:, :, 0]  # (2, 6): (n_o, f) per foot, world
-        rotations = [foot.getTransform(WORLD).rotation() for foot in self.feet]
-        forces, self.in_contact = self.split.from_wrenches(rotations, wrenches)
+            R[k] = foot.getTransform(WORLD).rotation()
+        wrenches = leg_wrenches(JT, tau_c[self._leg_dofs])  # (2, 6): (n_o, f) per foot, world
+        forces, self.in_contact = self.split.from_wrenches(R, wrenches)
         return forces
 
     def from_contacts(self, contacts: Any, shape_body: dict[int, str]) -> np.ndarray:
