@@ -46,6 +46,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,6 +114,22 @@ def add_armature(skeleton, joint_names, armature: float) -> None:
         body.setInertia(inertia)
 
 
+@njit(cache=True)
+def pd_torques(kp: np.ndarray, kd: np.ndarray, q_t: np.ndarray, dq_t: np.ndarray,
+               q: np.ndarray, dq: np.ndarray, limit: float, joints: np.ndarray,
+               saturated: np.ndarray) -> np.ndarray:
+    """tau = clip(K_p (q_t - q) + K_d (q'_t - q'), -tau_max, tau_max) over DART's DOFs (the
+    module docstring), counting saturated[j] += 1 for each model joint j (DOF joints[j])
+    at the limit (compiled: one call per physics step)."""
+    tau = kp * (q_t - q) + kd * (dq_t - dq)
+    for j in range(len(joints)):
+        i = joints[j]
+        if abs(tau[i]) > limit:
+            saturated[j] += 1
+            tau[i] = limit if tau[i] > 0.0 else -limit
+    return tau
+
+
 class ServoLaw:
     """The PD law in DART's DOF layout, allocation-light for the 5 kHz inner loop.
 
@@ -141,6 +158,8 @@ class ServoLaw:
         self.set_gains(np.broadcast_to(np.asarray(servo.kp, dtype=float), (n,)),
                        np.broadcast_to(np.asarray(servo.kd, dtype=float), (n,)))
         self.saturated = np.zeros(n, dtype=np.int64)  # physics steps at the torque limit, per joint
+        self.torques(self._q, self._dq)  # compile (or load) the kernel before the first step
+        self.saturated[:] = 0
 
     @property
     def kp(self) -> np.ndarray:
@@ -170,15 +189,7 @@ class ServoLaw:
             self._dq_zero = True
 
     def torques(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """Generalised forces (n_dofs,) for DART's full q, dq; root DOFs get zero.
-
-        Kept as plain expressions on purpose: preallocated output buffers gained
-        nothing, and testing saturation with a float max-reduction instead of the
-        boolean any() made the loop with world.step() slower (``hoapstack bench sim``).
-        """
-        tau = self._kp * (self._q - q) + self._kd * (self._dq - dq)
-        over = np.abs(tau) > self.limit
-        if over.any():  # rare: skip the clip's cost on the common path
-            self.saturated += over[self.index]
-            np.clip(tau, -self.limit, self.limit, out=tau)
-        return tau
+        """Generalised forces (n_dofs,) for DART's full q, dq (:func:`pd_torques`); root DOFs
+        get zero (their gains are zero)."""
+        return pd_torques(self._kp, self._kd, self._q, self._dq, q, dq, self.limit, self.index,
+                          self.saturated)
