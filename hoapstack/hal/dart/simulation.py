@@ -32,7 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from hoapstack.constants import GRAVITY_VECTOR, REFERENCE_PHYSICS_DT, TICK
-from hoapstack.hal.dart import divergence
+from hoapstack.hal.dart import divergence, settled
 from hoapstack.hal.dart.friction import check_stable, joint_friction
 from hoapstack.hal.dart.implicit_servo import ImplicitServoLaw
 from hoapstack.hal.dart.sensors import WORLD, SoleForceSensors
@@ -108,11 +108,30 @@ class Simulation:
         self.target_touched = False  # the fist touched the target during the last tick
         self.diverged = False
         self.servo.set_target(self.q_cmd, None)
-        self._settle()
+        colliding = self._settle_or_restore(q0)
         if self.target is not None:  # it waited on its stand (or table, or in the air)
             self.target.place(config.ball.position)
         self.state = self._fetch()
-        self.readings = self._sense()
+        self.readings = self._sense(colliding)
+
+    def _settle_or_restore(self, q0: np.ndarray) -> frozenset[str] | None:
+        """Settle, or restore this process's settled state of the same world (:mod:`.settled`).
+
+        Returns:
+            The bodies in collision after the settle (a restored world has no collision
+            result yet); None for the implicit servo, which always settles.
+        """
+        if self.config.servo_model != "explicit":  # the implicit servo keeps spring state
+            self._settle()
+            return None
+        k = settled.key(self.model.urdf_path, self.model.error, self.config, q0)
+        state = settled.lookup(k)
+        if state is None:
+            self._settle()
+            state = settled.SettledState.take(self.world, self.tau_c, self._colliding())
+            settled.keep(k, state)
+        state.restore(self.world, self.tau_c)  # in the world that settled too (.settled)
+        return state.colliding
 
     def _settle(self) -> None:
         """Settle on the servo compliance with heavy damping, so t = 0 starts at rest with
@@ -205,17 +224,21 @@ class Simulation:
         """Sample the IMU, the sole sensors and the contacts at the end of the tick."""
         self.readings = self._sense()
 
-    def _sense(self) -> Readings:
+    def _sense(self, colliding: frozenset[str] | None = None) -> Readings:
         T = self.torso.getTransform(WORLD)
         R, p = T.rotation(), T.translation()
         twist = self.torso.getSpatialVelocity(WORLD, WORLD)  # (w, v) of the origin, world
         w, v = twist[:3], twist[3:]
         self.imu.update(R, w, v)
         soles = self.soles.update(self.tau_c)
-        result = self.world.getLastCollisionResult()
-        colliding = frozenset(name for name, body in self.contact_bodies
-                              if result.inCollision(body))
+        if colliding is None:
+            colliding = self._colliding()
         return Readings(R, p, w, v, soles, self.imu.gyro, self.imu.accel, colliding)
+
+    def _colliding(self) -> frozenset[str]:
+        """The named bodies in collision after the last physics step."""
+        result = self.world.getLastCollisionResult()
+        return frozenset(name for name, body in self.contact_bodies if result.inCollision(body))
 
     def _dof_name(self, dof: int) -> str:
         """The joint owning a DART DOF; the six root DOFs are the torso's."""

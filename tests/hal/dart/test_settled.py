@@ -1,0 +1,70 @@
+"""A world restored from the process's settled state runs bit for bit like a settled one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hoapstack.hal.dart import settled
+from hoapstack.hal.dart.backend import DartBackend
+from hoapstack.hal.dart.targets import BallConfig
+from hoapstack.hal.types import JointCommand
+from hoapstack.model import Hoap2Model
+
+
+@pytest.fixture(scope="module")
+def model():
+    return Hoap2Model()
+
+
+def _run(backend: DartBackend, ticks: int = 300) -> tuple[str, str, np.ndarray, frozenset, str]:
+    """Configure, then wiggle the right arm and push the torso; the hashes at t = 0 and at
+    the end, the first frame's sole forces and contacts, and whether it settled."""
+    backend.configure()
+    backend.activate()
+    first = backend.read()
+    start = backend.state_hash()
+    q0 = np.array(backend.q_start)
+    i = backend.model.joint_index("r_elbow")
+    for k in range(ticks):
+        q = q0.copy()
+        q[i] += 0.3 * np.sin(2 * np.pi * 2.0 * k * 1e-3)
+        backend.write(JointCommand(q))
+        if k == 100:
+            backend.push([3.0, 0.0, 0.0], 0.05)
+        backend.step()
+    end = backend.state_hash()
+    backend.close()
+    return start, end, first.sole_forces, first.truth.contacts, end
+
+
+@pytest.mark.parametrize("fields", [{}, {"target": "car"}, {"plant_error": "reality_gap"},
+                                    {"physics_dt": 0.0005}])
+def test_a_restored_world_runs_like_a_settled_one(model, fields):
+    settled.clear()
+    fresh = _run(DartBackend(model, **fields))
+    k = len(settled._CACHE)
+    restored = _run(DartBackend(model, **fields))
+    assert k == 1 and len(settled._CACHE) == 1  # the second configure found the first's
+    assert fresh[0] == restored[0] and fresh[1] == restored[1]
+    np.testing.assert_array_equal(fresh[2], restored[2])
+    assert fresh[3] == restored[3] and {"l_foot", "r_foot"} <= fresh[3]
+
+
+def test_another_world_is_settled_anew(model):
+    """A configuration that differs (here the ball's place) gets its own settled state."""
+    settled.clear()
+    _run(DartBackend(model), ticks=1)
+    moved = BallConfig(position=(0.2, -0.05, 0.2))
+    _run(DartBackend(model, ball=moved), ticks=1)
+    assert len(settled._CACHE) == 2
+    keys = list(settled._CACHE)
+    assert keys[0] != keys[1]
+
+
+def test_the_implicit_servo_always_settles(model):
+    settled.clear()
+    backend = DartBackend(model, servo_model="implicit")
+    backend.configure()
+    backend.close()
+    assert len(settled._CACHE) == 0
