@@ -53,6 +53,7 @@ from hoapstack.constants import GRAVITY_VECTOR
 from hoapstack.hal.types import SOLE_FORCE_ORDER
 from hoapstack.model import FEET, Hoap2Model
 
+GRAVITY = GRAVITY_VECTOR.copy()  # a module global the kernels read as a constant
 MIN_NORMAL_FORCE = 1e-9  # [N]: at or below this a foot is out of contact (all corners read 0)
 
 
@@ -61,14 +62,6 @@ def frame_offset(model: Hoap2Model, frame: str, parent: str) -> np.ndarray:
     q = np.zeros(len(model.joint_names))
     rel = model.frame_placement(parent, q).inverse() * model.frame_placement(frame, q)
     return rel.homogeneous.copy()
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for two 3-vectors, on Python floats: the same IEEE products as ``np.cross``,
-    without its argument handling, which dominates for a single pair."""
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 @njit(cache=True)
@@ -180,6 +173,29 @@ class SoleForceSplit:
                                in zip(self.corners, rotations, translations, strict=True)])
 
 
+@njit(cache=True)
+def imu_sample(R_torso: np.ndarray, w: np.ndarray, v_torso: np.ndarray, R_ti: np.ndarray,
+               offset: np.ndarray, v_prev: np.ndarray, first: bool, dt: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """gyro = R^T w, accel = R^T (a - g) with R = R_torso R_ti, v_imu = v + w x (R_torso r)
+    and a = (v_imu - v_imu,prev) / dt (0 at the first sample): the module docstring.
+
+    Returns:
+        gyro [rad/s] and accel [m/s^2], IMU axes, and v_imu [m/s], world (3,) each.
+    """
+    R = R_torso @ R_ti
+    v = v_torso + np.cross(w, R_torso @ offset)
+    a = np.zeros(3) if first else (v - v_prev) / dt
+    return w @ R, (a - GRAVITY) @ R, v  # x^T R = (R^T x)^T
+
+
+def warm_up_imu() -> None:
+    """Compile (or load from numba's cache) the IMU kernel, for a rotation in C order and
+    in Fortran order (Eigen's, as dartpy returns it)."""
+    for R in (np.eye(3), np.asfortranarray(np.eye(3))):
+        imu_sample(R, np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3), True, 1e-3)
+
+
 class Imu:
     """The torso IMU: gyro and accelerometer from the torso's motion (module docstring).
 
@@ -194,10 +210,12 @@ class Imu:
         self.R_ti = placement[:3, :3].copy()  # IMU axes in the torso frame
         self.dt = dt
         self.v_prev: np.ndarray | None = None  # v_imu at the last sample (world) [m/s]
+        self._zero = np.zeros(3)  # v_prev before the first sample (unused: a = 0 then)
         self.accel = -GRAVITY_VECTOR.copy()  # [m/s^2], IMU axes
         self.gyro = np.zeros(3)  # [rad/s], IMU axes
         self.accel.setflags(write=False)
         self.gyro.setflags(write=False)
+        warm_up_imu()
 
     @classmethod
     def from_model(cls, model: Hoap2Model, dt: float, link: str = "torso") -> Imu:
@@ -205,20 +223,18 @@ class Imu:
         return cls(frame_offset(model, "imu", link), dt)
 
     def update(self, R_torso: np.ndarray, w: np.ndarray, v_torso: np.ndarray) -> None:
-        """Sample at the end of a tick.
+        """Sample at the end of a tick (:func:`imu_sample`).
 
         Args:
             R_torso: the torso's rotation, torso to world (3, 3).
             w: its angular velocity, world axes (3,) [rad/s].
             v_torso: the velocity of its origin, world axes (3,) [m/s].
         """
-        R = R_torso @ self.R_ti
-        r = R_torso @ self.offset
-        v = v_torso + _cross(w, r)
-        a = np.zeros(3) if self.v_prev is None else (v - self.v_prev) / self.dt
-        self.v_prev = v
-        self.gyro = R.T @ w
-        self.accel = R.T @ (a - GRAVITY_VECTOR)
+        first = self.v_prev is None
+        v_prev = self.v_prev if self.v_prev is not None else self._zero
+        self.gyro, self.accel, self.v_prev = imu_sample(
+            np.asarray(R_torso, dtype=float), np.asarray(w, dtype=float),
+            np.asarray(v_torso, dtype=float), self.R_ti, self.offset, v_prev, first, self.dt)
         # new arrays every tick, read-only: a SensorFrame takes them without a copy
         self.gyro.setflags(write=False)
         self.accel.setflags(write=False)

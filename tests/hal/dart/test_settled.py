@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -68,3 +71,29 @@ def test_the_implicit_servo_always_settles(model):
     backend.configure()
     backend.close()
     assert len(settled._CACHE) == 0
+
+
+def test_a_configured_world_compiles_nothing_in_its_loop():
+    """The HAL's kernels are compiled by configure (for the array layouts DART hands them,
+    e.g. Eigen's Fortran-order rotations): ticks add no signature. In a fresh interpreter,
+    where no earlier test has compiled them."""
+    script = """
+from hoapstack.hal import sensor_models
+from hoapstack.hal.dart import sensors, servo
+from hoapstack.hal.dart.backend import DartBackend
+compiled = [servo.pd_torques, sensors.leg_wrenches, sensor_models.corner_forces,
+            sensor_models.bilinear_split, sensor_models.imu_sample]
+backend = DartBackend()
+backend.configure()
+backend.activate()
+before = [len(f.signatures) for f in compiled]
+for _ in range(30):
+    backend.read()
+    backend.write(backend.hold_command())
+    backend.step()
+after = [len(f.signatures) for f in compiled]
+assert after == before, (before, after)
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
