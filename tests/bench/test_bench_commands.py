@@ -143,3 +143,20 @@ def test_bench_fidelity_refuses_a_bad_step_before_running():
                           "--physics-dt", "0.0007"], capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "physics_dt must divide" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+
+
+def test_bench_vs_prints_both_trees_figures_side_by_side():
+    """tools/bench_vs.py against a folder (this tree itself): every default figure of bench
+    sim with a median on each side and a finite ratio; a bad baseline is one line, exit 2."""
+    tool = ROOT / "tools" / "bench_vs.py"
+    out = subprocess.run([sys.executable, str(tool), str(ROOT), "sim", "--seconds", "0.05",
+                          "--rounds", "1"], capture_output=True, text=True, timeout=170)
+    assert out.returncode == 0, out.stderr
+    rows = {line.split()[0]: line.split() for line in out.stdout.splitlines()[1:]}
+    assert set(rows) == {"tick_us", "dart_step_us", "real_time_factor",
+                         "real_time_factor_with_controller"}
+    for row in rows.values():
+        assert row[1] == "this" and "baseline" in row and math.isfinite(float(row[-1]))
+    bad = subprocess.run([sys.executable, str(tool), "no-such-revision", "sim"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
