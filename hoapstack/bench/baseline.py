@@ -18,10 +18,10 @@ Per side, the figure is the median over all its timed episodes of 1 / CPU time, 
 .. math::  \\mathrm{speedup} = \\frac{(\\mathrm{eps/core\\,s})_\\mathrm{this}}
                                     {(\\mathrm{eps/core\\,s})_\\mathrm{baseline}}
 
-(the issue-12 goal is >= 2 against 2b8d986). Equal returns on both sides (to 1e-6: the
-revisions may sum in another order) say the same episodes were timed; a physics setting
-the baseline lacks (``physics_dt``) is given to this tree only, and the returns then
-differ.
+(the issue-12 goal is >= 2 against 2b8d986). Each tree runs on its own training step
+(:mod:`.episode_probe`), or this tree on ``physics_dt`` when given. Equal returns on both
+sides (to 1e-6: the revisions may sum in another order) say the same episodes were timed;
+on different steps they differ.
 """
 
 from __future__ import annotations
@@ -117,7 +117,8 @@ def compare(baseline: Path, episodes: int = 3, rounds: int = 2, physics_dt: floa
                  "cpus": os.cpu_count()}
     for name, runs in sides.items():
         cpu = np.concatenate([r["cpu_s"] for r in runs])
-        out[name] = {"tree": runs[0]["tree"], "cpu_s_per_episode": cpu.tolist(),
+        out[name] = {"tree": runs[0]["tree"], "physics_dt": runs[0].get("physics_dt"),
+                     "cpu_s_per_episode": cpu.tolist(),
                      "episodes_per_core_s": float(np.median(1.0 / cpu)),
                      "returns": runs[0]["returns"]}
     out["speedup"] = out["this"]["episodes_per_core_s"] / out["baseline"]["episodes_per_core_s"]
@@ -130,7 +131,8 @@ def compare(baseline: Path, episodes: int = 3, rounds: int = 2, physics_dt: floa
 def format_report(out: dict) -> str:
     """The comparison as three lines."""
     this, base = out["this"], out["baseline"]
-    dt = f", this tree at physics_dt {out['physics_dt']} s" if out["physics_dt"] else ""
+    steps = [out[k]["physics_dt"] or "its default" for k in ("this", "baseline")]
+    dt = f", physics step this {steps[0]}, baseline {steps[1]}"
     load = out["load_average"][0]
     return (f"training throughput per core ({out['task']}{dt}; {out['episodes_per_side']} "
             f"episodes each, {out['rounds']} alternating rounds, load {load:.2f})\n"

@@ -7,11 +7,12 @@ features and sigma, ``GaussianPolicy``, ``Job``, ``run_episode``) and imports th
 ``hoapstack`` inside :func:`main`, never at the top.
 
 It runs one untimed episode (the kernels load, the caches fill), then ``EPISODES``
-exploring episodes of the initial policy (theta = 0, seeds 0, 1, ...) on the default
-task, and prints one JSON line: each episode's CPU time (``time.process_time``: this
-process on every core, so BLAS threads count too) and wall time [s], and its return (the
-same returns on two trees mean the same episodes were timed).
-"""
+exploring episodes of the initial policy (theta = 0, seeds 0, 1, ...) on the default task,
+on ``PHYSICS_DT`` or else the tree's training step (``constants.TRAINING_PHYSICS_DT``; a
+tree without it trained on its backend's default), and prints one JSON line: each
+episode's CPU time (``time.process_time``: this process on every core, so BLAS threads
+count too) and wall time [s], and its return (the same returns on two trees mean the same
+episodes were timed). """
 
 from __future__ import annotations
 
@@ -23,8 +24,8 @@ from pathlib import Path
 
 def main(argv: list[str]) -> dict:
     tree, episodes = Path(argv[0]).resolve(), int(argv[1])
-    physics_dt = float(argv[2]) if len(argv) > 2 else 0.0
     import hoapstack
+    from hoapstack import constants
 
     imported = Path(hoapstack.__file__).resolve()
     if tree not in imported.parents:
@@ -34,6 +35,9 @@ def main(argv: list[str]) -> dict:
     from hoapstack.learning.task import PunchEnv
     from hoapstack.learning.train import TrainConfig
 
+    # the tree's own training step (0: its backend's default, as before the constant)
+    physics_dt = float(argv[2]) if len(argv) > 2 else getattr(constants, "TRAINING_PHYSICS_DT",
+                                                              0.0)
     cfg = TrainConfig()
     policy = GaussianPolicy(cfg.features(), cfg.sigma)
     env = PunchEnv(backend_options={"physics_dt": physics_dt}) if physics_dt else PunchEnv()
@@ -46,7 +50,8 @@ def main(argv: list[str]) -> dict:
         wall.append(time.perf_counter() - w0)
         returns.append(episode.ret)
     env.close()
-    return {"tree": str(tree), "cpu_s": cpu, "wall_s": wall, "returns": returns}
+    return {"tree": str(tree), "physics_dt": physics_dt, "cpu_s": cpu, "wall_s": wall,
+            "returns": returns}
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ import re
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
+from hoapstack.constants import REFERENCE_PHYSICS_DT, TRAINING_PHYSICS_DT
 from hoapstack.exceptions import HoapError
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.registry import make_config
@@ -61,6 +62,9 @@ class Settings:
         zmp_feedback: beta of the task's controller, the share of measured-ZMP feedback
             in [0, 1] (as ``train --zmp-feedback``; 1: the paper's pure measured-ZMP law);
             None: the controller's default (0.25).
+        physics_dt: the DART physics step the runs train on [s]; None: the training step
+            (``TRAINING_PHYSICS_DT``, 0.5 ms). Every sweep made before this setting
+            trained on 0.2 ms: such a folder resumes with ``physics_dt = 0.0002``.
     """
 
     workers: int = 2
@@ -70,6 +74,7 @@ class Settings:
     backend: str = "dart"
     checkpoint_every: int = 10
     zmp_feedback: float | None = None
+    physics_dt: float | None = None
 
     def __post_init__(self):
         for name in ("workers", "eval_runs", "checkpoint_every"):
@@ -87,6 +92,15 @@ class Settings:
         if beta is not None and (isinstance(beta, bool) or not isinstance(beta, (int, float))
                                  or not 0.0 <= beta <= 1.0):
             raise SweepError(f"setting zmp_feedback must be a number in [0, 1], got {beta!r}")
+        dt = self.physics_dt
+        if dt is not None and (isinstance(dt, bool) or not isinstance(dt, (int, float))
+                               or not dt > 0):
+            raise SweepError(f"setting physics_dt must be a positive number [s], got {dt!r}")
+
+    @property
+    def step(self) -> float:
+        """The physics step the runs train on [s]."""
+        return float(self.physics_dt or TRAINING_PHYSICS_DT)
 
     def as_dict(self) -> dict:
         """The settings as sweep.json holds them; a later setting left at None is left out,
@@ -94,6 +108,9 @@ class Settings:
         out = asdict(self)
         if out["zmp_feedback"] is None:
             del out["zmp_feedback"]
+        out["physics_dt"] = self.step  # the step in use, so a later default cannot slip in
+        if out["physics_dt"] == REFERENCE_PHYSICS_DT:
+            del out["physics_dt"]  # what every sweep made before the setting trained on
         return out
 
 
@@ -235,6 +252,8 @@ class Sweep:
         s = self.settings
         preset = TASKS[p.task]
         options = {} if p.plant_error is None else {"plant_error": p.plant_error}
+        if s.physics_dt is not None:
+            options["physics_dt"] = s.physics_dt
         env = punch_spec(s.backend, options, init_spread=s.init_spread,
                          model_error=p.model_error, task=p.task, contact_fraction=p.ball,
                          zmp_feedback=s.zmp_feedback)

@@ -89,14 +89,27 @@ class SharedPools:
         self.pools = {}
 
 
+def _differences(held: dict, spec: dict) -> str:
+    """Which axes and settings of a folder's sweep differ from this one, as "name held ->
+    this" (a setting the folder lacks shows as "-")."""
+    out = []
+    for part in ("axes", "settings"):
+        a, b = held.get(part, {}), spec.get(part, {})
+        out += [f"{k} {a.get(k, '-')} -> {b.get(k, '-')}" for k in sorted(set(a) | set(b))
+                if a.get(k) != b.get(k)]
+    return ", ".join(out) or "another layout"
+
+
 def prepare(sweep: Sweep, out: Path) -> list[tuple[Point, Path]]:
     """Write (or check) ``OUT/sweep.json``; the points and their folders."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / SWEEP_FILE
     spec = json.loads(json.dumps(sweep.as_dict()))
     if path.is_file():
-        if json.loads(path.read_text()) != spec:
-            raise SweepError(f"{out} holds a different sweep ({SWEEP_FILE}); use another --out")
+        held = json.loads(path.read_text())
+        if held != spec:
+            raise SweepError(f"{out} holds a different sweep ({SWEEP_FILE}: "
+                             f"{_differences(held, spec)}); use another --out")
     else:
         write_json(path, spec)
     points = sweep.points()

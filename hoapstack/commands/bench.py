@@ -247,6 +247,7 @@ def run_zenoh(args: argparse.Namespace) -> int:
 # -- bench train ------------------------------------------------------------------------
 def _register_train(sub: argparse._SubParsersAction) -> None:
     from hoapstack.bench.baseline import BASELINE
+    from hoapstack.constants import TRAINING_PHYSICS_DT
 
     p = sub.add_parser("train", help="training episodes per core-second against a baseline "
                                      "revision; rollout episodes/s per executor",
@@ -264,7 +265,8 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--probe-episodes", type=positive_int, default=3, metavar="N",
                    help="timed episodes per side and round (default 3)")
     p.add_argument("--physics-dt", type=positive_float, default=None, metavar="S",
-                   help="this tree's physics step [s] (default: its default)")
+                   help="this tree's physics step [s] (default: each tree trains on its own "
+                        f"training step, here {TRAINING_PHYSICS_DT})")
     p.add_argument("--executor", default="", metavar="LIST",
                    help="executors to time too, comma-separated: local, ray (default none)")
     p.add_argument("--episodes", type=positive_int, default=8,

@@ -8,14 +8,13 @@ Example::
 
 A sweep file (TOML) holds ``[axes]`` (algos, seeds, model_errors, plant_errors, tasks,
 ball_placements, episodes; seeds as a list or a range "0-4") and ``[settings]`` (workers,
-eval_runs, init_spread, cma_popsize, backend, checkpoint_every, zmp_feedback), optionally
-``out``; flags override it. One
-folder per run under OUT/runs; run the same command again to resume (complete runs are
-skipped, an interrupted one continues from its checkpoint). Start the same command more
-than once (on one host or on hosts sharing OUT) and the processes share the runs. At the
-end: OUT/results.json,
-OUT/results.md (mean +- std over seeds per condition) and OUT/momentum_curve.png,
-OUT/learning_curve.png (Fig. 5, a std band per condition).
+eval_runs, init_spread, cma_popsize, backend, checkpoint_every, zmp_feedback, physics_dt),
+optionally ``out``; flags override it. One folder per run under OUT/runs; run the same
+command again to resume (complete runs are skipped, an interrupted one continues from its
+checkpoint). Start the same command more than once (on one host or on hosts sharing OUT)
+and the processes share the runs. At the end: OUT/results.json, OUT/results.md (mean +- std
+over seeds per condition) and OUT/momentum_curve.png, OUT/learning_curve.png (Fig. 5, a std
+band per condition).
 """
 
 from __future__ import annotations
@@ -30,6 +29,7 @@ from hoapstack.commands.common import (
     add_executor_arguments,
     add_zmp_feedback_argument,
     executor_choice,
+    positive_float,
     positive_int,
     print_json,
 )
@@ -53,6 +53,9 @@ def register(sub) -> None:
     p.add_argument("--cma-popsize", type=positive_int,
                    help="CMA-ES population (default 17)")
     add_zmp_feedback_argument(p, "the controller's, 0.25")
+    p.add_argument("--physics-dt", type=positive_float, metavar="S",
+                   help="the DART physics step the runs train on [s] (default 0.0005, the "
+                        "training step; 0.0002: the reference, as sweeps before this option)")
     p.add_argument("--out", type=Path, help="sweep folder (default: sweep_out)")
     p.add_argument("--json", action="store_true", help="print the per-condition results as JSON")
     add_executor_arguments(p)
@@ -84,7 +87,8 @@ def make_sweep(args) -> tuple[Sweep, Path]:
     file_settings = data.get("settings", {})
     settings = replace_settings(Settings(), **file_settings)
     settings = replace_settings(settings, workers=args.workers, eval_runs=args.eval_runs,
-                                cma_popsize=args.cma_popsize, zmp_feedback=args.zmp_feedback)
+                                cma_popsize=args.cma_popsize, zmp_feedback=args.zmp_feedback,
+                                physics_dt=args.physics_dt)
     out = args.out or Path(data.get("out", "sweep_out"))
     return Sweep.make(axes, settings), out
 

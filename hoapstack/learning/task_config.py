@@ -10,8 +10,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+from hoapstack.constants import TRAINING_PHYSICS_DT
 from hoapstack.exceptions import HoapError
-from hoapstack.hal.registry import make_config
+from hoapstack.hal.registry import config_class, make_config
 from hoapstack.learning.presets import DEFAULT_TASK, TASKS
 from hoapstack.learning.rollout import EnvSpec
 from hoapstack.model_errors import resolve
@@ -122,16 +123,28 @@ def env_options(task_dict: dict, model_error: object = "nominal",
     return out
 
 
+def training_options(backend: str, backend_options: dict | None = None) -> dict:
+    """``backend_options`` with the training step :data:`TRAINING_PHYSICS_DT` added when the
+    backend has a ``physics_dt`` and neither it nor another servo model was given."""
+    options = dict(backend_options or {})
+    known = {f.name for f in fields(config_class(backend))}
+    if ("physics_dt" in known and "physics_dt" not in options
+            and options.get("servo_model", "explicit") == "explicit"):
+        options["physics_dt"] = TRAINING_PHYSICS_DT
+    return options
+
+
 def punch_spec(backend: str = "dart", backend_options: dict | None = None,
                init_spread: float = 0.0, model_error: object = "nominal",
                task: str = DEFAULT_TASK, contact_fraction: float | None = None,
                zmp_feedback: float | None = None) -> EnvSpec:
     """The training environment: the preset ``task`` (:data:`~.presets.TASKS`) on
-    ``backend`` with ``backend_options``, the controller's model wrong by ``model_error``
-    and its ZMP feedback share ``zmp_feedback`` (None: the controller's default), starts
-    spread by ``init_spread`` [m], the ball at ``contact_fraction`` of the stroke (None:
-    the task's); all checked here, before any worker starts."""
-    options = dict(backend_options or {})
+    ``backend`` with ``backend_options`` (on the training step: :func:`training_options`),
+    the controller's model wrong by ``model_error`` and its ZMP feedback share
+    ``zmp_feedback`` (None: the controller's default), starts spread by ``init_spread``
+    [m], the ball at ``contact_fraction`` of the stroke (None: the task's); all checked
+    here, before any worker starts."""
+    options = training_options(backend, backend_options)
     make_config(backend, **options)
     resolve(model_error)
     if task not in TASKS:

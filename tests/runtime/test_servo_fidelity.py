@@ -1,16 +1,18 @@
-"""The explicit servo on 0.5 ms steps behaves like the 0.2 ms reference servo; the implicit
-servo does not, and the fidelity check says why (hoapstack.bench.fidelity)."""
+"""The explicit servo on 0.5 ms steps (training's) behaves like the 0.2 ms reference servo;
+the implicit servo does not, and the fidelity check says why (hoapstack.bench.fidelity)."""
 
 from __future__ import annotations
 
 import pytest
 
 from hoapstack.bench import fidelity
+from hoapstack.constants import TRAINING_PHYSICS_DT
 from hoapstack.wholebody.safety import SafetyLimits
 
-# slow (about a minute: three measurements of push, punch and eval): the 0.5 ms step and the
-# implicit servo are opt-in; `hoapstack bench fidelity` makes the same check by hand
-pytestmark = [pytest.mark.timeout(900), pytest.mark.slow]
+# the 0.5 ms step is the training step (hoapstack.constants.TRAINING_PHYSICS_DT): its test
+# runs in the default suite (about a minute: push, punch and eval on both settings); the
+# implicit servo's stays slow; `hoapstack bench fidelity` makes the same check by hand
+pytestmark = [pytest.mark.timeout(900)]
 
 REFERENCE = fidelity.REFERENCE  # the explicit PD at 0.2 ms
 
@@ -20,10 +22,10 @@ def reference():
     return fidelity.measure(REFERENCE, runs=2)
 
 
-def test_the_half_millisecond_step_passes_against_the_reference(reference):
+def test_the_training_step_passes_against_the_reference(reference):
     """Push and punch survive, ball momentum within 2 %, eval of learned.npz within 3 %,
     no chatter; saturated time at the limit within a factor 2 of the reference's."""
-    candidate = fidelity.measure({"physics_dt": 5e-4}, runs=2)
+    candidate = fidelity.measure({"physics_dt": TRAINING_PHYSICS_DT}, runs=2)
     ok = fidelity.verdict(candidate, reference, SafetyLimits().chatter_max)
     assert all(ok.values()), ok
     punch, ref = candidate["punch"], reference["punch"]
@@ -32,6 +34,7 @@ def test_the_half_millisecond_step_passes_against_the_reference(reference):
     assert candidate["push"]["saturated_s"] <= 2.0 * reference["push"]["saturated_s"] + 1e-3
 
 
+@pytest.mark.slow
 def test_the_implicit_servo_fails_and_the_check_names_the_chatter(reference):
     """DART's implicit joint damper at 1 ms: wrong statics and a chattering start, which the
     safety monitor trips on; the check fails on chatter and on the punch."""
