@@ -10,9 +10,11 @@ than ``max_body_speed``:
     \\lVert v \\rVert > v_{max}
 
 Each raises :class:`~hoapstack.hal.exceptions.SimulationDiverged` naming the
-joint or body. DART 6.20 itself survives a NaN state (it logs warnings and
-zeroes the non-finite accelerations; tests/hal/dart/test_backend.py sets a NaN
-joint velocity), and the backend stops stepping DART once a check fails.
+joint or body. Every tick first asks the compiled :func:`diverged` whether any of them
+holds (one call); only then does :func:`check` look for which, in numpy. DART 6.20
+itself survives a NaN state (it logs warnings and zeroes the non-finite accelerations;
+tests/hal/dart/test_backend.py sets a NaN joint velocity), and the backend stops stepping
+DART once a check fails.
 """
 
 from __future__ import annotations
@@ -21,9 +23,36 @@ import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from numba import njit
 
 from hoapstack.hal.dart.tick import TickState
 from hoapstack.hal.exceptions import SimulationDiverged
+
+
+@njit(cache=True)
+def diverged(p: np.ndarray, v: np.ndarray, dq: np.ndarray, target_p: np.ndarray,
+             target_v: np.ndarray, max_joint_speed: float, max_body_speed: float) -> bool:
+    """Whether any check of the module docstring fails: p, v not finite, max |q'_i| above
+    ``max_joint_speed``, |v_torso| = |v[3:6]| or |v_target| above ``max_body_speed``, or
+    the target not finite (empty target arrays: no target)."""
+    if not (np.isfinite(p).all() and np.isfinite(v).all()):
+        return True
+    if np.abs(dq).max() > max_joint_speed or np.linalg.norm(v[3:6]) > max_body_speed:
+        return True
+    if len(target_v) and not (np.isfinite(target_p).all() and np.isfinite(target_v).all()):
+        return True
+    return len(target_v) > 0 and np.linalg.norm(target_v) > max_body_speed
+
+
+_NONE = np.zeros(0)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`diverged`."""
+    z = np.zeros(3)
+    z.setflags(write=False)  # the fetched state's arrays are read-only
+    diverged(np.zeros(6), np.zeros(6), z, z, z, 1.0, 1.0)
+    diverged(np.zeros(6), np.zeros(6), z, _NONE, _NONE, 1.0, 1.0)
 
 
 def check(state: TickState, t: float, *, max_joint_speed: float, max_body_speed: float,
@@ -41,6 +70,9 @@ def check(state: TickState, t: float, *, max_joint_speed: float, max_body_speed:
         target_name: what the target is called in the message ("ball", "car").
     """
     p, v = state.positions, state.velocities
+    target_p, target_v = state.target if state.target is not None else (_NONE, _NONE)
+    if not diverged(p, v, state.dq, target_p, target_v, max_joint_speed, max_body_speed):
+        return
     finite = np.isfinite(p) & np.isfinite(v)
     if not finite.all():
         bad = int(np.flatnonzero(~finite)[0])

@@ -99,6 +99,7 @@ class Simulation:
             self.target = add_target(world, config.target, config.ball, config.car,
                                      robot.getBodyNode("r_forearm"), fist)
         self.contact_bodies = named_bodies(world, _CONTACT_NAMES)
+        divergence.warm_up()  # compile (or load) the per-tick check before the first tick
         self.tau_c = np.zeros(robot.getNumDofs())  # constraint forces, mean over a tick [N, N m]
         self.q_start = q0.copy()
         self.q_start.setflags(write=False)

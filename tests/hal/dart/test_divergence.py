@@ -65,3 +65,29 @@ def test_the_car_is_named_as_the_car():
         check(_state(target=(np.zeros(3), np.array([25.0, 0.0, 0.0]))), 0.001,
               max_joint_speed=100.0, max_body_speed=20.0, joint_names=JOINTS,
               dof_name=lambda i: "torso", target_name="car")
+
+
+def test_the_compiled_test_says_diverged_exactly_when_a_check_fails():
+    """diverged() (the one call each tick makes) against the checks' numpy: random states
+    with non-finite entries, fast joints, a fast torso or target, with and without one."""
+    from hoapstack.hal.dart.divergence import _NONE, diverged
+
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        p, v = rng.normal(size=9), rng.normal(size=9) * rng.choice([1.0, 60.0])
+        for a in (p, v):
+            if rng.random() < 0.15:
+                a[rng.integers(9)] = rng.choice([np.nan, np.inf, -np.inf])
+        target = None
+        if rng.random() < 0.7:
+            target = (rng.normal(size=3), rng.normal(size=3) * rng.choice([1.0, 15.0]))
+            if rng.random() < 0.1:
+                target[rng.integers(2)][rng.integers(3)] = np.nan
+        state = _state(p, v, target)
+        try:
+            _check(state)
+            failed = False
+        except SimulationDiverged:
+            failed = True
+        tp, tv = target if target is not None else (_NONE, _NONE)
+        assert diverged(p, v, state.dq, tp, tv, 100.0, 20.0) == failed

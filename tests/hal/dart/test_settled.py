@@ -79,10 +79,10 @@ def test_a_configured_world_compiles_nothing_in_its_loop():
     where no earlier test has compiled them."""
     script = """
 from hoapstack.hal import sensor_models
-from hoapstack.hal.dart import sensors, servo
+from hoapstack.hal.dart import divergence, sensors, servo
 from hoapstack.hal.dart.backend import DartBackend
 compiled = [servo.pd_torques, sensors.leg_wrenches, sensor_models.corner_forces,
-            sensor_models.bilinear_split, sensor_models.imu_sample]
+            sensor_models.bilinear_split, sensor_models.imu_sample, divergence.diverged]
 backend = DartBackend()
 backend.configure()
 backend.activate()
