@@ -2,7 +2,7 @@
 
     python tools/paper_results.py --main runs/main --placement runs/placement \
         [--paper runs/paper] --out docs/figures [--export examples/learned.npz] \
-        [--zmp-feedback 1.0[,0.01]]
+        [--zmp-feedback 1.0[,0.01]] [--reference-eval]
 
 Prints the Markdown rows (5-run mean +- std of each figure, the 95 % interval of the mean) and
 writes: fig5_momentum.png (the paper's Fig. 5: per condition the mean over runs of the
@@ -14,7 +14,9 @@ Fig. 8 from five starts): the shipped examples/learned.npz. ``--zmp-feedback BET
 evaluates every run of the main sweep again (5 runs from +-10 mm starts, its own model error)
 with the controller's measured-ZMP share set to BETA (1.0: the pure measured-ZMP law) and,
 if given, the ZMP compensation's gain to K (default 0.05; at beta 1 that gain rocks the
-robot at 8 Hz, docs/learning.md).
+robot at 8 Hz, docs/learning.md). ``--reference-eval`` evaluates them again on the 0.2 ms
+reference step (for runs trained on the 0.5 ms training step, whose sweep evaluated them
+on that step).
 """
 
 from __future__ import annotations
@@ -155,9 +157,11 @@ def export(folder: Path, runs: list[dict], med: dict, out: Path) -> dict:
                   [r["returns"] for r in runs], [r["momentum"] for r in runs], meta, workers=2)
 
 
-def zmp_feedback_rows(by: dict[str, list[dict]], beta: float, gain: float) -> list[dict]:
-    """Every run's learned.npz evaluated again with the measured-ZMP share ``beta`` and the
-    compensation gain ``gain``."""
+def reevaluated_rows(by: dict[str, list[dict]], label: str, beta: float | None = None,
+                     gain: float | None = None) -> list[dict]:
+    """Every run's learned.npz evaluated again (5 runs from +-10 mm starts, its own model
+    error) on the backend's default step, the 0.2 ms reference; with ``beta`` the
+    controller's measured-ZMP share and with ``gain`` the compensation gain set too."""
     from dataclasses import replace
 
     from hoapstack.learning.evaluate import evaluate, learned_task
@@ -169,12 +173,13 @@ def zmp_feedback_rows(by: dict[str, list[dict]], beta: float, gain: float) -> li
         for r in runs:
             policy, spec = learned_task(r["folder"] / "learned.npz", "dart", {},
                                         r["point"]["model_error"], zmp_feedback=beta)
-            controller = ControllerConfig(zmp_feedback=beta, zmp_gain=gain)
-            spec = replace(spec, options=spec.options | {"controller": controller})
+            if gain is not None:
+                controller = ControllerConfig(zmp_feedback=beta, zmp_gain=gain)
+                spec = replace(spec, options=spec.options | {"controller": controller})
             figures.append(evaluate(policy, spec, 5, EVAL_SPREAD, workers=2).as_dict())
-            print(f"  {r['folder'].name}: beta {beta}: {figures[-1]['momentum_learned']:.4f} "
+            print(f"  {r['folder'].name}: {label}: {figures[-1]['momentum_learned']:.4f} "
                   f"kg m/s, falls {figures[-1]['fell_rate']:.2f}", file=sys.stderr)
-        rows.append({"condition": f"{condition} beta={beta:g} k={gain:g}", "runs": len(runs),
+        rows.append({"condition": f"{condition} {label}", "runs": len(runs),
                      "episodes": runs[0]["episodes"], "plateau_episode": "-",
                      "train_return_50": stats([np.nan]), "train_fall_rate": stats([np.nan]),
                      **{k: stats([f[k] for f in figures])
@@ -206,6 +211,9 @@ def main() -> int:
     p.add_argument("--export", type=Path, help="write the median nominal run's policy here")
     p.add_argument("--zmp-feedback", type=blend, metavar="BETA[,K]",
                    help="evaluate the main runs again with this measured-ZMP share (and gain)")
+    p.add_argument("--reference-eval", action="store_true",
+                   help="evaluate the main runs again on the 0.2 ms reference step (runs "
+                        "trained on the training step: their sweep evaluated on it)")
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     summary = {}
@@ -231,8 +239,14 @@ def main() -> int:
                 done = export(folder, nominal, med, args.export)
                 print(f"exported {done['out']}: momentum {done['momentum_learned']:.4f} "
                       f"kg m/s (initial {done['momentum_initial']:.4f})")
+            if args.reference_eval:
+                rows = reevaluated_rows(by, "reference")
+                print("\nmain, evaluated on the 0.2 ms reference:\n")
+                print_rows(rows)
+                summary["reference_eval"] = rows
             if args.zmp_feedback is not None:
-                rows = zmp_feedback_rows(by, *args.zmp_feedback)
+                beta, gain = args.zmp_feedback
+                rows = reevaluated_rows(by, f"beta={beta:g} k={gain:g}", beta, gain)
                 print(f"\nmain, evaluated with zmp_feedback {args.zmp_feedback}:\n")
                 print_rows(rows)
                 summary["zmp_feedback"] = rows

@@ -9,6 +9,10 @@ Example::
     hoapstack train --backend dart --task paper         # the paper's timing and stroke
     hoapstack train --backend dart --zmp-feedback 1     # the pure measured-ZMP law
 
+On DART the runs train on 0.5 ms physics steps (``hoapstack.constants.TRAINING_PHYSICS_DT``:
+it passes ``hoapstack bench fidelity`` and is 1.5x faster per core, docs/speed.md) unless
+``--physics-dt`` is given (0.0002: the reference, which ``eval``, ``sim`` and ``deploy`` use).
+
 Progress (episode reward and ball momentum, 50-episode means) goes to stderr.
 The run folder (default: next to --out, ``<out stem>_run``) gets checkpoint.pkl
 and the PNGs: learning_curve, momentum_curve, policy, com_trajectories.
@@ -44,10 +48,13 @@ from hoapstack.learning.train import (
     saved_config,
 )
 
+_STEP_NOTE = ("On DART it trains on 0.5 ms physics steps unless --physics-dt is given "
+              "(0.0002: the reference, which eval, sim and deploy use).")
+
 
 def register(sub) -> None:
     p = sub.add_parser("train", help="learn the CoM policy for the ball punch",
-                       description=__doc__.split("\n\n")[0])
+                       description=__doc__.split("\n\n")[0] + " " + _STEP_NOTE)
     p.add_argument("--algo", choices=tuple(ALGOS), default="ac",
                    help="ac: the paper's actor-critic (default); cmaes: CMA-ES")
     p.add_argument("--episodes", type=positive_int,
