@@ -251,7 +251,9 @@ class Sweep:
 
         s = self.settings
         preset = TASKS[p.task]
-        options = {} if p.plant_error is None else {"plant_error": p.plant_error}
+        options: dict[str, object] = {}
+        if p.plant_error is not None:
+            options["plant_error"] = p.plant_error
         if s.physics_dt is not None:
             options["physics_dt"] = s.physics_dt
         env = punch_spec(s.backend, options, init_spread=s.init_spread,

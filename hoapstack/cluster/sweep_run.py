@@ -210,18 +210,22 @@ def run_point(sweep: Sweep, p: Point, folder: Path, pools: SharedPools, bar,
     trainer.train(progress=False, stop_after=stop_after, pool=pools, on_batch=on_batch)
     if not trainer.finished:
         return None, batches[0]
+    from hoapstack.learning.task import evaluation_spec, training_step  # the task: only now
+
     s, h = sweep.settings, trainer.history
     summary = finish(folder / "learned.npz", run_dir, trainer.deterministic_policy(),
-                     config.env, [h.returns], [h.momentum],
+                     evaluation_spec(config.env), [h.returns], [h.momentum],
                      meta={"algo": config.algo, "seed": config.seed, "episodes": trainer.done,
                            "model_error": p.model_error, "sweep_point": folder.name,
+                           "train_physics_dt": training_step(config.env),
                            "train_wall_s": h.wall_s}, workers=s.workers, starts=(0.0,),
                      pool=pools)
     # evaluated as `hoapstack eval` does (its starts, the learned file's policy), on the
-    # training environment: every evaluation run sets its start, so the training spread
-    # is unused, and the training's workers (on a full cluster: its CPUs) serve again
+    # training environment's robot and task but the reference simulation (evaluation_spec):
+    # every evaluation run sets its start, so the training spread is unused, and the
+    # training's workers (on a full cluster: its CPUs) serve again
     policy = load_learned(folder / "learned.npz").policy()
-    ev = evaluate(policy, config.env, s.eval_runs, EVAL_SPREAD, s.workers,
+    ev = evaluate(policy, evaluation_spec(config.env), s.eval_runs, EVAL_SPREAD, s.workers,
                   pool=pools).as_dict()
     result = {"name": folder.name, "condition": p.condition(sweep.axis_names),
               "point": asdict(p), "episodes": trainer.done, "eval": ev,

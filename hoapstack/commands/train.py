@@ -143,14 +143,18 @@ def run(args) -> int:
     # best of R runs would flatter the learner; the paper reports means over runs)
     best = median_run(trainers, lambda tr: mean_recent(tr.history.momentum))
     c = best.config
-    print("recording the learned policy and writing the pictures ...", file=sys.stderr)
-    summary = finish(args.out, run_dir, best.deterministic_policy(), c.env,
+    print("recording the learned policy (on the reference simulation) and writing the "
+          "pictures ...", file=sys.stderr)
+    from hoapstack.learning.task import evaluation_spec, training_step  # only when run
+
+    summary = finish(args.out, run_dir, best.deterministic_policy(), evaluation_spec(c.env),
                      [tr.history.returns for tr in trainers],
                      [tr.history.momentum for tr in trainers],
                      meta={"algo": c.algo, "seed": c.seed, "episodes": best.done,
                            "runs": len(trainers), "workers": c.workers,
                            "model_error": c.env.options.get("model_error", "nominal"),
                            "plant_error": _plant_error(c.env),
+                           "train_physics_dt": training_step(c.env),
                            "train_wall_s": best.history.wall_s}, workers=c.workers, pool=pool)
     summary |= {"episodes": best.done, "runs": len(trainers), "seed": c.seed,
                 "exported": "median run by final_momentum_50",

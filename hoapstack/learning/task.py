@@ -78,7 +78,10 @@ from hoapstack.learning.task_config import (  # noqa: F401  (re-exported: the ta
     TaskError,
     check_zmp_feedback,
     env_options,
+    evaluation_spec,
     punch_spec,
+    training_options,
+    training_step,
 )
 from hoapstack.model import Hoap2Model
 from hoapstack.model_errors import describe

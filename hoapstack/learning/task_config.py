@@ -8,7 +8,7 @@ The environment itself is :class:`hoapstack.learning.task.PunchEnv`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 from hoapstack.constants import TRAINING_PHYSICS_DT
 from hoapstack.exceptions import HoapError
@@ -132,6 +132,30 @@ def training_options(backend: str, backend_options: dict | None = None) -> dict:
             and options.get("servo_model", "explicit") == "explicit"):
         options["physics_dt"] = TRAINING_PHYSICS_DT
     return options
+
+
+_FIDELITY = ("physics_dt", "servo_model")  # how the backend simulates, not what it is
+
+
+def training_step(spec: EnvSpec) -> float | None:
+    """The physics step a training environment runs on [s] (None: the backend's own)."""
+    return spec.options.get("backend_options", {}).get("physics_dt")
+
+
+def evaluation_spec(spec: EnvSpec) -> EnvSpec:
+    """A training environment for evaluation: on the backend's own simulation (the 0.2 ms
+    reference on DART), not the training step; the robot (plant errors) and the task are
+    the training's. ``hoapstack eval`` of the learned file gives the same figures, and the
+    file's nominal run is the reference's (its task names that step; the training's is in
+    its meta, ``train_physics_dt``)."""
+    options = dict(spec.options)
+    backend = {k: v for k, v in options.get("backend_options", {}).items()
+               if k not in _FIDELITY}
+    if backend:
+        options["backend_options"] = backend
+    else:
+        options.pop("backend_options", None)
+    return replace(spec, options=options)
 
 
 def punch_spec(backend: str = "dart", backend_options: dict | None = None,

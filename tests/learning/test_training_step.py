@@ -54,3 +54,19 @@ def test_a_folder_from_before_the_setting_resumes_only_on_the_reference_step(tmp
 def test_a_bad_sweep_step_is_refused():
     with pytest.raises(SweepError, match="physics_dt must be a positive number"):
         Settings(physics_dt=-1.0)
+
+
+def test_evaluation_drops_the_training_step_and_keeps_the_robot():
+    """A run is evaluated (and its nominal run recorded) on the reference simulation, on the
+    robot and task it trained on."""
+    from hoapstack.learning.task import evaluation_spec, training_step
+
+    spec = punch_spec("dart", {"plant_error": "tip_mass_x2"}, model_error="tip_mass_x2")
+    assert training_step(spec) == TRAINING_PHYSICS_DT
+    ev = evaluation_spec(spec)
+    assert ev.options["backend_options"] == {"plant_error": "tip_mass_x2"}
+    assert training_step(ev) is None and ev.options["model_error"] == "tip_mass_x2"
+    assert ev.options["task"] == spec.options["task"]
+    implicit = evaluation_spec(punch_spec("dart", {"servo_model": "implicit"}))
+    assert "backend_options" not in implicit.options
+    assert PunchEnv(**ev.options).task_dict()["physics_dt"] == pytest.approx(REFERENCE_PHYSICS_DT)

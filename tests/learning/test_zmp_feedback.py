@@ -6,6 +6,7 @@ import pytest
 
 from hoapstack.cli import main
 from hoapstack.cluster.sweep import Settings, Sweep, SweepError
+from hoapstack.constants import REFERENCE_PHYSICS_DT
 from hoapstack.learning import export as ex
 from hoapstack.learning.evaluate import learned_task
 from hoapstack.learning.features import RbfFeatures
@@ -23,7 +24,11 @@ class _ZmpTrace(PunchEnv):
 
 
 def _still_zmp(zmp_feedback):
-    env = _ZmpTrace(**punch_spec("dart", task="short", zmp_feedback=zmp_feedback).options)
+    # the controller's law on the reference simulation (the training step rocks out of the
+    # short task's stance sooner at beta = 1: the pure law is the unstable case)
+    spec = punch_spec("dart", {"physics_dt": REFERENCE_PHYSICS_DT}, task="short",
+                      zmp_feedback=zmp_feedback)
+    env = _ZmpTrace(**spec.options)
     env.trace = []
     env.reset(seed=0, options={"com_offset": 0.0})
     while True:
