@@ -41,7 +41,7 @@ after it was written.
 from __future__ import annotations
 
 from collections import deque
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,8 +50,6 @@ from hoapstack.constants import TICK
 from hoapstack.hal.backend import Backend
 from hoapstack.hal.capabilities import HasBall, Paced, Pushable, ServoStatistics, StartPosture
 from hoapstack.hal.dart.pacing import WallClockPacer
-from hoapstack.hal.dart.servo import ServoLaw
-from hoapstack.hal.dart.simulation import Simulation
 from hoapstack.hal.dart.targets import BallConfig
 from hoapstack.hal.dart.world import DartConfig
 from hoapstack.hal.exceptions import HalError
@@ -59,6 +57,11 @@ from hoapstack.hal.plant_errors import resolve_plant
 from hoapstack.hal.sensor_noise import SensorNoise
 from hoapstack.hal.types import GroundTruth, Health, JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
+
+if TYPE_CHECKING:  # the world and its compiled kernels load at configure (_on_configure),
+    # not when a command line's parser reads DartConfig's options
+    from hoapstack.hal.dart.servo_law import ServoLaw
+    from hoapstack.hal.dart.simulation import Simulation
 
 REALTIME_SLACK = 0.02  # [s] behind schedule before real-time pacing restarts from now
 
@@ -97,6 +100,8 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
 
     # -- the lifecycle -----------------------------------------------------------
     def _on_configure(self) -> None:
+        from hoapstack.hal.dart.simulation import Simulation  # the world: only now
+
         self._pacer = WallClockPacer(TICK, REALTIME_SLACK)  # late ticks count from here
         self._sim = Simulation(self.model, self.config, self._start_posture())
         self._servo = self._sim.servo

@@ -36,7 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from hoapstack.hal.dart.servo import ServoLaw, ServoModel
+from hoapstack.hal.dart.servo import ServoModel
+from hoapstack.hal.dart.servo_law import ServoLaw
 
 
 class ImplicitServoLaw(ServoLaw):

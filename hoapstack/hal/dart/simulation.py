@@ -32,13 +32,14 @@ import numpy as np
 import pinocchio as pin
 
 from hoapstack.constants import GRAVITY_VECTOR, REFERENCE_PHYSICS_DT, TICK
-from hoapstack.hal.dart import divergence, settled
 from hoapstack.hal.dart.friction import check_stable, joint_friction
 from hoapstack.hal.dart.implicit_servo import ImplicitServoLaw
 from hoapstack.hal.dart.sensors import WORLD, SoleForceSensors
-from hoapstack.hal.dart.servo import ServoLaw, scaled_gains
+from hoapstack.hal.dart.servo import scaled_gains
+from hoapstack.hal.dart.servo_law import ServoLaw
+from hoapstack.hal.dart.state import divergence, settled
+from hoapstack.hal.dart.state.tick import Readings, TickState
 from hoapstack.hal.dart.targets import Target, add_target
-from hoapstack.hal.dart.tick import Readings, TickState
 from hoapstack.hal.dart.world import DartConfig, build_robot, make_floor, named_bodies
 from hoapstack.hal.exceptions import HalError, SimulationDiverged
 from hoapstack.hal.plant_errors import resolve_plant

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hoapstack.hal.dart.divergence import check
-from hoapstack.hal.dart.tick import TickState
+from hoapstack.hal.dart.state.divergence import check
+from hoapstack.hal.dart.state.tick import TickState
 from hoapstack.hal.exceptions import SimulationDiverged
 
 JOINTS = ("a", "b", "c")
@@ -70,7 +70,7 @@ def test_the_car_is_named_as_the_car():
 def test_the_compiled_test_says_diverged_exactly_when_a_check_fails():
     """diverged() (the one call each tick makes) against the checks' numpy: random states
     with non-finite entries, fast joints, a fast torso or target, with and without one."""
-    from hoapstack.hal.dart.divergence import _NONE, diverged
+    from hoapstack.hal.dart.state.divergence import _NONE, diverged
 
     rng = np.random.default_rng(0)
     for _ in range(400):

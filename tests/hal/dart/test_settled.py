@@ -8,8 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from hoapstack.hal.dart import settled
 from hoapstack.hal.dart.backend import DartBackend
+from hoapstack.hal.dart.state import settled
 from hoapstack.hal.dart.targets import BallConfig
 from hoapstack.hal.types import JointCommand
 from hoapstack.model import Hoap2Model
@@ -79,9 +79,10 @@ def test_a_configured_world_compiles_nothing_in_its_loop():
     where no earlier test has compiled them."""
     script = """
 from hoapstack.hal import sensor_models
-from hoapstack.hal.dart import divergence, sensors, servo
+from hoapstack.hal.dart import sensors, servo_law
+from hoapstack.hal.dart.state import divergence
 from hoapstack.hal.dart.backend import DartBackend
-compiled = [servo.pd_torques, sensors.leg_wrenches, sensor_models.corner_forces,
+compiled = [servo_law.pd_torques, sensors.leg_wrenches, sensor_models.corner_forces,
             sensor_models.bilinear_split, sensor_models.imu_sample, divergence.diverged]
 backend = DartBackend()
 backend.configure()

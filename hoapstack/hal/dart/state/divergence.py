@@ -25,7 +25,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from numba import njit
 
-from hoapstack.hal.dart.tick import TickState
+from hoapstack.hal.dart.state.tick import TickState
 from hoapstack.hal.exceptions import SimulationDiverged
 
 
@@ -41,7 +41,7 @@ def diverged(p: np.ndarray, v: np.ndarray, dq: np.ndarray, target_p: np.ndarray,
         return True
     if len(target_v) and not (np.isfinite(target_p).all() and np.isfinite(target_v).all()):
         return True
-    return len(target_v) > 0 and np.linalg.norm(target_v) > max_body_speed
+    return bool(len(target_v) > 0 and np.linalg.norm(target_v) > max_body_speed)
 
 
 _NONE = np.zeros(0)
