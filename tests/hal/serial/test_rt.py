@@ -76,7 +76,9 @@ def test_paced_loop_keeps_its_period_in_the_backend_state(tmp_path, model, calib
                 b.step()
             s = b.loop.summary()
     assert s.ticks == 300
-    periods_ok = s.period_p50_us >= 1000.0 - 1e-6
+    # deadlines are t_0 + k dt on perf_counter: after hours of uptime the clock's float
+    # spacing shows as periods some ns short of 1 ms (measured 999.999997 us after 9 h)
+    periods_ok = s.period_p50_us >= 1000.0 - 0.01
     assert periods_ok and s.period_max_us >= s.period_p50_us
     assert s.exec_p50_us < s.period_p50_us  # the work fits the period (the rest is waiting)
 
