@@ -146,6 +146,11 @@ class RobotNode:
         self.config, self.task_dict = config, task
         self.inbox = Inbox()
         self._recording: Any = None  # (context, RecordingTap) while recording
+        # a received payload is counted and recorded under one lock, and none is taken once
+        # the run has stopped (stop_recording): the summary's counts are the file's
+        self._rx = threading.Lock()
+        self._rx_closed = False
+        self.commands_after_stop = 0  # valid commands that arrived after the run stopped
         self._clock: Any = lambda: 0.0  # robot clock [s] for the recorded messages
         self._inbox_command = self.inbox.on_command
         self.inbox.on_command = self._on_command  # type: ignore[method-assign]  # recorded
@@ -195,32 +200,42 @@ class RobotNode:
         wire.on_status = lambda msg: tap.recorder.record(ch.STATUS, msg, clock())
 
     def _on_command(self, cmd: ComVelocityCommand) -> None:
-        """A valid command from Zenoh's thread: to the inbox, and recorded with its receipt."""
-        self._inbox_command(cmd)
-        rec = self._recording
-        if rec is not None:
-            rec[1].recorder.command(cmd.encode(), cmd, self._clock(),
-                                    age=time.time() - cmd.stamp)  # stamps are wall clock
+        """A valid command from Zenoh's thread: to the inbox, and recorded with its receipt
+        (after the run has stopped: only counted in ``commands_after_stop``)."""
+        with self._rx:
+            if self._rx_closed:
+                self.commands_after_stop += 1
+                return
+            self._inbox_command(cmd)
+            rec = self._recording
+            if rec is not None:
+                rec[1].recorder.command(cmd.encode(), cmd, self._clock(),
+                                        age=time.time() - cmd.stamp)  # stamps are wall clock
 
     def _on_rejected(self, what: str, err: PayloadRejected) -> None:
         """A rejected payload from Zenoh's thread: counted by the inbox and, recording, an
         event on ``/rejected`` (code, size, the count so far; logged at the receipt's robot
         clock, stamped with the wall clock). Not published: a flood of garbage must not
         become a flood of events on the network."""
-        self._inbox_rejected[what](err)
-        rec = self._recording
-        if rec is None:
-            return
-        counts = self.inbox.rejected if what == "command" else self.inbox.estop_rejected
-        self._rejections += 1
-        text = (f"rejected {what} payload: code={err.code} size={err.size} bytes, "
-                f"{sum(counts.values())} {what} payloads rejected so far: {err.reason}")
-        rec[1].recorder.record(ch.REJECTED, Event(
-            self.wire.robot_id, self._rejections, time.time(), level=LEVELS["WARN"],
-            source="robot/inbox", text=text[:Event.MAX_STRING]), self._clock())
+        with self._rx:
+            if self._rx_closed:
+                return
+            self._inbox_rejected[what](err)
+            rec = self._recording
+            if rec is None:
+                return
+            counts = self.inbox.rejected if what == "command" else self.inbox.estop_rejected
+            self._rejections += 1
+            text = (f"rejected {what} payload: code={err.code} size={err.size} bytes, "
+                    f"{sum(counts.values())} {what} payloads rejected so far: {err.reason}")
+            rec[1].recorder.record(ch.REJECTED, Event(
+                self.wire.robot_id, self._rejections, time.time(), level=LEVELS["WARN"],
+                source="robot/inbox", text=text[:Event.MAX_STRING]), self._clock())
 
     def stop_recording(self) -> None:
-        """Finish the file (idempotent)."""
+        """The run has stopped: take no more payloads, then finish the file (idempotent)."""
+        with self._rx:
+            self._rx_closed = True
         if self._recording is not None:
             ctx, self._recording = self._recording[0], None
             wire = self.wire
@@ -290,6 +305,7 @@ class RobotNode:
         return run | {
             "tick_rate": rate, "rate_fraction": rate * TICK,
             "commands_received": self.inbox.received,
+            "commands_after_stop": self.commands_after_stop,
             "commands_rejected": sum(self.inbox.rejected.values()),
             "commands_rejected_by": dict(self.inbox.rejected),
             "estops_rejected_by": dict(self.inbox.estop_rejected),
