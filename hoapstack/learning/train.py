@@ -38,7 +38,7 @@ CHECKPOINT = "checkpoint.pkl"
 DEFAULT_EPISODES: dict[str, int] = {"ac": 300, "cmaes": 500}
 """The learners by name ("ac": the paper's actor-critic, "cmaes": CMA-ES), with the
 episodes a run takes when not told (the actor-critic's 300 keep the README's main command
-near 10 minutes on 2 cores; the paper trains 2000: :data:`PAPER_EPISODES`)."""
+near 4 minutes on 2 cores; the paper trains 2000: :data:`PAPER_EPISODES`)."""
 PAPER_EPISODES = 2000
 ALGOS = tuple(DEFAULT_EPISODES)
 
