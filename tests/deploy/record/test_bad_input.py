@@ -69,6 +69,19 @@ def test_not_mcap_and_missing_files(tmp_path):
         _run(["log", "plot", str(tmp_path / "none.mcap")])
 
 
+def _chunk_middle(path) -> int:
+    """The byte in the middle of the file's largest chunk, where its CRC covers what the
+    zeros hit. With the file's middle instead the test failed in 1-2 runs of 6 (not every
+    byte of a file is checked: a message index between chunks, for one, is not read by a
+    streaming reader)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    big = max(chunks, key=lambda c: c.chunk_length)
+    return big.chunk_start_offset + big.chunk_length // 2
+
+
 def test_truncated_and_corrupt_files(recorded, tmp_path):
     data = recorded.path.read_bytes()
     cut = tmp_path / "cut.mcap"
@@ -77,8 +90,8 @@ def test_truncated_and_corrupt_files(recorded, tmp_path):
         _run(["log", "export", str(cut), "--npz", "-o", str(tmp_path / "x.npz")])
     assert "truncated" in _one_line(err) and "recover" in str(err.value)
     bad = bytearray(data)
-    middle = len(bad) // 2
-    bad[middle:middle + 64] = bytes(64)  # zeros over the middle of a chunk
+    middle = _chunk_middle(recorded.path)
+    bad[middle:middle + 64] = bytes(64)  # zeros over the middle of a chunk (its CRC'd records)
     corrupt = tmp_path / "corrupt.mcap"
     corrupt.write_bytes(bytes(bad))
     with pytest.raises((CorruptRecording, TruncatedRecording)) as err:
