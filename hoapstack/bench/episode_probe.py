@@ -22,10 +22,21 @@ import time
 from pathlib import Path
 
 
+def training_step() -> float:
+    """The imported tree's training step [s]: ``hoapstack.constants.TRAINING_PHYSICS_DT``, or
+    0 (its backend's default) for a tree from before it (2b8d986 has no constants module)."""
+    import importlib
+
+    try:
+        constants = importlib.import_module("hoapstack.constants")
+    except ImportError:
+        return 0.0
+    return float(getattr(constants, "TRAINING_PHYSICS_DT", 0.0))
+
+
 def main(argv: list[str]) -> dict:
     tree, episodes = Path(argv[0]).resolve(), int(argv[1])
     import hoapstack
-    from hoapstack import constants
 
     imported = Path(hoapstack.__file__).resolve()
     if tree not in imported.parents:
@@ -35,9 +46,7 @@ def main(argv: list[str]) -> dict:
     from hoapstack.learning.task import PunchEnv
     from hoapstack.learning.train import TrainConfig
 
-    # the tree's own training step (0: its backend's default, as before the constant)
-    physics_dt = float(argv[2]) if len(argv) > 2 else getattr(constants, "TRAINING_PHYSICS_DT",
-                                                              0.0)
+    physics_dt = float(argv[2]) if len(argv) > 2 else training_step()
     cfg = TrainConfig()
     policy = GaussianPolicy(cfg.features(), cfg.sigma)
     env = PunchEnv(backend_options={"physics_dt": physics_dt}) if physics_dt else PunchEnv()

@@ -160,3 +160,20 @@ def test_bench_vs_prints_both_trees_figures_side_by_side():
     bad = subprocess.run([sys.executable, str(tool), "no-such-revision", "sim"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+
+
+def test_the_episode_probe_reads_a_tree_without_a_training_step(tmp_path):
+    """A baseline from before hoapstack.constants (2b8d986) trains on its backend's default:
+    the probe's step is 0 there, and this tree's TRAINING_PHYSICS_DT here."""
+    from hoapstack.constants import TRAINING_PHYSICS_DT
+
+    old = tmp_path / "old" / "hoapstack"
+    old.mkdir(parents=True)
+    (old / "__init__.py").write_text("")
+    probe = (ROOT / "hoapstack" / "bench" / "episode_probe.py").read_text()
+    code = probe.replace('if __name__ == "__main__":', "if False:") + "\nprint(training_step())"
+    for tree, step in ((old.parent, 0.0), (ROOT, TRAINING_PHYSICS_DT)):
+        out = subprocess.run([sys.executable, "-c", code], cwd=tree, capture_output=True,
+                             text=True, timeout=60, env={"PYTHONPATH": str(tree), "PATH": ""})
+        assert out.returncode == 0, out.stderr
+        assert float(out.stdout) == step
