@@ -22,15 +22,13 @@ replay_us_p99. ``--key`` (repeatable, dotted for nested keys) chooses others.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from hoapstack.bench.baseline import HERE, BaselineError, source_tree
+from hoapstack.bench.baseline import HERE, BaselineError, run_in_tree, source_tree
 
 DEFAULT_KEYS = {
     "sim": ["tick_us", "dart_step_us", "real_time_factor", "real_time_factor_with_controller"],
@@ -40,13 +38,8 @@ DEFAULT_KEYS = {
 
 def run_bench(tree: Path, bench_args: list[str]) -> dict:
     """``hoapstack bench ... --json`` of ``tree`` in a fresh process; its JSON object."""
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    done = subprocess.run([sys.executable, "-m", "hoapstack.cli", "bench", *bench_args,
-                           "--json"], cwd=tree, env=env, capture_output=True, text=True)
-    if done.returncode != 0:
-        tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
-        raise BaselineError(f"bench {' '.join(bench_args)} on {tree} failed: {tail}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    return run_in_tree(tree, ["-m", "hoapstack.cli", "bench", *bench_args, "--json"],
+                       f"bench {' '.join(bench_args)}")
 
 
 def figure(out: dict, key: str) -> float:

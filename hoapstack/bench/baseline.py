@@ -88,18 +88,29 @@ def _git(repo: Path, *args: str, what: str) -> bytes:
     return done.stdout
 
 
-def probe(tree: Path, episodes: int, physics_dt: float = 0.0) -> dict:
-    """Run :mod:`.episode_probe` on ``tree`` in a fresh process; its JSON result."""
+def run_in_tree(tree: Path, args: list[str], what: str) -> dict:
+    """``python ARGS`` with ``tree`` first on ``PYTHONPATH`` (and as the working folder), in a
+    fresh process of this interpreter; the JSON object its last stdout line holds.
+
+    Raises:
+        BaselineError: the process failed (``what`` and its last stderr line named).
+    """
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         [str(tree)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
-    args = [sys.executable, "-c", PROBE.read_text(), str(tree), str(episodes)]
-    if physics_dt:
-        args.append(repr(physics_dt))
-    done = subprocess.run(args, cwd=tree, env=env, capture_output=True, text=True)
+    done = subprocess.run([sys.executable, *args], cwd=tree, env=env, capture_output=True,
+                          text=True)
     if done.returncode != 0:
         tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
-        raise BaselineError(f"episode probe on {tree} failed: {tail}")
+        raise BaselineError(f"{what} on {tree} failed: {tail}")
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def probe(tree: Path, episodes: int, physics_dt: float = 0.0) -> dict:
+    """Run :mod:`.episode_probe` on ``tree`` in a fresh process; its JSON result."""
+    args = ["-c", PROBE.read_text(), str(tree), str(episodes)]
+    if physics_dt:
+        args.append(repr(physics_dt))
+    return run_in_tree(tree, args, "episode probe")
 
 
 def compare(baseline: Path, episodes: int = 3, rounds: int = 2, physics_dt: float = 0.0,

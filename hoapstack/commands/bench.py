@@ -298,6 +298,8 @@ def run_train(args: argparse.Namespace) -> int:
             raise UsageError(f"--baseline: {err}") from None
     if tree is None and not names:
         raise UsageError("nothing to time: --baseline none and no --executor")
+    from hoapstack.bench import train
+
     out: dict = {}
     timings = (2 * args.rounds if tree is not None else 0) + 2 * len(names)
     with tqdm(total=timings, desc="bench train", unit="timing", file=sys.stderr,
@@ -306,8 +308,6 @@ def run_train(args: argparse.Namespace) -> int:
             out["per_core"] = baseline.compare(tree, args.probe_episodes, args.rounds,
                                                args.physics_dt or 0.0, progress=bar)
         if names:
-            from hoapstack.bench import train
-
             out |= train.measure(names, args.episodes, address=args.ray_address, progress=bar)
     if args.json:
         print_json(out)
@@ -315,8 +315,6 @@ def run_train(args: argparse.Namespace) -> int:
     if "per_core" in out:
         print(baseline.format_report(out["per_core"]))
     if names:
-        from hoapstack.bench import train
-
         print(train.format_report(out))
     return 0
 
