@@ -21,7 +21,7 @@ Stepping: lock-step by default (``step()`` advances one tick at once); with
 randomness, so the same configuration and commands give a bit-identical
 trajectory (:meth:`DartBackend.state_hash`).
 
-Divergence: after every tick the state is checked (:mod:`.divergence`:
+Divergence: after every tick the state is checked (:mod:`.state.divergence`:
 finite, joint speeds below ``max_joint_speed``, torso and ball speeds below
 ``max_body_speed``); a violation raises
 :class:`~hoapstack.hal.exceptions.SimulationDiverged` naming the joint or

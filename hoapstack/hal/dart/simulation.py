@@ -117,7 +117,8 @@ class Simulation:
         self.readings = self._sense(colliding)
 
     def _settle_or_restore(self, q0: np.ndarray) -> frozenset[str] | None:
-        """Settle, or restore this process's settled state of the same world (:mod:`.settled`).
+        """Settle, or restore this process's settled state of the same world
+        (:mod:`.state.settled`).
 
         Returns:
             The bodies in collision after the settle (a restored world has no collision
@@ -132,7 +133,7 @@ class Simulation:
             self._settle()
             state = settled.SettledState.take(self.world, self.tau_c, self._colliding())
             settled.keep(k, state)
-        state.restore(self.world, self.tau_c)  # in the world that settled too (.settled)
+        state.restore(self.world, self.tau_c)  # in the world that settled too (.state.settled)
         return state.colliding
 
     def _settle(self) -> None:
