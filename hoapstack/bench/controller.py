@@ -12,11 +12,16 @@ call (``tick_us_*``: live, with DART's step between ticks evicting caches).
 It then replays the recorded frames through a fresh controller, which
 computes the same commands, timing ticks back to back (``replay_us_*``:
 the hot-cache figure, closer to a deployment loop whose other work is a
-serial exchange). Reports p50, p99, max and mean. A third pass replays the
-frames with timers around the tick's stages (``stages_us``: median per tick
-of kinematics, estimator, IK prepare / task / solve, the IK's total, the
-control step's total; each timer adds its own call, so the stages are
-slightly above their share of the plain tick). ``load_average`` is the
+serial exchange). Reports p50, p99, max and mean. The controller runs its
+compiled tick (the default); the frames are also replayed through the
+readable reference (``Controller(compiled=False)``), timed alike
+(``reference_replay_us_*``), and ``reference_max_diff`` is the largest
+difference of any target or feed-forward rate between the two over the run
+[rad, rad/s] (the goal: <= 1e-9). A last pass replays the frames with timers
+around the compiled tick's stages (``stages_us``: median per tick of the
+kinematics, step 1 (sense), steps 2-5 (balance) and the whole tick; each
+timer adds its own call, so the stages are slightly above their share of
+the plain tick). ``load_average`` is the
 machine's 1/5/15-minute load at the end: on a shared 2-core machine the p99
 mostly measures preemption by other processes. The goal on this project's
 2-core machine is p50 <= 50 us and p99 <= 150 us; figures are measured,
@@ -34,6 +39,7 @@ import numpy as np
 from hoapstack.bench import Progress
 
 GOAL_P50_US, GOAL_P99_US = 50.0, 150.0
+GOAL_MAX_DIFF = 1e-9  # [rad], [rad/s]: the compiled tick against the readable reference
 
 
 def measure(ticks: int = 3000, punch: bool = True, progress: Progress | None = None) -> dict:
@@ -47,7 +53,7 @@ def measure(ticks: int = 3000, punch: bool = True, progress: Progress | None = N
     backend.activate()
     controller = Controller(backend.model,
                             ControllerConfig(punch=PunchParams() if punch else None))
-    times, replay = np.zeros(ticks), np.zeros(ticks)
+    times = np.zeros(ticks)
     clock = time.perf_counter_ns
     frames = []
     for k in range(ticks):
@@ -61,13 +67,12 @@ def measure(ticks: int = 3000, punch: bool = True, progress: Progress | None = N
         if progress is not None and (k + 1) % 100 == 0:
             progress.update(100)
     backend.close()
-    again = Controller(backend.model, controller.config)
-    for k, frame in enumerate(frames):
-        t0 = clock()
-        again.tick(frame)
-        replay[k] = (clock() - t0) * 1e-3
+    replay, commands = replay_times(Controller(backend.model, controller.config), frames)
+    reference, expected = replay_times(Controller(backend.model, controller.config,
+                                                  compiled=False), frames)
     stages = stage_times(Controller(backend.model, controller.config), frames)
-    times, replay = times[1:], replay[1:]  # the first tick builds the controller's world frame
+    # the first tick builds the world frame: not timed
+    times, replay, reference = times[1:], replay[1:], reference[1:]
     return {
         "tick_us_p50": float(np.percentile(times, 50)),
         "tick_us_p99": float(np.percentile(times, 99)),
@@ -76,24 +81,37 @@ def measure(ticks: int = 3000, punch: bool = True, progress: Progress | None = N
         "replay_us_p50": float(np.percentile(replay, 50)),
         "replay_us_p99": float(np.percentile(replay, 99)),
         "replay_us_mean": float(replay.mean()),
+        "reference_replay_us_p50": float(np.percentile(reference, 50)),
+        "reference_replay_us_p99": float(np.percentile(reference, 99)),
+        "reference_max_diff": float(np.abs(commands - expected).max()),
         "stages_us": stages,
         "load_average": [round(x, 2) for x in os.getloadavg()],
         "ticks": int(len(times)),
         "scenario": "punch" if punch else "stance",
         "goal_us": {"p50": GOAL_P50_US, "p99": GOAL_P99_US},
+        "goal_max_diff": GOAL_MAX_DIFF,
         "tripped": controller.tripped,
     }
+
+
+def replay_times(controller, frames) -> tuple[np.ndarray, np.ndarray]:
+    """Tick times [us] of ``controller`` replaying ``frames`` back to back, and its
+    commands, (ticks, 42): the targets and the feed-forward rates of each tick."""
+    clock = time.perf_counter_ns
+    times, commands = np.zeros(len(frames)), np.zeros((len(frames), 42))
+    for k, frame in enumerate(frames):
+        t0 = clock()
+        command = controller.tick(frame)
+        times[k] = (clock() - t0) * 1e-3
+        commands[k] = np.r_[command.q_target, command.dq_ff]
+    return times, commands
 
 
 # stage name -> (object path from the controller, method); timed per call
 _STAGES = {
     "kinematics": ("ik.kin", "update"),
-    "estimator": ("estimator", "update_from"),
-    "ik_prepare": ("ik", "prepare"),
-    "ik_task": ("ik", "_build_task"),
-    "ik_solve": ("ik", "_solve_weighted"),
-    "ik_total": ("ik", "solve_prepared"),
-    "control_total": ("", "_control"),
+    "sense": ("", "_sense"),
+    "balance": ("_balance", "step"),
 }
 
 
@@ -114,18 +132,17 @@ def stage_times(controller, frames) -> dict:
             return out
         return call
 
+    controller.tick(frames[0])  # the first tick builds the world frame and the balance
     for name, (path, method) in _STAGES.items():
         obj = controller
         for part in filter(None, path.split(".")):
             obj = getattr(obj, part)
         setattr(obj, method, timed(name, getattr(obj, method)))
-    for k, frame in enumerate(frames):
+    for frame in frames[1:]:
         per_tick.clear()
         t0 = clock()
         controller.tick(frame)
         total = (clock() - t0) * 1e-3
-        if k == 0:
-            continue  # the first tick builds the world frame
         for name in _STAGES:
             rows[name].append(per_tick[name])
         rows["tick"].append(total)
@@ -140,5 +157,8 @@ def format_report(out: dict) -> str:
             f"{out['replay_us_p50']:.1f} us, p99 {out['replay_us_p99']:.1f} us "
             f"(goal p50 <= {GOAL_P50_US:.0f}, p99 <= {GOAL_P99_US:.0f}); load "
             f"{out['load_average']}\n"
+            f"readable reference replayed: p50 {out['reference_replay_us_p50']:.1f} us; "
+            f"largest difference of the commands {out['reference_max_diff']:.1e} "
+            f"(goal <= {GOAL_MAX_DIFF:.0e})\n"
             "replayed stages (median us per tick): " +
             ", ".join(f"{k} {v:.1f}" for k, v in out["stages_us"].items()))

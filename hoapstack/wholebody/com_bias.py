@@ -29,6 +29,21 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def quiet_sample(zmp: np.ndarray, com: np.ndarray, com_velocity: np.ndarray,
+                 max_speed: float, sums: np.ndarray) -> bool:
+    """Add d = p_meas - c_model (x-y) and d^2 to ``sums`` (2, 2) (rows: sum of d, of d^2)
+    when the CoM is quiet, |c'| (x-y) < max_speed; returns whether it was."""
+    if math.hypot(com_velocity[0], com_velocity[1]) >= max_speed:
+        return False
+    for i in range(2):
+        d = zmp[i] - com[i]
+        sums[0, i] += d
+        sums[1, i] += d * d
+    return True
 
 
 @dataclass
@@ -39,38 +54,24 @@ class ComBiasEstimate:
         max_speed: quiet stance: |c'| (x-y) below this [m/s].
         min_samples: ticks before an estimate is given.
         samples: quiet ticks seen.
+        sums: the sums of p_meas - c_model (row 0) and of its square (row 1), (2, 2).
     """
 
     max_speed: float = 0.002
     min_samples: int = 100
     samples: int = 0
-    _sum: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    _sum_sq: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    sums: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
 
     def see(self, zmp: np.ndarray, com: np.ndarray, com_velocity: np.ndarray) -> None:
-        """One tick: measured ZMP [m], modelled CoM [m] and its velocity [m/s] (x-y used).
-
-        On plain floats (the same float64 operations as on the arrays, without a numpy
-        dispatch per operation: a tick's budget is tens of microseconds)."""
-        vx, vy = com_velocity[:2].tolist()
-        if math.hypot(vx, vy) >= self.max_speed:
-            return
-        zx, zy = zmp[:2].tolist()
-        cx, cy = com[:2].tolist()
-        dx, dy = zx - cx, zy - cy  # p_meas - c_model
-        s, sq = self._sum, self._sum_sq
-        s[0] += dx
-        s[1] += dy
-        sq[0] += dx * dx
-        sq[1] += dy * dy
-        self.samples += 1
+        """One tick: measured ZMP [m], modelled CoM [m] and its velocity [m/s] (x-y used)."""
+        self.samples += quiet_sample(zmp, com, com_velocity, self.max_speed, self.sums)
 
     @property
     def bias(self) -> np.ndarray | None:
         """b [m], (2,), or None before ``min_samples`` quiet ticks."""
         if self.samples < self.min_samples:
             return None
-        return self._sum / self.samples
+        return self.sums[0] / self.samples
 
     @property
     def spread(self) -> np.ndarray | None:
@@ -78,7 +79,7 @@ class ComBiasEstimate:
         b = self.bias
         if b is None:
             return None
-        return np.sqrt(np.maximum(self._sum_sq / self.samples - b * b, 0.0))
+        return np.sqrt(np.maximum(self.sums[1] / self.samples - b * b, 0.0))
 
     def summary(self) -> dict:
         """JSON-able: ``com_bias_mm`` (x, y) or None, its spread, the quiet ticks."""
@@ -87,3 +88,9 @@ class ComBiasEstimate:
                 "com_bias_spread_mm": None if s is None else [round(float(v) * 1e3, 3)
                                                               for v in s],
                 "com_bias_samples": self.samples}
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`quiet_sample` before a controller's loop."""
+    z = np.zeros(3)
+    quiet_sample(z[:2], z, z, 0.002, np.zeros((2, 2)))

@@ -37,17 +37,16 @@ whose stamp step is off by more than half a period are counted in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from numba import njit
 
 from hoapstack.constants import GRAVITY, TICK
 from hoapstack.exceptions import HoapError
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
-from hoapstack.wholebody import estimator, ip_pid, safety, zmp, zmp_compensation
+from hoapstack.wholebody import com_bias, estimator, ip_pid, punch, safety, zmp, zmp_compensation
 from hoapstack.wholebody.com_bias import ComBiasEstimate
 from hoapstack.wholebody.estimator import FlatFeetEstimator
 from hoapstack.wholebody.ik.com_ik import LEFT, ComIk, IkWeights
@@ -55,43 +54,37 @@ from hoapstack.wholebody.ip_pid import InvertedPendulumPid, PidGains
 from hoapstack.wholebody.punch import PunchParams, PunchTrajectory
 from hoapstack.wholebody.references import ComReference
 from hoapstack.wholebody.safety import ChatterMeter, SafetyLimits, SafetyMonitor
+from hoapstack.wholebody.tick import kernels as tick_kernels
+from hoapstack.wholebody.tick.compiled import CompiledBalance
+from hoapstack.wholebody.tick.kernels import all_finite, planar_distance
+from hoapstack.wholebody.tick.state import StartPose, TickState
 from hoapstack.wholebody.zmp import SoleGeometry, SupportPolygon, zmp_from_forces
-from hoapstack.wholebody.zmp_compensation import ZmpCompensator
-
-
-@njit(cache=True)
-def com_velocity_command(R_wb: np.ndarray, delta: np.ndarray, dt: float, k_height: float,
-                         height: float, com_t: np.ndarray, sole_t: np.ndarray) -> np.ndarray:
-    """v_C = R_wb^T [Delta r / dt; K_z (z_0 - z)], torso axes, z = e_z . R_wb (c_t - p_l,t):
-    the commanded posture's CoM height over the left sole, world axes (compiled: one call)."""
-    z_cmd = R_wb[2] @ (com_t - sole_t)
-    v_world = np.array([delta[0] / dt, delta[1] / dt, k_height * (height - z_cmd)])
-    return R_wb.T @ v_world
-
-
-@njit(cache=True)
-def all_finite(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether every element of both arrays is finite (one call for the tick's check)."""
-    return bool(np.isfinite(a).all() and np.isfinite(b).all())
-
-
-@njit(cache=True)
-def planar_distance(x_r: np.ndarray, x: np.ndarray) -> float:
-    """|x_r - x| in x-y [m] of two points, (2,) or (3,) each (x-y used)."""
-    return float(np.linalg.norm(x_r[:2] - x[:2]))
+from hoapstack.wholebody.zmp_compensation import ZmpCompensator, com_velocity_command
 
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) the controller's kernels before its loop."""
-    for module in (estimator, ip_pid, zmp, zmp_compensation, safety):
+    for module in (estimator, ip_pid, zmp, zmp_compensation, safety, com_bias, punch, tick_kernels):
         module.warm_up()
-    forces, com = np.zeros(8), np.zeros(3)
-    forces.setflags(write=False)  # a sensor frame's arrays are read-only (another numba type)
-    all_finite(com, forces)
-    planar_distance(com[:2], com)
-    x = np.zeros(18)  # the IK's target positions: views of one stacked buffer
-    com_velocity_command(np.eye(3), np.zeros(2), 1e-3, 1.0, 0.2, x[0:3],
-                         x[6:18].reshape(2, 6)[0, :3])
+
+
+_warmed = False  # whether this process has compiled (or loaded) the compiled step
+
+
+def _warm_compiled_step(model: Hoap2Model) -> None:
+    """Compile (or load) the compiled step's kernel for the very types a tick passes it
+    (its arguments are built from the controller's objects): two ticks of a throwaway
+    controller on a synthetic standing frame, once per process."""
+    global _warmed
+    if _warmed:
+        return
+    _warmed = True
+    c = Controller(model, ControllerConfig(punch=PunchParams()))
+    n = len(model.joint_names)
+    forces = np.full(8, model.total_mass * GRAVITY / 8)
+    for k in range(2):
+        c.tick(SensorFrame(k * c.config.dt, np.zeros(n), np.zeros(n), forces, np.zeros(3),
+                           np.array([0.0, 0.0, GRAVITY])))
 
 
 class StartError(HoapError):
@@ -117,53 +110,20 @@ class ControllerConfig:
     fist_hold: bool = True        # without a punch, hold the fist (else no arm task)
 
 
-@dataclass
-class TickState:
-    """What the last tick saw and did (for logs and tests; overwritten each tick)."""
-
-    t: float = 0.0
-    com: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    com_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    com_ref: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    com_error: float = 0.0
-    zmp: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    zmp_objective: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    zmp_margin: float = 0.0
-    force_total: float = 0.0
-    fist: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    fist_target: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    arm_velocity: np.ndarray = field(default_factory=lambda: np.zeros(21))
-    """The arm task's part of q' in the CoM task's null space, q' - q'_1 = s N k [rad/s]
-    (:mod:`.ik.com_ik`); zeros without an arm task or in the safe hold."""
-
-
-@dataclass(frozen=True, slots=True)
-class StartPose:
-    """What the first frame fixes: the world frame, the support polygon and what is held."""
-
-    t0: float                  # stamp of the first frame [s]
-    R_wb: np.ndarray           # torso rotation in the world, (3, 3)
-    soles: SoleGeometry        # sensor points on the ground
-    polygon: SupportPolygon    # the support polygon (world)
-    inner: SupportPolygon      # ... shrunk by zmp_inset: where the objective ZMP may go
-    com: np.ndarray            # CoM [m], (3,), world
-    height: float              # CoM height z_0 [m] to hold
-    fist: np.ndarray           # right fist [m], (3,), torso frame
-    hold: ComReference         # the reference without one given: hold the starting CoM
-    q_from: np.ndarray | None = None  # the targets in force it took over from [rad], (21,);
-    #                                   None: it started from the measured posture
-
-
 class Controller:
     """Whole-body CoM/ZMP controller for double support.
 
     Args:
         model: the nominal robot model (the controller's; the robot may differ).
         config: gains and options.
+        compiled: run the tick's maths as the compiled kernels (the default); False runs
+            the readable reference, one Python call per step, which gives the same
+            commands to 1e-9 (``tests/wholebody/test_compiled_tick.py``).
     """
 
-    def __init__(self, model: Hoap2Model, config: ControllerConfig = ControllerConfig()):
-        self.model, self.config = model, config
+    def __init__(self, model: Hoap2Model, config: ControllerConfig = ControllerConfig(),
+                 compiled: bool = True):
+        self.model, self.config, self.compiled = model, config, compiled
         self.estimator = FlatFeetEstimator(model)
         self.ik = ComIk(model, config.dt, config.weights)
         self.compensator = ZmpCompensator(config.dt, config.zmp_gain, config.zmp_feedback)
@@ -179,7 +139,10 @@ class Controller:
         self._t_prev = 0.0
         self._punch: PunchTrajectory | None = None
         self._q_from: np.ndarray | None = None  # set by take_over for the first tick
+        self._balance: CompiledBalance | None = None  # made at the first frame (compiled)
         warm_up()  # compile (or load) the kernels now, not on the first tick (ComIk: its own)
+        if compiled:
+            _warm_compiled_step(model)
 
     # -- public ------------------------------------------------------------------
     @property
@@ -250,28 +213,56 @@ class Controller:
         self._t_prev = frame.t
         self.ticks += 1
         t = s.t = frame.t - start.t0
-        self.ik.kin.update(frame.q)  # the one kinematics pass of the tick (measured q)
-        est.update_from(self.ik.kin, frame.dq)
-        s.com[:] = est.com
-        s.com_velocity[:] = est.com_velocity
-        zmp, s.force_total = zmp_from_forces(frame.sole_forces, start.soles.points)
-        if not all_finite(est.com, frame.sole_forces):
+        kinematics = self.ik.kin.update if self.compiled else self.ik.kin.update_pin
+        kinematics(frame.q)  # the one kinematics pass of the tick (measured q)
+        sensed = self._sense(frame, start) if self.compiled else self._sense_reference(frame, start)
+        if not sensed:
             self.safety.trip(t, "non-finite sensor data")
             return self._hold()
-        if zmp is not None:  # without contact keep the last ZMP; the monitor counts the ticks
-            s.zmp[:] = zmp
-            self.com_bias.see(zmp, est.com, est.com_velocity)
-        s.zmp_margin = start.polygon.margin(s.zmp)
         ref = reference if reference is not None else start.hold
         s.com_error = self._com_error(ref)
         chatter = self.chatter.update(frame.dq)
         if self.safety.check(t, frame.health, s.force_total, s.zmp_margin, s.com_error, chatter):
             return self._hold()
-        q_dot = self._control(t, ref, frame.q, est.com, est.com_velocity, s.zmp)
-        q_target += q_dot * cfg.dt
+        if self.compiled:
+            q_dot = self._control_compiled(t, ref, frame.q, est.com, est.com_velocity, s.zmp)
+        else:
+            q_dot = self._control(t, ref, frame.q, est.com, est.com_velocity, s.zmp)
+            q_target += q_dot * cfg.dt
         return JointCommand(q_target.copy(), q_dot)
 
     # -- internals -----------------------------------------------------------------
+    def _sense(self, frame: SensorFrame, start: StartPose) -> bool:
+        """Step 1 (CoM, ZMP, bias sample, margin) into the tick state, as one compiled call
+        (:func:`.tick_kernels.sense`); returns whether the data were finite."""
+        s, est, k, bias = self.state, self.estimator, self.ik.kin, self.com_bias
+        polygon, L = start.polygon, k.LEFT
+        est.R_wb, est.p_wb, est.com, est.com_velocity, s.force_total, finite, sampled, margin = (
+            tick_kernels.sense(k.sole_rot[L], k.sole_pos[L], k.com, k.J_all, frame.dq,
+                        est.left_sole_world, frame.sole_forces, start.soles.points,
+                        polygon.normals, polygon.offsets, s.zmp, bias.sums, bias.max_speed))
+        s.com[:] = est.com
+        s.com_velocity[:] = est.com_velocity
+        bias.samples += sampled
+        if finite:
+            s.zmp_margin = margin
+        return finite
+
+    def _sense_reference(self, frame: SensorFrame, start: StartPose) -> bool:
+        """:meth:`_sense` one Python call per step (the readable reference)."""
+        s, est = self.state, self.estimator
+        est.update_from(self.ik.kin, frame.dq)
+        s.com[:] = est.com
+        s.com_velocity[:] = est.com_velocity
+        zmp, s.force_total = zmp_from_forces(frame.sole_forces, start.soles.points)
+        if not all_finite(est.com, frame.sole_forces):
+            return False
+        if zmp is not None:  # without contact keep the last ZMP; the monitor counts the ticks
+            s.zmp[:] = zmp
+            self.com_bias.see(zmp, est.com, est.com_velocity)
+        s.zmp_margin = start.polygon.margin(s.zmp)
+        return True
+
     def _running(self) -> tuple[StartPose, InvertedPendulumPid, np.ndarray]:
         """What the first frame created: the start pose, the IP PID and the targets q_t."""
         if self.start is None or self.pid is None or self.q_target is None:
@@ -318,6 +309,10 @@ class Controller:
         self.state.zmp[:] = zmp
         self.pid.reset(zmp)
         self.compensator.reset()
+        if self.compiled:
+            self._balance = CompiledBalance(self.ik, self.pid, self.compensator, start,
+                                            self._punch, cfg.fist_hold, cfg.dt, cfg.k_com,
+                                            cfg.k_height, cfg.k_fist, cfg.zmp_objective)
         return start
 
     def _com_error(self, ref: ComReference) -> float:
@@ -362,21 +357,47 @@ class Controller:
         v_com = com_velocity_command(start.R_wb, delta, cfg.dt, cfg.k_height, start.height,
                                      ik.com_t, ik.sole_pos_t[LEFT])
         v_fist = None
-        if self._punch is not None or cfg.fist_hold:
-            if self._punch is not None:
-                fist_ref, fist_vel = self._punch.at(t)
-            else:
-                fist_ref, fist_vel = start.fist, np.zeros(3)
-            s.fist_target[:] = fist_ref
-            s.fist[:] = ik.kin.fist  # measured
+        fist = self._fist_reference(t)
+        if fist is not None:
+            fist_ref, fist_vel = fist
             v_fist = fist_vel + cfg.k_fist * (fist_ref - ik.fist_t)
         q_dot, _ = ik.solve_prepared(q_target, v_com, v_fist)
-        q1 = ik.primary_velocity
-        if q1 is None:
-            s.arm_velocity[:] = 0.0
-        else:
-            np.subtract(q_dot, q1, out=s.arm_velocity)
+        self._record_arm(q_dot)
         return q_dot
+
+    def _control_compiled(self, t: float, ref: ComReference, q_measured: np.ndarray,
+                          com: np.ndarray, com_velocity: np.ndarray,
+                          zmp: np.ndarray) -> np.ndarray:
+        """:meth:`_control` as one compiled call (:class:`.tick.compiled.CompiledBalance`),
+        which also advances the targets q_t by q' dt."""
+        _, _, q_target = self._running()
+        if self._balance is None:
+            raise RuntimeError("the compiled controller has not seen its first frame")
+        return self._balance.step(t, ref, q_target, q_measured, com, com_velocity, zmp,
+                                  self.state)
+
+    def _fist_reference(self, t: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The fist's target [m] and its velocity [m/s], (3,) each, torso frame (the punch,
+        or holding the start), kept in the tick state with the measured fist; None without
+        an arm task."""
+        s, start = self.state, self.start
+        if self._punch is not None:
+            fist_ref, fist_vel = self._punch.at(t)
+        elif self.config.fist_hold and start is not None:
+            fist_ref, fist_vel = start.fist, np.zeros(3)
+        else:
+            return None
+        s.fist_target[:] = fist_ref
+        s.fist[:] = self.ik.kin.fist  # measured
+        return fist_ref, fist_vel
+
+    def _record_arm(self, q_dot: np.ndarray) -> None:
+        """The arm task's part of q', q' - q'_1, into the tick state (0 without one)."""
+        q1 = self.ik.primary_velocity
+        if q1 is None:
+            self.state.arm_velocity[:] = 0.0
+        else:
+            np.subtract(q_dot, q1, out=self.state.arm_velocity)
 
     def _hold(self) -> JointCommand:
         """Safe hold: the targets stay where they are, no feed-forward velocity."""

@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from hoapstack.constants import TICK
-from hoapstack.wholebody.zmp import SupportPolygon
+from hoapstack.wholebody.zmp import SupportPolygon, polygon_margin, project_point
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,14 +101,34 @@ class InvertedPendulumPid:
                 the integral E stays (anti-windup).
         """
         g = self.gains
-        integral, p_o = pid_step(self.zmp_objective, self.integral, v, a, v_ref, a_ref,
-                                 g.kp, g.ki, g.kd, self.dt, self.terms)
-        if polygon is not None and polygon.margin(p_o) < 0.0:
-            p_o = polygon.project(p_o)
-        else:
-            self.integral = integral
-        self.zmp_objective = p_o
-        return p_o
+        if polygon is None:
+            return pid_update(self.zmp_objective, self.integral, self.terms, v, a, v_ref, a_ref,
+                              g.kp, g.ki, g.kd, self.dt, _NO_EDGES, _NO_OFFSETS)
+        return pid_update(self.zmp_objective, self.integral, self.terms, v, a, v_ref, a_ref,
+                          g.kp, g.ki, g.kd, self.dt, polygon.normals, polygon.offsets)
+
+
+_NO_EDGES, _NO_OFFSETS = np.zeros((0, 2)), np.zeros(0)  # no polygon: no edge to hold p_o in
+
+
+@njit(cache=True)
+def pid_update(p_o: np.ndarray, E: np.ndarray, terms: np.ndarray, v: np.ndarray,
+               a: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray, kp: float, ki: float,
+               kd: float, dt: float, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """:meth:`InvertedPendulumPid.step` on its state arrays p_o, E (2,) and ``terms`` (6,),
+    in place; returns a copy of the new p_o.
+
+    p_{o,i+1} and E_{i+1} from :func:`pid_step`; when p_{o,i+1} is outside the polygon
+    n_k . x <= b_k (``normals``, ``offsets``; none given: no polygon) it is projected onto
+    it and E stays (anti-windup).
+    """
+    E_next, p_next = pid_step(p_o, E, v, a, v_ref, a_ref, kp, ki, kd, dt, terms)
+    if len(offsets) and polygon_margin(normals, offsets, p_next) < 0.0:
+        p_next = project_point(normals, offsets, p_next)
+    else:
+        E[:] = E_next
+    p_o[:] = p_next
+    return p_next
 
 
 @njit(cache=True)
@@ -138,3 +158,6 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) :func:`pid_step` before a controller's loop."""
     z = np.zeros(2)
     pid_step(z, z, z, z, z, z, 1.0, 1.0, 1.0, 1e-3, np.zeros(6))
+    for normals, offsets in ((_NO_EDGES, _NO_OFFSETS), (np.ones((4, 2)), np.ones(4))):
+        pid_update(z.copy(), z.copy(), np.zeros(6), z, z, z, z, 1.0, 1.0, 1.0, 1e-3, normals,
+                   offsets)

@@ -28,6 +28,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,24 +69,47 @@ class PunchTrajectory:
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Target fist position [m] and velocity [m/s] at time t [s], (3,) each."""
         P = self.params
-        u = (t - P.t_raise) / P.raise_duration
-        if u <= 0.0:
-            return self.start.copy(), np.zeros(3)
-        if u < 1.0:  # raise: x = start + s(u) (pre - start)
-            s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
-            ds = 30.0 * u * u * (1.0 - u) ** 2 / P.raise_duration
-            span = self.pre - self.start
-            return self.start + s * span, ds * span
-        x, vx = self.pre[0], 0.0
-        tau = t - P.t_a
-        quarter = 0.25 / P.frequency
-        if 0.0 < tau <= quarter:  # out-stroke: x = p sin(2 pi f tau) + q
-            w = 2.0 * math.pi * P.frequency
-            x = P.p * math.sin(w * tau) + P.q
-            vx = P.p * w * math.cos(w * tau)
-        elif quarter < tau < quarter + P.return_duration:  # min-jerk back to q
-            u = (tau - quarter) / P.return_duration
-            s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
-            x = P.q + P.p * (1.0 - s)
-            vx = -P.p * 30.0 * u * u * (1.0 - u) ** 2 / P.return_duration
-        return np.array([x, self.pre[1], self.pre[2]]), np.array([vx, 0.0, 0.0])
+        return fist_target(t, self.start, self.pre, P.t_raise, P.raise_duration, P.t_a, P.p,
+                           P.frequency, P.return_duration)
+
+
+@njit(cache=True)
+def minimum_jerk(u: float) -> tuple[float, float]:
+    """s(u) = 10 u^3 - 15 u^4 + 6 u^5 and ds/du = 30 u^2 (1 - u)^2, u in [0, 1]."""
+    return u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u), 30.0 * u * u * (1.0 - u) ** 2
+
+
+@njit(cache=True)
+def fist_target(t: float, start: np.ndarray, pre: np.ndarray, t_raise: float,
+                raise_duration: float, t_a: float, p: float, frequency: float,
+                return_duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """The three phases of the module docstring at time t [s]: target fist position [m] and
+    velocity [m/s], (3,) each, from the fist's start and the pre-punch point (3,) each
+    (:class:`PunchParams`' fields; q = pre[0])."""
+    u = (t - t_raise) / raise_duration
+    if u <= 0.0:
+        return start.copy(), np.zeros(3)
+    if u < 1.0:  # raise: x = start + s(u) (pre - start)
+        s, ds = minimum_jerk(u)
+        span = pre - start
+        return start + s * span, (ds / raise_duration) * span
+    q = pre[0]
+    x, vx = q, 0.0
+    tau = t - t_a
+    quarter = 0.25 / frequency
+    if 0.0 < tau <= quarter:  # out-stroke: x = p sin(2 pi f tau) + q
+        w = 2.0 * math.pi * frequency
+        x = p * math.sin(w * tau) + q
+        vx = p * w * math.cos(w * tau)
+    elif quarter < tau < quarter + return_duration:  # min-jerk back to q
+        s, ds = minimum_jerk((tau - quarter) / return_duration)
+        x = q + p * (1.0 - s)
+        vx = -p * ds / return_duration
+    target = np.array([x, pre[1], pre[2]])
+    return target, np.array([vx, 0.0, 0.0])
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`fist_target` before a controller's loop."""
+    z = np.zeros(3)
+    fist_target(0.0, z, z, 0.3, 1.2, 2.1, 0.045, 1.5, 0.5)

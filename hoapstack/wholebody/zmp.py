@@ -65,19 +65,9 @@ class SupportPolygon:
         return SupportPolygon(out)
 
     def project(self, p: np.ndarray) -> np.ndarray:
-        """The point itself when inside, else the nearest point of the polygon (2,) [m].
-
-        Exact for points outside a single edge or a corner; adequate for clamping
-        an objective ZMP that only ever leaves the polygon by a little.
-        """
-        q = np.array(p[:2], dtype=float)
-        for _ in range(3):  # at most two edges are violated near a corner
-            viol = self.normals @ q - self.offsets
-            k = int(np.argmax(viol))
-            if viol[k] <= 0.0:
-                break
-            q -= viol[k] * self.normals[k]
-        return q
+        """The point itself when inside, else the nearest point of the polygon (2,) [m]
+        (:func:`project_point`)."""
+        return project_point(self.normals, self.offsets, np.asarray(p, dtype=float))
 
 
 @dataclass(frozen=True, slots=True)
@@ -138,6 +128,25 @@ def centre_of_pressure(forces: np.ndarray, points: np.ndarray,
     return (f @ points) / total, total
 
 
+@njit(cache=True)
+def project_point(normals: np.ndarray, offsets: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """p itself when inside the polygon n_k . x <= b_k, else the nearest point of it (2,).
+
+    Moves p onto the most violated edge line, q -= (n_k . q - b_k) n_k, up to three times
+    (at most two edges are violated near a corner): exact for points outside a single
+    edge or a corner; adequate for clamping an objective ZMP that only ever leaves the
+    polygon by a little.
+    """
+    q = p[:2].copy()
+    for _ in range(3):
+        viol = normals @ q - offsets
+        k = np.argmax(viol)
+        if viol[k] <= 0.0:
+            break
+        q -= viol[k] * normals[k]
+    return q
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels before a controller's loop."""
     forces, points = np.ones(8), np.zeros((8, 2))
@@ -145,3 +154,4 @@ def warm_up() -> None:
     points.setflags(write=False)  # as SoleGeometry keeps them
     centre_of_pressure(forces, points, 1e-6)
     polygon_margin(np.ones((4, 2)), np.ones(4), np.zeros(2))
+    project_point(np.ones((4, 2)), np.ones(4), np.zeros(2))

@@ -109,15 +109,13 @@ class ZmpCompensator:
         K = self.gain * omega2 * self.dt * self.dt  # k K of the docstring
         cap = self.max_speed * self.dt
         if com is None:  # the pure law: beta = 1, no model share
-            delta, saturated = compensation_step(self.delta, self.delta_prev, zmp, zmp_objective,
-                                                 zmp_objective, K, self.gain, 1.0, cap)
+            saturated = compensation_update(self.delta, self.delta_prev, zmp, zmp_objective,
+                                            zmp_objective, K, self.gain, 1.0, cap)
         else:
-            delta, saturated = compensation_step(self.delta, self.delta_prev, zmp, zmp_objective,
-                                                 com[:2], K, self.gain, self.beta, cap)
+            saturated = compensation_update(self.delta, self.delta_prev, zmp, zmp_objective,
+                                            com[:2], K, self.gain, self.beta, cap)
         self.saturations += saturated
-        self.delta_prev = self.delta
-        self.delta = delta
-        return delta
+        return self.delta.copy()
 
     @property
     def acceleration(self) -> np.ndarray:
@@ -150,7 +148,34 @@ def compensation_step(delta: np.ndarray, delta_prev: np.ndarray, zmp: np.ndarray
     return out, False
 
 
+@njit(cache=True)
+def com_velocity_command(R_wb: np.ndarray, delta: np.ndarray, dt: float, k_height: float,
+                         height: float, com_t: np.ndarray, sole_t: np.ndarray) -> np.ndarray:
+    """v_C = R_wb^T [Delta r / dt; K_z (z_0 - z)], torso axes, z = e_z . R_wb (c_t - p_l,t):
+    the commanded posture's CoM height over the left sole, world axes (compiled: one call)."""
+    z_cmd = R_wb[2] @ (com_t - sole_t)
+    v_world = np.array([delta[0] / dt, delta[1] / dt, k_height * (height - z_cmd)])
+    return R_wb.T @ v_world
+
+
+@njit(cache=True)
+def compensation_update(delta: np.ndarray, delta_prev: np.ndarray, zmp: np.ndarray,
+                        zmp_objective: np.ndarray, com: np.ndarray, K: float, k: float,
+                        beta: float, cap: float) -> bool:
+    """:meth:`ZmpCompensator.step` on its state (Delta r_i, Delta r_{i-1}), in place:
+    Delta r_{i-1} <- Delta r_i <- Delta r_{i+1} (:func:`compensation_step`); returns
+    whether the cap applied."""
+    out, saturated = compensation_step(delta, delta_prev, zmp, zmp_objective, com, K, k, beta,
+                                       cap)
+    delta_prev[:] = delta
+    delta[:] = out
+    return saturated
+
+
 def warm_up() -> None:
-    """Compile (or load from numba's cache) :func:`compensation_step` before the loop."""
+    """Compile (or load from numba's cache) the compensation's kernels before the loop."""
     z = np.zeros(2)
     compensation_step(z, z, z, z, z, 1.0, 0.05, 0.25, 3e-4)
+    compensation_update(z.copy(), z.copy(), z, z, z, 1.0, 0.05, 0.25, 3e-4)
+    x = np.zeros(18)  # the IK's target positions: views of one stacked buffer
+    com_velocity_command(np.eye(3), z, 1e-3, 1.0, 0.2, x[0:3], x[6:18].reshape(2, 6)[0, :3])

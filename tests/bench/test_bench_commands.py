@@ -78,13 +78,15 @@ def test_bench_serial_json_and_plot(tmp_path):
 
 
 def test_bench_controller_json():
-    """``bench controller`` reports live and replayed tick times and the stages."""
+    """``bench controller`` reports live and replayed tick times, the readable reference's
+    and how far its commands are from the compiled tick's, and the stages."""
     out = bench("controller", "--ticks", "50", "--no-punch")
     positive_finite(out, "tick_us_p50", "tick_us_p99", "tick_us_max", "tick_us_mean",
-                    "replay_us_p50", "replay_us_p99", "replay_us_mean")
+                    "replay_us_p50", "replay_us_p99", "replay_us_mean",
+                    "reference_replay_us_p50", "reference_replay_us_p99")
     assert out["ticks"] == 49 and out["scenario"] == "stance"  # the first tick is not timed
-    assert set(out["stages_us"]) == {"kinematics", "estimator", "ik_prepare", "ik_task",
-                                     "ik_solve", "ik_total", "control_total", "tick"}
+    assert 0.0 <= out["reference_max_diff"] <= out["goal_max_diff"] == 1e-9
+    assert set(out["stages_us"]) == {"kinematics", "sense", "balance", "tick"}
     positive_finite(out["stages_us"], *out["stages_us"])
     assert out["goal_us"] == {"p50": 50.0, "p99": 150.0} and "tripped" in out
     assert len(out["load_average"]) == 3

@@ -63,7 +63,7 @@ import pinocchio as pin
 
 from hoapstack.constants import TICK
 from hoapstack.model import Hoap2Model
-from hoapstack.wholebody.ik import kernels
+from hoapstack.wholebody.ik import kernels, tick_kernel
 from hoapstack.wholebody.ik.ik_state import (
     RIGHT_ARM,
     HeldFeet,
@@ -80,7 +80,6 @@ __all__ = ["LEFT", "RIGHT", "RIGHT_ARM", "ComIk", "HeldFeet", "IkCounters", "IkW
 
 
 LEFT, RIGHT = Kinematics.LEFT, Kinematics.RIGHT
-_MAX_LOCK_ROUNDS = 3  # re-solves per tick after locking joints at a limit
 _DEFAULT_WEIGHTS = IkWeights()
 
 
@@ -144,6 +143,7 @@ class ComIk:
         self._q1: np.ndarray | None = None  # the primary part of the last solve (arm task on)
         # compile (or load) the solve's kernels now, not on the first tick
         kernels.warm_up(self.J, self.r, self.W.com, self.kin.J_fist, self.W.arm)
+        tick_kernel.warm_up(len(model.joint_names))
 
     # -- public ------------------------------------------------------------------
     @property
@@ -222,6 +222,14 @@ class ComIk:
         np.add(k.x_all, k.J_all @ (q - q_kin), out=self.target.x)
         self.J = task_jacobian(k)
 
+    def record_solve(self, J: np.ndarray, r: np.ndarray, min_eig: float,
+                     q1: np.ndarray | None, scaled: int) -> None:
+        """Keep what a compiled solve gives, as the readable solve keeps it: J, r', s,
+        q'_1 (None without an arm task) and the solves whose arm part was scaled (the
+        locked joints are already in ``limit_counts``)."""
+        self.J, self.r, self.min_eig, self._q1 = J, r, min_eig, q1
+        self.counters.speed_scalings += scaled
+
     def solve_prepared(self, q: np.ndarray, v_com: np.ndarray,
                        v_fist: np.ndarray | None) -> tuple[np.ndarray, int]:
         """:meth:`solve` after :meth:`prepare` (same arguments and result)."""
@@ -230,7 +238,7 @@ class ComIk:
         qd = self._fit_speed(self._solve_weighted(W, v_fist))
         out = self._outward(q, qd)
         locked = 0
-        for _ in range(_MAX_LOCK_ROUNDS):
+        for _ in range(tick_kernel.LOCK_ROUNDS):
             if out is None:
                 break
             W = W.locking(out)
