@@ -95,9 +95,8 @@ def _configs(args, run_dir: Path) -> list[tuple[TrainConfig, Path, bool]]:
         out = []
         for d in subdirs or [run_dir]:
             saved = saved_config(d)
-            cfg = TrainConfig(**{f: getattr(saved, f) for f in saved.__dataclass_fields__}
-                              | {"episodes": args.episodes or saved.episodes,
-                                 "workers": args.workers or saved.workers})
+            cfg = replace(saved, episodes=args.episodes or saved.episodes,
+                          workers=args.workers or saved.workers)
             out.append((cfg, d, True))
         return out
     preset = TASKS[args.task]

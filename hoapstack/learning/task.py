@@ -61,7 +61,7 @@ backend option ``plant_error``).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import gymnasium as gym
 import numpy as np
@@ -127,8 +127,7 @@ class PunchEnv(gym.Env):
         self.punch = punch or TASK_PUNCH
         self.model_error = model_error
         base = controller or ControllerConfig()
-        self.controller_config = ControllerConfig(**{
-            f: getattr(base, f) for f in base.__dataclass_fields__} | {"punch": self.punch})
+        self.controller_config = replace(base, punch=self.punch)
         self.model = Hoap2Model()  # the robot's: the plant, the ball, the fall criteria
         self.controller_model = (self.model if model_error in ("nominal", None, ())
                                  else Hoap2Model(error=model_error))

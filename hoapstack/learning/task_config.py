@@ -9,6 +9,7 @@ The environment itself is :class:`hoapstack.learning.task.PunchEnv`.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
+from typing import Any
 
 from hoapstack.constants import TRAINING_PHYSICS_DT
 from hoapstack.exceptions import HoapError
@@ -174,8 +175,8 @@ def punch_spec(backend: str = "dart", backend_options: dict | None = None,
     if task not in TASKS:
         raise TaskError(f"unknown task preset {task!r}; valid: {', '.join(TASKS)}")
     preset = TASKS[task]
-    numbers = preset.task | {"t_start": preset.t_start, "t_end": preset.t_end,
-                             "init_spread": init_spread}
+    numbers: dict[str, Any] = preset.task | {"t_start": preset.t_start,
+                                             "t_end": preset.t_end, "init_spread": init_spread}
     if contact_fraction is not None:
         numbers["contact_fraction"] = contact_fraction
     env: dict = {"model_error": model_error, "task": TaskConfig(**numbers)}

@@ -56,6 +56,7 @@ from hoapstack.wholebody.references import ComReference
 from hoapstack.wholebody.safety import ChatterMeter, SafetyLimits, SafetyMonitor
 from hoapstack.wholebody.tick import kernels as tick_kernels
 from hoapstack.wholebody.tick.compiled import CompiledBalance
+from hoapstack.wholebody.tick.compiled import sense as compiled_sense
 from hoapstack.wholebody.tick.kernels import all_finite, planar_distance
 from hoapstack.wholebody.tick.state import StartPose, TickState
 from hoapstack.wholebody.zmp import SoleGeometry, SupportPolygon, zmp_from_forces
@@ -233,20 +234,9 @@ class Controller:
 
     # -- internals -----------------------------------------------------------------
     def _sense(self, frame: SensorFrame, start: StartPose) -> bool:
-        """Step 1 (CoM, ZMP, bias sample, margin) into the tick state, as one compiled call
-        (:func:`.tick_kernels.sense`); returns whether the data were finite."""
-        s, est, k, bias = self.state, self.estimator, self.ik.kin, self.com_bias
-        polygon, L = start.polygon, k.LEFT
-        est.R_wb, est.p_wb, est.com, est.com_velocity, s.force_total, finite, sampled, margin = (
-            tick_kernels.sense(k.sole_rot[L], k.sole_pos[L], k.com, k.J_all, frame.dq,
-                        est.left_sole_world, frame.sole_forces, start.soles.points,
-                        polygon.normals, polygon.offsets, s.zmp, bias.sums, bias.max_speed))
-        s.com[:] = est.com
-        s.com_velocity[:] = est.com_velocity
-        bias.samples += sampled
-        if finite:
-            s.zmp_margin = margin
-        return finite
+        """Step 1 into the tick state as one compiled call (:func:`.tick.compiled.sense`)."""
+        return compiled_sense(frame, start, self.state, self.estimator, self.ik.kin,
+                              self.com_bias)
 
     def _sense_reference(self, frame: SensorFrame, start: StartPose) -> bool:
         """:meth:`_sense` one Python call per step (the readable reference)."""

@@ -52,7 +52,9 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
     first, every = round(T["t_start"] / TICK), round(T["decision_dt"] / TICK)
     end = round(T["t_end"] / TICK)
     duration = cfg.duration if cfg.duration is not None else T["t_end"] + cfg.hold_after
-    options = dict(cfg.backend_options) | ({"realtime": True} if cfg.clock == "realtime" else {})
+    options: dict[str, Any] = dict(cfg.backend_options)
+    if cfg.clock == "realtime":
+        options["realtime"] = True
     model = Hoap2Model()
     robot = make_backend(cfg.backend, model, **options)
     seq_cfg = SequenceConfig(ramp_time=cfg.ramp, settle_time=cfg.settle, blend_time=cfg.blend,

@@ -1,4 +1,5 @@
-"""Run a controller's steps 2-5 as the compiled :func:`.kernels.balance`.
+"""Run a controller's step 1 as the compiled :func:`.kernels.sense` (:func:`sense`) and its
+steps 2-5 as :func:`.kernels.balance` (:class:`CompiledBalance`).
 
 :class:`CompiledBalance` is made at the controller's first frame, when the PID's
 gains, the polygons, the held feet, the height and the fist's start are fixed: it
@@ -12,15 +13,37 @@ from __future__ import annotations
 
 import numpy as np
 
+from hoapstack.hal.types import SensorFrame
+from hoapstack.wholebody.com_bias import ComBiasEstimate
+from hoapstack.wholebody.estimator import FlatFeetEstimator
 from hoapstack.wholebody.ik.com_ik import TASK_SELECTION, ComIk
 from hoapstack.wholebody.ip_pid import InvertedPendulumPid
+from hoapstack.wholebody.kinematics import Kinematics
 from hoapstack.wholebody.punch import PunchTrajectory
 from hoapstack.wholebody.references import ComReference
-from hoapstack.wholebody.tick.kernels import balance
+from hoapstack.wholebody.tick import kernels
 from hoapstack.wholebody.tick.state import StartPose, TickState
 from hoapstack.wholebody.zmp_compensation import ZmpCompensator
 
 NO_ARM, HOLD, PUNCH = 0, 1, 2  # the arm task's modes in the kernel's ``fist`` argument
+
+
+def sense(frame: SensorFrame, start: StartPose, state: TickState, estimator: FlatFeetEstimator,
+          kin: Kinematics, bias: ComBiasEstimate) -> bool:
+    """Step 1 (CoM, ZMP, bias sample, margin) of the frame, with ``kin`` at its q, into the
+    estimator, the tick state and the bias estimate; returns whether the data were finite
+    (else the margin is left as it was)."""
+    s, est, polygon, L = state, estimator, start.polygon, kin.LEFT
+    est.R_wb, est.p_wb, est.com, est.com_velocity, s.force_total, finite, sampled, margin = (
+        kernels.sense(kin.sole_rot[L], kin.sole_pos[L], kin.com, kin.J_all, frame.dq,
+                      est.left_sole_world, frame.sole_forces, start.soles.points,
+                      polygon.normals, polygon.offsets, s.zmp, bias.sums, bias.max_speed))
+    s.com[:] = est.com
+    s.com_velocity[:] = est.com_velocity
+    bias.samples += sampled
+    if finite:
+        s.zmp_margin = margin
+    return finite
 
 
 class CompiledBalance:
@@ -59,7 +82,7 @@ class CompiledBalance:
         objective ZMP, fist and arm part written, the IK's and the compensation's records
         updated as their own methods would."""
         ik, pid, c, kin = self.ik, self.pid, self.compensator, self.ik.kin
-        qd, q1, J, r, s, _, scaled, saturated = balance(
+        qd, q1, J, r, s, _, scaled, saturated = kernels.balance(
             t, com, com_velocity, zmp,
             (ref.mode == "position", ref.position, ref.velocity, ref.acceleration, self.k_com),
             (pid.zmp_objective, pid.integral, pid.terms, *self.pid_law),

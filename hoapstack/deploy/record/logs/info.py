@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from mcap.records import Message
 
@@ -46,7 +47,7 @@ def info(path: str | Path) -> dict:
         track.see(m)
 
     contents = scan(path, on_message)
-    channels = []
+    channels: list[dict[str, Any]] = []
     start = min((t.first_ns for t in tracks.values()), default=0)
     end = max((t.last_ns for t in tracks.values()), default=0)
     for cid, ch in sorted(contents.channels.items()):
