@@ -118,8 +118,9 @@ def test_bench_train_per_core_times_both_trees_on_the_same_episodes(tmp_path):
     package, so a probe that imported the wrong tree fails) on the same episodes, and the
     episodes per core-second and the speedup are positive finite numbers."""
     copy = tmp_path / "tree"
-    shutil.copytree(ROOT / "hoapstack", copy / "hoapstack",
-                    ignore=shutil.ignore_patterns("__pycache__"))
+    # numba's cache comes along (its index is keyed by each source's size and mtime, which
+    # copytree keeps): without it the copy compiles every kernel again, about a minute
+    shutil.copytree(ROOT / "hoapstack", copy / "hoapstack")
     shutil.copytree(ROOT / "robots", copy / "robots")
     out = bench("train", "--baseline", str(copy), "--rounds", "1", "--probe-episodes", "1")
     per_core = out["per_core"]
