@@ -50,6 +50,10 @@ from hoapstack.model import Hoap2Model
 SETTLE_TICKS = 150  # ticks of servo hold before t = 0
 SETTLE_KD = 12.0  # servo damping while settling [N m s/rad] (at most 0.8 x 2 I_a / dt)
 FIST_NEAR = 0.02  # [m]: closer than this at a tick's start, the fist-ball force is evaluated
+# [m] per tick: the fastest the fist and the target close in (10 m/s; the punch's fist peaks at
+# 0.42 m/s): a gap g >= FIST_NEAR cannot fall below FIST_NEAR for (g - FIST_NEAR) / this
+# ticks, so the gap is not measured again before then (it costs two world transforms)
+MAX_CLOSING_PER_TICK = 0.01
 
 _FEET = frozenset({"l_foot", "r_foot"})
 _CONTACT_NAMES = _FEET | {"ball", "ball_stand"}  # the bodies whose contacts the truth names
@@ -108,11 +112,13 @@ class Simulation:
         self.push_ticks = 0
         self.pushing: ExternalPush | None = None
         self.target_touched = False  # the fist touched the target during the last tick
+        self.gap_skip = 0  # ticks before the fist-target gap is measured again
         self.diverged = False
         self.servo.set_target(self.q_cmd, None)
         colliding = self._settle_or_restore(q0)
         if self.target is not None:  # it waited on its stand (or table, or in the air)
             self.target.place(config.ball.position)
+        self.gap_skip = 0  # measure the gap on the first tick (the settle measured its own)
         self.state = self._fetch()
         self.readings = self._sense(colliding)
 
@@ -170,9 +176,7 @@ class Simulation:
         steps = self.config.substeps if substeps is None else substeps
         robot, servo, world, target = self.robot, self.servo, self.world, self.target
         friction = self.friction
-        contact = target.contact if target is not None else None
-        if contact is not None and contact.gap() >= FIST_NEAR:
-            contact = None  # too far to touch within the tick
+        contact = self._near_contact()
         touched = False
         push = self.pushing if self.push_ticks > 0 else None
         tau_c = self.tau_c
@@ -194,6 +198,20 @@ class Simulation:
         tau_c /= steps
         self.push_ticks = max(0, self.push_ticks - 1)
         self.target_touched = touched
+
+    def _near_contact(self):
+        """The fist-target contact if the fist may touch within this tick, else None: not
+        while the gap measured some ticks ago cannot have closed to FIST_NEAR yet."""
+        if self.target is None:
+            return None
+        if self.gap_skip > 0:
+            self.gap_skip -= 1
+            return None
+        gap = self.target.contact.gap()
+        if gap < FIST_NEAR:
+            return self.target.contact
+        self.gap_skip = int((gap - FIST_NEAR) / MAX_CLOSING_PER_TICK)
+        return None
 
     def fetch(self) -> None:
         """Take the end-of-tick state once, for the checks, the frame and the ground truth."""
@@ -263,6 +281,7 @@ class Simulation:
         if self.target is None:
             raise HalError("this simulation has no ball (BallConfig.enabled = False)")
         self.target.place(position, velocity)
+        self.gap_skip = 0  # the target moved: measure the gap on the next tick
         self.fetch()
 
     def push(self, force, duration: float, body: str = "torso") -> None:
