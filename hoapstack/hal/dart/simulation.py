@@ -29,7 +29,6 @@ from typing import Any
 
 import dartpy as dart
 import numpy as np
-import pinocchio as pin
 
 from hoapstack.constants import GRAVITY_VECTOR, REFERENCE_PHYSICS_DT, TICK
 from hoapstack.hal.dart.friction import check_stable, joint_friction
@@ -38,6 +37,8 @@ from hoapstack.hal.dart.sensors import WORLD, SoleForceSensors
 from hoapstack.hal.dart.servo import scaled_gains
 from hoapstack.hal.dart.servo_law import ServoLaw
 from hoapstack.hal.dart.state import divergence, settled
+from hoapstack.hal.dart.state import pose as torso_pose
+from hoapstack.hal.dart.state.pose import base_pose
 from hoapstack.hal.dart.state.tick import Readings, TickState
 from hoapstack.hal.dart.targets import Target, add_target
 from hoapstack.hal.dart.world import DartConfig, build_robot, make_floor, named_bodies
@@ -105,6 +106,7 @@ class Simulation:
                                      robot.getBodyNode("r_forearm"), fist)
         self.contact_bodies = named_bodies(world, _CONTACT_NAMES)
         divergence.warm_up()  # compile (or load) the per-tick check before the first tick
+        torso_pose.warm_up()
         self.tau_c = np.zeros(robot.getNumDofs())  # constraint forces, mean over a tick [N, N m]
         self.q_start = q0.copy()
         self.q_start.setflags(write=False)
@@ -301,7 +303,7 @@ class Simulation:
     def truth(self) -> GroundTruth:
         """The ground truth at the end of the last tick (see ``DartBackend.truth``)."""
         r = self.readings
-        pose = np.concatenate([r.position, pin.Quaternion(r.rotation).coeffs()])  # xyz, xyzw
+        pose = base_pose(r.position, r.rotation)  # xyz, xyzw
         twist = np.concatenate([r.linear, r.angular])
         if self.state.target is not None:
             ball_p, ball_v = self.state.target  # new read-only arrays each tick: shared
