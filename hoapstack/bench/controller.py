@@ -18,8 +18,10 @@ readable reference (``Controller(compiled=False)``), timed alike
 (``reference_replay_us_*``), and ``reference_max_diff`` is the largest
 difference of any target or feed-forward rate between the two over the run
 [rad, rad/s] (the goal: <= 1e-9). A last pass replays the frames with timers
-around the compiled tick's stages (``stages_us``: median per tick of the
-kinematics, step 1 (sense), steps 2-5 (balance) and the whole tick; each
+around the compiled tick's stages (``stages_us``: median per tick of
+pinocchio's pass, everything before the safety monitor (sense: the
+kinematics, step 1, the CoM error, the chatter; pinocchio's pass included),
+steps 2-5 (balance) and the whole tick; each
 timer adds its own call, so the stages are slightly above their share of
 the plain tick). ``load_average`` is the
 machine's 1/5/15-minute load at the end: on a shared 2-core machine the p99
@@ -109,7 +111,7 @@ def replay_times(controller, frames) -> tuple[np.ndarray, np.ndarray]:
 
 # stage name -> (object path from the controller, method); timed per call
 _STAGES = {
-    "kinematics": ("ik.kin", "update"),
+    "pinocchio": ("ik.kin", "pin_pass"),  # the pass of pinocchio inside the sense stage
     "sense": ("", "_sense"),
     "balance": ("_balance", "step"),
 }

@@ -214,16 +214,13 @@ class Controller:
         self._t_prev = frame.t
         self.ticks += 1
         t = s.t = frame.t - start.t0
-        kinematics = self.ik.kin.update if self.compiled else self.ik.kin.update_pin
-        kinematics(frame.q)  # the one kinematics pass of the tick (measured q)
-        sensed = self._sense(frame, start) if self.compiled else self._sense_reference(frame, start)
-        if not sensed:
+        ref = reference if reference is not None else start.hold
+        sense = self._sense if self.compiled else self._sense_reference
+        if not sense(frame, start, ref):  # the kinematics, step 1, the CoM error, the chatter
             self.safety.trip(t, "non-finite sensor data")
             return self._hold()
-        ref = reference if reference is not None else start.hold
-        s.com_error = self._com_error(ref)
-        chatter = self.chatter.update(frame.dq)
-        if self.safety.check(t, frame.health, s.force_total, s.zmp_margin, s.com_error, chatter):
+        if self.safety.check(t, frame.health, s.force_total, s.zmp_margin, s.com_error,
+                             self.chatter.value):
             return self._hold()
         if self.compiled:
             q_dot = self._control_compiled(t, ref, frame.q, est.com, est.com_velocity, s.zmp)
@@ -233,14 +230,16 @@ class Controller:
         return JointCommand(q_target.copy(), q_dot)
 
     # -- internals -----------------------------------------------------------------
-    def _sense(self, frame: SensorFrame, start: StartPose) -> bool:
-        """Step 1 into the tick state as one compiled call (:func:`.tick.compiled.sense`)."""
-        return compiled_sense(frame, start, self.state, self.estimator, self.ik.kin,
-                              self.com_bias)
+    def _sense(self, frame: SensorFrame, start: StartPose, ref: ComReference) -> bool:
+        """Up to the safety monitor as one compiled call (:func:`.tick.compiled.sense`)."""
+        return compiled_sense(frame, start, ref, self.state, self.estimator, self.ik.kin,
+                              self.com_bias, self._running()[1], self.chatter)
 
-    def _sense_reference(self, frame: SensorFrame, start: StartPose) -> bool:
+    def _sense_reference(self, frame: SensorFrame, start: StartPose,
+                         ref: ComReference) -> bool:
         """:meth:`_sense` one Python call per step (the readable reference)."""
         s, est = self.state, self.estimator
+        self.ik.kin.update_pin(frame.q)  # the one kinematics pass of the tick (measured q)
         est.update_from(self.ik.kin, frame.dq)
         s.com[:] = est.com
         s.com_velocity[:] = est.com_velocity
@@ -251,6 +250,8 @@ class Controller:
             s.zmp[:] = zmp
             self.com_bias.see(zmp, est.com, est.com_velocity)
         s.zmp_margin = start.polygon.margin(s.zmp)
+        s.com_error = self._com_error(ref)
+        self.chatter.update(frame.dq)
         return True
 
     def _running(self) -> tuple[StartPose, InvertedPendulumPid, np.ndarray]:

@@ -142,15 +142,22 @@ class Kinematics:
         call (:func:`stack_frames`); the fist is always computed (``fist`` is kept for
         :meth:`update_pin`'s signature).
         """
+        J_world, J_com, com, H_l, H_r, H_f, supports = self.pin_pass(q)
+        stack_frames(J_world, J_com, com, H_l, H_r, H_f, supports, self.J_all, self.x_all,
+                     self.H_sole)
+
+    def pin_pass(self, q: np.ndarray) -> tuple:
+        """pinocchio's part of :meth:`update` at q [rad], (21,): the pass, and what
+        :func:`stack_frames` takes before its outputs (the joint and CoM Jacobians, the CoM,
+        the left sole's, the right sole's and the fist's placements, the supports)."""
         pm, d = self.pm, self.data
         self._q[BASE_NQ:] = q
         pin.jacobianCenterOfMass(pm, d, self._q, False)
         lf, rf = self._soles
-        stack_frames(self._J_world, self._J_com, d.com[0],
-                     pin.updateFramePlacement(pm, d, lf).homogeneous,
-                     pin.updateFramePlacement(pm, d, rf).homogeneous,
-                     pin.updateFramePlacement(pm, d, self._fist).homogeneous,
-                     self._supports, self.J_all, self.x_all, self.H_sole)
+        return (self._J_world, self._J_com, d.com[0],
+                pin.updateFramePlacement(pm, d, lf).homogeneous,
+                pin.updateFramePlacement(pm, d, rf).homogeneous,
+                pin.updateFramePlacement(pm, d, self._fist).homogeneous, self._supports)
 
     def update_pin(self, q: np.ndarray, fist: bool = True) -> None:
         """:meth:`update` asking pinocchio for each frame's Jacobian (the reference).

@@ -88,8 +88,22 @@ class ChatterMeter:
 
     def update(self, dq: np.ndarray) -> float:
         """Take this tick's joint rates; returns the chatter (0 until three ticks were seen)."""
-        rate = self.rate if self._seen >= 2 else 0.0
-        worst = chatter_step(self._prev2, self._prev1, dq, self._mean_square, rate)
+        return self.record(chatter_step(self._prev2, self._prev1, dq, self._mean_square,
+                                        self.step_rate))
+
+    @property
+    def step_rate(self) -> float:
+        """The averaging rate dt / tau of this tick's step (0 until two ticks were seen)."""
+        return self.rate if self._seen >= 2 else 0.0
+
+    @property
+    def buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q'_{k-2}, q'_{k-1} and the mean squares, as :func:`chatter_step` takes them."""
+        return self._prev2, self._prev1, self._mean_square
+
+    def record(self, worst: float) -> float:
+        """The tick's :func:`chatter_step` result (the largest mean square) taken: returns
+        the chatter [rad/s]."""
         self._seen += 1
         self.value = math.sqrt(worst)
         self.peak = max(self.peak, self.value)

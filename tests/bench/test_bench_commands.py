@@ -86,7 +86,7 @@ def test_bench_controller_json():
                     "reference_replay_us_p50", "reference_replay_us_p99")
     assert out["ticks"] == 49 and out["scenario"] == "stance"  # the first tick is not timed
     assert 0.0 <= out["reference_max_diff"] <= out["goal_max_diff"] == 1e-9
-    assert set(out["stages_us"]) == {"kinematics", "sense", "balance", "tick"}
+    assert set(out["stages_us"]) == {"pinocchio", "sense", "balance", "tick"}
     positive_finite(out["stages_us"], *out["stages_us"])
     assert out["goal_us"] == {"p50": 50.0, "p99": 150.0} and "tripped" in out
     assert len(out["load_average"]) == 3

@@ -21,6 +21,7 @@ from hoapstack.wholebody.ip_pid import InvertedPendulumPid
 from hoapstack.wholebody.kinematics import Kinematics
 from hoapstack.wholebody.punch import PunchTrajectory
 from hoapstack.wholebody.references import ComReference
+from hoapstack.wholebody.safety import ChatterMeter
 from hoapstack.wholebody.tick import kernels
 from hoapstack.wholebody.tick.state import StartPose, TickState
 from hoapstack.wholebody.zmp_compensation import ZmpCompensator
@@ -28,21 +29,28 @@ from hoapstack.wholebody.zmp_compensation import ZmpCompensator
 NO_ARM, HOLD, PUNCH = 0, 1, 2  # the arm task's modes in the kernel's ``fist`` argument
 
 
-def sense(frame: SensorFrame, start: StartPose, state: TickState, estimator: FlatFeetEstimator,
-          kin: Kinematics, bias: ComBiasEstimate) -> bool:
-    """Step 1 (CoM, ZMP, bias sample, margin) of the frame, with ``kin`` at its q, into the
-    estimator, the tick state and the bias estimate; returns whether the data were finite
-    (else the margin is left as it was)."""
-    s, est, polygon, L = state, estimator, start.polygon, kin.LEFT
-    est.R_wb, est.p_wb, est.com, est.com_velocity, s.force_total, finite, sampled, margin = (
-        kernels.sense(kin.sole_rot[L], kin.sole_pos[L], kin.com, kin.J_all, frame.dq,
-                      est.left_sole_world, frame.sole_forces, start.soles.points,
-                      polygon.normals, polygon.offsets, s.zmp, bias.sums, bias.max_speed))
+def sense(frame: SensorFrame, start: StartPose, ref: ComReference, state: TickState,
+          estimator: FlatFeetEstimator, kin: Kinematics, bias: ComBiasEstimate,
+          pid: InvertedPendulumPid, chatter: ChatterMeter) -> bool:
+    """Everything of the tick before the safety monitor (:func:`.kernels.sense_tick`): the
+    kinematics at the frame's q, step 1, the CoM error and the chatter, into the
+    estimator, the tick state, the bias estimate and the meter; returns whether the data
+    were finite (if not, the margin, the CoM error and the chatter are left as they were)."""
+    s, est, polygon = state, estimator, start.polygon
+    (est.R_wb, est.p_wb, est.com, est.com_velocity, s.force_total, finite, sampled, margin,
+     error, worst) = kernels.sense_tick(
+        kin.pin_pass(frame.q), (kin.J_all, kin.x_all, kin.H_sole),
+        (frame.dq, frame.sole_forces),
+        (est.left_sole_world, start.soles.points, polygon.normals, polygon.offsets, s.zmp),
+        (bias.sums, bias.max_speed),
+        (ref.mode == "position", ref.position, pid.integral, s.com_ref),
+        (*chatter.buffers, chatter.step_rate))
     s.com[:] = est.com
     s.com_velocity[:] = est.com_velocity
     bias.samples += sampled
     if finite:
-        s.zmp_margin = margin
+        s.zmp_margin, s.com_error = margin, error
+        chatter.record(worst)
     return finite
 
 

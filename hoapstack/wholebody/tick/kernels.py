@@ -28,6 +28,8 @@ and :func:`balance` its steps 2-5 (:meth:`Controller._control
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -36,7 +38,9 @@ from hoapstack.wholebody.com_bias import quiet_sample
 from hoapstack.wholebody.estimator import flat_feet_com
 from hoapstack.wholebody.ik.tick_kernel import ik_tick, target_positions
 from hoapstack.wholebody.ip_pid import pid_update
+from hoapstack.wholebody.kinematics import stack_frames
 from hoapstack.wholebody.punch import fist_target
+from hoapstack.wholebody.safety import chatter_step
 from hoapstack.wholebody.zmp import centre_of_pressure, polygon_margin
 from hoapstack.wholebody.zmp_compensation import com_velocity_command, compensation_update
 
@@ -90,6 +94,60 @@ def sense(R_bl: np.ndarray, p_l: np.ndarray, c_b: np.ndarray, J_all: np.ndarray,
         sampled = quiet_sample(p, com, com_velocity, max_speed, bias_sums)
     return (R_wb, p_wb, com, com_velocity, total, True, sampled,
             polygon_margin(normals, offsets, zmp))
+
+
+@njit(cache=True)
+def com_error(position_mode: bool, x_r: np.ndarray, com: np.ndarray, E: np.ndarray,
+              com_ref: np.ndarray) -> float:
+    """|x_r - x| [m] in position mode; else the deviation from the integrated velocity
+    reference, |E| (the PID's integral). The CoM reference into ``com_ref`` (2,): x_r, or
+    x - E."""
+    if position_mode:
+        com_ref[:] = x_r
+        return planar_distance(x_r, com)
+    com_ref[:] = com[:2] - E
+    return math.hypot(E[0], E[1])
+
+
+@njit(cache=True)
+def sense_tick(pin_pass: tuple, kin: tuple, frame: tuple, world: tuple, bias: tuple,
+               ref: tuple, chatter: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                    np.ndarray, float, bool, bool, float,
+                                                    float, float]:
+    """Everything of a tick before the safety monitor, in one call: the kinematics' frames
+    (:func:`.kinematics.stack_frames`), :func:`sense`, and, when the data are finite, the
+    CoM error (:func:`com_error`) and the chatter step (:func:`.safety.chatter_step`).
+
+    Args:
+        pin_pass: what :meth:`.kinematics.Kinematics.pin_pass` returns.
+        kin: the kinematics' J_all, x_all and H_sole, written.
+        frame: the frame's q' and sole forces.
+        world: the left sole's world position, the sensor points, the polygon's normals
+            and offsets, and the ZMP (2,), written with contact.
+        bias: the CoM bias estimate's sums (added to) and quiet speed.
+        ref: (position mode, x_r, the PID's integral E, the tick state's CoM reference).
+        chatter: the meter's buffers (updated) and this tick's rate.
+
+    Returns:
+        :func:`sense`'s eight results, the CoM error [m] and the chatter step's largest
+        mean square (both 0 when not finite).
+    """
+    J_world, J_com, c_b, H_l, H_r, H_f, supports = pin_pass
+    J_all, x_all, H_sole = kin
+    stack_frames(J_world, J_com, c_b, H_l, H_r, H_f, supports, J_all, x_all, H_sole)
+    dq, forces = frame
+    p_wl, points, normals, offsets, zmp = world
+    sums, max_speed = bias
+    R_wb, p_wb, com, com_velocity, total, finite, sampled, margin = sense(
+        H_sole[0, :3, :3], x_all[6:9], x_all[0:3], J_all, dq, p_wl,
+        forces, points, normals, offsets, zmp, sums, max_speed)
+    error, worst = 0.0, 0.0
+    if finite:
+        position_mode, x_r, E, com_ref = ref
+        error = com_error(position_mode, x_r, com, E, com_ref)
+        prev2, prev1, mean_square, rate = chatter
+        worst = chatter_step(prev2, prev1, dq, mean_square, rate)
+    return R_wb, p_wb, com, com_velocity, total, finite, sampled, margin, error, worst
 
 
 @njit(cache=True)
