@@ -166,7 +166,8 @@ def run_punch(node: RobotNode) -> dict[str, Any]:
     if node.wire.policies.alive and player.fetch():  # joint targets served: no controller
         return player.play(env)
     result: dict[str, Any] = {}
-    stopped_by, stop_ms, fell = None, None, None
+    stopped_by, fell = None, None
+    estop_times: EstopTimes = _NO_ESTOP
     node.t0_wall = time.monotonic()
     try:
         f.lifecycle = lifecycle_code(State.ACTIVE)
@@ -189,7 +190,7 @@ def run_punch(node: RobotNode) -> dict[str, Any]:
         _stop(node, env, hooks, "end of the task")
     except StopRun as stop:
         stopped_by = stop.reason
-        stop_ms = _stop(node, env, hooks, stop.reason)
+        estop_times = _stop(node, env, hooks, stop.reason)
     finally:
         wall = time.monotonic() - node.t0_wall
         robot = env.backend
@@ -207,18 +208,28 @@ def run_punch(node: RobotNode) -> dict[str, Any]:
         fell=fell, ticks=env.ticks, t=env.t, robot_ticks=robot_ticks, wall=wall,
         overruns=overruns, task="punch", ball_momentum=result.get("ball_momentum"),
         end_reason=result.get("end_reason"), stopped_by=stopped_by,
-        estop_receipt_to_stop_ms=stop_ms, ended_held=fell is False,
+        estop_receipt_to_stop_ms=estop_times[0], estop_notice_ms=estop_times[1],
+        estop_stop_ticks=estop_times[2],
+        ended_held=fell is False,
         **_com_bias(env))
 
 
-def _stop(node: RobotNode, env: DeployedPunch, hooks: PunchHooks, reason: str) -> float | None:
+EstopTimes = tuple[float | None, float | None, int | None]
+_NO_ESTOP: EstopTimes = (None, None, None)
+
+
+def _stop(node: RobotNode, env: DeployedPunch, hooks: PunchHooks,
+          reason: str) -> EstopTimes:
     """The stop: an estop holds ``stop_hold`` and deactivates at once; the end of the task
     and a signal decelerate, hold ``stop_time``, freeze the targets ``held_time``, then
     deactivate. Before the controller took over, the ramp's targets are frozen. Returns the
-    estop's receipt -> deactivated time [ms] (None without an estop)."""
+    estop's receipt -> deactivated and receipt -> this call wall times [ms], and the robot's
+    ticks from this call to deactivated (its own time: 1 ms each, however the machine
+    keeps up); Nones without an estop."""
     cfg, robot = node.config, env.robot
+    noticed, tick0 = time.monotonic(), robot.ticks
     if robot.state is not State.ACTIVE:  # a fault left it in ERROR (already safe)
-        return None
+        return _NO_ESTOP
     node.phase("stop", _frame_t(env), reason, "WARN" if reason != "end of the task" else "INFO")
     if env.started:
         estop = reason == "estop"
@@ -237,10 +248,12 @@ def _stop(node: RobotNode, env: DeployedPunch, hooks: PunchHooks, reason: str) -
         freeze_then_deactivate(robot, cfg.stop_hold, node.forces.see)
     node.forces.forget()
     received = node.inbox.estop_received_at
-    stop_ms = None if received is None else (time.monotonic() - received) * 1e3
+    stopped = time.monotonic()
     node.figures.lifecycle = lifecycle_code(State.INACTIVE)
     node.phase("done", _frame_t(env), f"deactivated ({reason})")
-    return stop_ms
+    if received is None:
+        return _NO_ESTOP
+    return (stopped - received) * 1e3, (noticed - received) * 1e3, robot.ticks - tick0
 
 
 def _com_bias(env: DeployedPunch) -> dict[str, Any]:
