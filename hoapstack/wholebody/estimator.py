@@ -88,13 +88,13 @@ class FlatFeetEstimator:
 
     def start(self, q: np.ndarray) -> None:
         """Fix the world frame from the first posture (feet flat, soles' midpoint at x = y = 0)."""
-        self.kin.update(q, fist=False)
+        self.kin.update(q)
         R_wb, p_wb = flat_feet_base(self.kin)
         self.left_sole_world = R_wb @ self.kin.sole_pos[self.kin.LEFT] + p_wb
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
         """Estimate torso placement, CoM [m] and CoM velocity [m/s] in the world."""
-        self.kin.update(q, fist=False)
+        self.kin.update(q)
         self.update_from(self.kin, dq)
 
     def update_from(self, k: Kinematics, dq: np.ndarray) -> None:

@@ -134,13 +134,12 @@ class Kinematics:
                 support[col] = True
         return support
 
-    def update(self, q: np.ndarray, fist: bool = True) -> None:
+    def update(self, q: np.ndarray) -> None:
         """Forward kinematics and Jacobians at joint angles q [rad], (21,).
 
         One pinocchio pass (``jacobianCenterOfMass``, as in :meth:`update_pin`), the three
-        frames' placements, then their Jacobians from the joint Jacobians in one compiled
-        call (:func:`stack_frames`); the fist is always computed (``fist`` is kept for
-        :meth:`update_pin`'s signature).
+        frames' placements (the fist's too), then their Jacobians from the joint Jacobians
+        in one compiled call (:func:`stack_frames`).
         """
         J_world, J_com, com, H_l, H_r, H_f, supports = self.pin_pass(q)
         stack_frames(J_world, J_com, com, H_l, H_r, H_f, supports, self.J_all, self.x_all,

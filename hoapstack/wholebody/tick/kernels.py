@@ -233,13 +233,10 @@ def balance(t: float, com: np.ndarray, com_velocity: np.ndarray, zmp: np.ndarray
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) :func:`sense` for a sensor frame's array types."""
-    H, x, J = np.zeros((2, 4, 4)), np.zeros(18), np.zeros((18, 21))
-    dq, forces, points = np.zeros(21), np.ones(8), np.zeros((8, 2))
-    for a in (dq, forces, points):
-        a.setflags(write=False)  # a sensor frame's arrays and SoleGeometry's are read-only
-    sense(H[0, :3, :3], x[6:9], x[0:3], J, dq, np.zeros(3), forces, points, np.ones((4, 2)),
-          np.ones(4), np.zeros(2), np.zeros((2, 2)), 0.002)
+    """Compile (or load from numba's cache) the readable path's checks before a controller's
+    loop (:func:`sense_tick` and :func:`balance`: the controller's throwaway warm-up tick)."""
+    forces = np.ones(8)
+    forces.setflags(write=False)  # a sensor frame's arrays are read-only
     com = np.zeros(3)
     all_finite(com, forces)
     planar_distance(com[:2], com)
