@@ -9,12 +9,18 @@ is clipped silently. Per joint i and tick of length dt:
                  q^{prev}_i + \\Delta_i),\\; q^{lo}_i, q^{hi}_i\\big),
     \\qquad \\Delta_i = \\min(\\Delta_{max}, \\dot q^{max}_i\\, dt)
 
-and the feed-forward velocity is clipped to [-qdot_max, qdot_max].
+and the feed-forward velocity is clipped to [-qdot_max, qdot_max]. Both clips run
+compiled (:func:`clamp_targets` and :func:`clamp_rates` through numba, one call each on the
+1 kHz path): :func:`kernels` compiles them, or loads them from numba's cache, when the first
+clamp is made, not when this module is imported (every command line's parser imports it,
+and numba takes about half a second to load).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,6 +29,47 @@ from numpy.typing import ArrayLike
 from hoapstack.constants import TICK
 from hoapstack.hal.exceptions import CommandError, HalError
 from hoapstack.hal.types import JointCommand
+
+
+def clamp_targets(target: np.ndarray, previous: np.ndarray, delta: np.ndarray,
+                  lower: np.ndarray, upper: np.ndarray, step_counts: np.ndarray,
+                  position_counts: np.ndarray) -> np.ndarray:
+    """q_i = clip(clip(target_i, prev_i - Delta_i, prev_i + Delta_i), lo_i, hi_i) (the
+    module docstring), a new array; counts each joint whose step or position clip acted."""
+    q = np.empty_like(target)
+    for i in range(len(target)):
+        stepped = min(max(target[i], previous[i] - delta[i]), previous[i] + delta[i])
+        q[i] = min(max(stepped, lower[i]), upper[i])
+        step_counts[i] += stepped != target[i]
+        position_counts[i] += q[i] != stepped
+    return q
+
+
+def clamp_rates(raw: np.ndarray, limit: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """dq_i = clip(raw_i, -qdot_max_i, qdot_max_i), a new array; counts each clip."""
+    dq = np.empty_like(raw)
+    for i in range(len(raw)):
+        dq[i] = min(max(raw[i], -limit[i]), limit[i])
+        counts[i] += dq[i] != raw[i]
+    return dq
+
+
+@functools.cache
+def kernels() -> tuple[Callable[..., np.ndarray], Callable[..., np.ndarray]]:
+    """:func:`clamp_targets` and :func:`clamp_rates` compiled (or loaded from numba's cache)
+    for commands in writable and in read-only arrays (numba types them apart; the previous
+    target is always read-only), once per process."""
+    from numba import njit
+
+    targets, rates = njit(cache=True)(clamp_targets), njit(cache=True)(clamp_rates)
+    counts, previous = np.zeros(2, dtype=np.int64), np.zeros(2)
+    previous.setflags(write=False)
+    for writable in (True, False):
+        x = np.zeros(2)
+        x.setflags(write=writable)
+        targets(x, previous, np.zeros(2), np.zeros(2), np.zeros(2), counts, counts)
+        rates(x, np.zeros(2), counts)
+    return targets, rates
 
 
 @dataclass
@@ -69,13 +116,17 @@ class SafetyClamp:
 
     def __post_init__(self) -> None:
         n = len(self.names)
-        self.counts = ClampCounts(np.zeros(n, int), np.zeros(n, int), np.zeros(n, int))
+        self.counts = ClampCounts(*(np.zeros(n, dtype=np.int64) for _ in range(3)))
+        self.lower, self.upper, self.velocity_limit = (  # own writable copies: one kernel type
+            np.array(a, dtype=float) for a in (self.lower, self.upper, self.velocity_limit))
         self._delta = np.minimum(self.max_step, self.velocity_limit * self.dt)
         self._shape = (n,)
+        self._clip_targets, self._clip_rates = kernels()
 
     def reset(self, q_measured: ArrayLike) -> None:
         """Start from the measured posture (on activate): the first step is measured from it."""
         self._previous = np.clip(np.asarray(q_measured, dtype=float), self.lower, self.upper)
+        self._previous.setflags(write=False)
 
     @property
     def previous(self) -> np.ndarray | None:
@@ -99,25 +150,18 @@ class SafetyClamp:
             raise CommandError(f"{name} is not finite at joint {joint!r}", name, joint)
 
     def apply(self, command: JointCommand) -> JointCommand:
-        """Validate, clamp and count; returns the command actually sent.
-
-        Each clip is written ``np.minimum(np.maximum(x, lo), hi)``: the values of
-        ``np.clip(x, lo, hi)`` with less call overhead on the 1 kHz path
-        (``write_clamps`` in ``hoapstack bench sim``).
-        """
+        """Validate, clamp and count (:func:`clamp_targets`, :func:`clamp_rates`, compiled);
+        returns the command actually sent."""
         target = self._checked(command.q_target, "q_target")
         raw = None if command.dq_ff is None else self._checked(command.dq_ff, "dq_ff")
         if self._previous is None:
             raise HalError("SafetyClamp.apply before reset (activate resets it)")
-        prev, delta, counts = self._previous, self._delta, self.counts
-        stepped = np.minimum(np.maximum(target, prev - delta), prev + delta)
-        counts.step += stepped != target
-        q = np.minimum(np.maximum(stepped, self.lower), self.upper)
-        counts.position += q != stepped
+        counts = self.counts
+        q = self._clip_targets(target, self._previous, self._delta, self.lower, self.upper,
+                               counts.step, counts.position)
         dq = None
         if raw is not None:
-            dq = np.minimum(np.maximum(raw, -self.velocity_limit), self.velocity_limit)
-            counts.velocity += dq != raw
+            dq = self._clip_rates(raw, self.velocity_limit, counts.velocity)
             dq.setflags(write=False)
         self._previous = q
         q.setflags(write=False)
@@ -126,11 +170,13 @@ class SafetyClamp:
     def _checked(self, value: ArrayLike, name: str) -> np.ndarray:
         """``value`` as a float array, validated (:meth:`validate`'s errors).
 
-        Fast path for a float64 array of the right length: x . x is finite only if every
-        element is (one BLAS call); anything else goes through the full check.
+        Fast path for a contiguous float64 array of the right length: x . x is finite only
+        if every element is (one BLAS call); anything else goes through the full check and
+        comes back as a contiguous float64 array (the kernels' one layout).
         """
         if (type(value) is np.ndarray and value.dtype == np.float64
-                and value.shape == self._shape and math.isfinite(value.dot(value))):
+                and value.shape == self._shape and value.flags.c_contiguous
+                and math.isfinite(value.dot(value))):
             return value
         self._validate_field(name, value)
-        return np.asarray(value, dtype=float)
+        return np.ascontiguousarray(value, dtype=float)
