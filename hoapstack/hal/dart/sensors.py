@@ -58,18 +58,36 @@ def leg_wrenches(JT: np.ndarray, tau: np.ndarray) -> np.ndarray:
     return w
 
 
+@njit(cache=True)
+def sole_forces(J_left: np.ndarray, J_right: np.ndarray, R_left: np.ndarray,
+                R_right: np.ndarray, tau_c: np.ndarray, leg_dofs: np.ndarray,
+                leg_cols: np.ndarray, centres: np.ndarray, box: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The eight sensor forces [N] and each foot's contact from the constraint forces:
+    w = J_leg^{-T} tau_c,leg (:func:`leg_wrenches`), then the split of
+    :func:`~hoapstack.hal.sensor_models.corner_forces`.
+
+    Args:
+        J_left, J_right: each foot's world Jacobian at its sole centre (6, n_k), DART's;
+            R_left, R_right: each foot's rotation, foot to world (3, 3); tau_c: the
+            joint-space constraint forces (n_dofs,); leg_dofs: both legs' DOFs (12,), left
+            first; leg_cols: the legs' columns of each foot's Jacobian (2, 6).
+    """
+    JT = np.empty((2, 6, 6))
+    JT[0] = J_left[:, leg_cols[0]].T
+    JT[1] = J_right[:, leg_cols[1]].T
+    R = np.empty((2, 3, 3))
+    R[0], R[1] = R_left, R_right
+    return sensor_models.corner_forces(R, leg_wrenches(JT, tau_c[leg_dofs]), centres, box)
+
+
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the sensors' kernels."""
-    leg_wrenches(np.tile(np.eye(6), (2, 1, 1)), np.zeros(12))
+    """Compile (or load from numba's cache) the sensors' kernels, for Jacobians and
+    rotations in Fortran order (Eigen's, as dartpy returns them)."""
+    J, R = np.asfortranarray(np.eye(6)), np.asfortranarray(np.eye(3))
+    sole_forces(J, J, R, R, np.zeros(12), np.arange(12), np.arange(12).reshape(2, 6) % 6,
+                np.zeros((2, 3)), np.array([-1.0, 1.0, -1.0, 1.0]))
     sensor_models.warm_up()
-
-
-def _as_slice(index: np.ndarray) -> slice | np.ndarray:
-    """A run of consecutive indices as a slice (a view instead of a gather), else the array."""
-    index = np.asarray(index)
-    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
-        return slice(int(index[0]), int(index[0]) + len(index))
-    return index
 
 
 class SoleForceSensors:
@@ -93,10 +111,8 @@ class SoleForceSensors:
                          for i in range(body.getNumDependentGenCoords())]
             dofs.append(np.array(leg))
             cols.append(np.array([dependent.index(d) for d in leg]))
-        self._leg_dofs = _as_slice(np.concatenate(dofs))  # both legs' DOFs, left then right
-        self._leg_cols = [_as_slice(c) for c in cols]  # the legs' columns of each foot Jacobian
-        self._JT = np.zeros((2, 6, 6))  # J_leg^T per foot, filled in place each update
-        self._R = np.zeros((2, 3, 3))  # each foot's rotation, foot to world
+        self._leg_dofs = np.concatenate(dofs).astype(np.int64)  # both legs' DOFs, left first
+        self._leg_cols = np.array(cols, dtype=np.int64)  # the legs' columns of each foot's J
         self.in_contact = (False, False)
         warm_up()
 
@@ -109,13 +125,13 @@ class SoleForceSensors:
         """
         if tau_c is None:
             tau_c = self.robot.getConstraintForces()
-        JT, R = self._JT, self._R  # (2, 6, 6), (2, 3, 3), filled in place
-        centres = self.split.centres
-        for k, foot in enumerate(self.feet):
-            JT[k] = foot.getWorldJacobian(centres[k])[:, self._leg_cols[k]].T
-            R[k] = foot.getTransform(WORLD).rotation()
-        wrenches = leg_wrenches(JT, tau_c[self._leg_dofs])  # (2, 6): (n_o, f) per foot, world
-        forces, self.in_contact = self.split.from_wrenches(R, wrenches)
+        (left, right), centres = self.feet, self.split.centres
+        forces, contact = sole_forces(
+            left.getWorldJacobian(centres[0]), right.getWorldJacobian(centres[1]),
+            left.getTransform(WORLD).rotation(), right.getTransform(WORLD).rotation(),
+            tau_c, self._leg_dofs, self._leg_cols, centres, self.split.box)
+        forces.setflags(write=False)
+        self.in_contact = (bool(contact[0]), bool(contact[1]))
         return forces
 
     def from_contacts(self, contacts: Any, shape_body: dict[int, str]) -> np.ndarray:

@@ -38,7 +38,6 @@ from hoapstack.hal.dart.servo import scaled_gains
 from hoapstack.hal.dart.servo_law import ServoLaw
 from hoapstack.hal.dart.state import divergence, settled
 from hoapstack.hal.dart.state import pose as torso_pose
-from hoapstack.hal.dart.state.pose import base_pose
 from hoapstack.hal.dart.state.tick import Readings, TickState
 from hoapstack.hal.dart.targets import Target, add_target
 from hoapstack.hal.dart.world import DartConfig, build_robot, make_floor, named_bodies
@@ -303,7 +302,7 @@ class Simulation:
     def truth(self) -> GroundTruth:
         """The ground truth at the end of the last tick (see ``DartBackend.truth``)."""
         r = self.readings
-        pose = base_pose(r.position, r.rotation)  # xyz, xyzw
+        pose = torso_pose.base_pose(r.position, r.rotation)  # xyz, xyzw
         twist = np.concatenate([r.linear, r.angular])
         if self.state.target is not None:
             ball_p, ball_v = self.state.target  # new read-only arrays each tick: shared

@@ -75,25 +75,33 @@ def test_the_implicit_servo_always_settles(model):
 
 def test_a_configured_world_compiles_nothing_in_its_loop():
     """The HAL's kernels are compiled by configure (for the array layouts DART hands them,
-    e.g. Eigen's Fortran-order rotations): ticks add no signature. In a fresh interpreter,
-    where no earlier test has compiled them."""
+    e.g. Eigen's Fortran-order rotations): ticks add no signature to any compiled kernel of
+    hoapstack.hal. In a fresh interpreter, where no earlier test has compiled them."""
     script = """
-from hoapstack.hal import sensor_models
-from hoapstack.hal.dart import sensors, servo_law
-from hoapstack.hal.dart.state import divergence
+import importlib, pkgutil
+from numba.core.dispatcher import Dispatcher
+import hoapstack.hal as hal
 from hoapstack.hal.dart.backend import DartBackend
-compiled = [servo_law.pd_torques, sensors.leg_wrenches, sensor_models.corner_forces,
-            sensor_models.bilinear_split, sensor_models.imu_sample, divergence.diverged]
+from hoapstack.wholebody.controller import Controller
+modules = [importlib.import_module(m.name)
+           for m in pkgutil.walk_packages(hal.__path__, "hoapstack.hal.")]
+compiled = {f"{m.__name__}.{k}": v for m in modules for k, v in vars(m).items()
+            if isinstance(v, Dispatcher)}
+from hoapstack.hal import clamps
+compiled |= {f"clamps.{f.py_func.__name__}": f for f in clamps.kernels()}  # made at first use
 backend = DartBackend()
 backend.configure()
 backend.activate()
-before = [len(f.signatures) for f in compiled]
+controller = Controller(backend.model)  # its commands carry a feed-forward rate
+frame = backend.read()
+controller.tick(frame)
+before = {k: len(f.signatures) for k, f in compiled.items()}
 for _ in range(30):
-    backend.read()
-    backend.write(backend.hold_command())
+    backend.write(controller.tick(backend.read()))
     backend.step()
-after = [len(f.signatures) for f in compiled]
-assert after == before, (before, after)
+grew = [k for k, f in compiled.items() if len(f.signatures) != before[k]]
+assert not grew, grew
+assert len(compiled) >= 8, sorted(compiled)
 """
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           timeout=120)
