@@ -55,25 +55,3 @@ def polygon_margin(point: np.ndarray, polygon: np.ndarray) -> float:
     d = np.roll(polygon, -1, axis=0) - a
     normals = np.stack([d[:, 1], -d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
     return float(np.min(np.einsum("ij,ij->i", normals, a - p)))
-
-
-class EdgeLines:
-    """The edge lines of a convex CCW polygon, for :func:`polygon_margin` tick after tick.
-
-    With the unit outward normals n_i and offsets o_i = n_i . a_i made once, the margin
-    of a point p is min_i (o_i - n_i . p): the same signed distance, one matrix-vector
-    product per call instead of rebuilding the normals.
-
-    Args:
-        polygon: the vertices (k, 2) [m], counter-clockwise.
-    """
-
-    def __init__(self, polygon: np.ndarray):
-        a = np.asarray(polygon, dtype=float)
-        d = np.roll(a, -1, axis=0) - a
-        self.normals = np.stack([d[:, 1], -d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
-        self.offsets = np.einsum("ij,ij->i", self.normals, a)
-
-    def margin(self, point: np.ndarray) -> float:
-        """Signed distance [m] of ``point`` (its x, y) to the edges, positive inside."""
-        return float((self.offsets - self.normals @ point[:2]).min())

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from hoapstack.geometry import EdgeLines, convex_hull, polygon_margin
+from hoapstack.geometry import convex_hull, polygon_margin
+from hoapstack.wholebody.zmp import SupportPolygon
 
 
 def _area(polygon: np.ndarray) -> float:
@@ -34,12 +35,12 @@ def test_hull_drops_interior_and_collinear_points():
     assert _area(hull) == pytest.approx(1.0)
 
 
-def test_edge_lines_give_the_polygon_margin():
-    """EdgeLines (normals made once, for per-tick use) agrees with polygon_margin inside,
-    on and outside a convex polygon."""
+def test_support_polygon_gives_the_polygon_margin():
+    """SupportPolygon (normals made once, for per-tick use: the controller's and the fall
+    detector's) agrees with polygon_margin inside, on and outside a convex polygon."""
     rng = np.random.default_rng(3)
     polygon = convex_hull(rng.uniform(-0.1, 0.1, (12, 2)))
-    edges = EdgeLines(polygon)
+    edges = SupportPolygon(polygon)
     for p in rng.uniform(-0.15, 0.15, (200, 2)):
         assert edges.margin(np.array([*p, 0.3])) == pytest.approx(polygon_margin(p, polygon),
                                                                   abs=1e-15)

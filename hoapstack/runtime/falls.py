@@ -13,7 +13,7 @@ first that holds naming the fall:
    ``min_total_sole_force`` [N], or every sole sensor below ``min_each_sole_force`` [N]
    (both feet off the ground).
 2. The true CoM outside the support polygon, margin
-   :math:`\\min_i n_i \\cdot (a_i - c) < 0` (:class:`~hoapstack.geometry.EdgeLines`).
+   :math:`\\min_i n_i \\cdot (a_i - c) < 0` (:class:`~hoapstack.wholebody.zmp.SupportPolygon`).
 3. The torso below ``min_torso_height`` [m] or below ``min_height_ratio`` times its
    start height, or tilted more than ``max_tilt`` [rad], with the tilt of the torso's
    unit quaternion :math:`(q_x, q_y, q_z, q_w)` taken as
@@ -36,9 +36,12 @@ import numpy as np
 
 from hoapstack.constants import GRAVITY, TICK
 from hoapstack.exceptions import HoapError
-from hoapstack.geometry import EdgeLines
 from hoapstack.hal.types import SensorFrame
 from hoapstack.model import Hoap2Model
+from hoapstack.wholebody.zmp import SupportPolygon
+
+_READ_ONLY_POINT = np.zeros(3)
+_READ_ONLY_POINT.setflags(write=False)
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,7 +108,9 @@ class FallDetector:
         if criteria.com_in_polygon and polygon is None:
             raise HoapError("the CoM-in-polygon fall criterion needs the support polygon")
         self.criteria, self.model, self.polygon = criteria, model, polygon
-        self._edges = EdgeLines(polygon) if polygon is not None else None
+        self._edges = SupportPolygon(polygon) if polygon is not None else None
+        if self._edges is not None:  # compile its margin for the frames' read-only CoM now
+            self._edges.margin(_READ_ONLY_POINT)
         self.start_height = torso_height(model, first) if first is not None else math.nan
         self.unloaded = 0
         self.coms: deque[np.ndarray] = deque(maxlen=criteria.history)
