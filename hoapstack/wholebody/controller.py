@@ -36,7 +36,6 @@ whose stamp step is off by more than half a period are counted in
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,7 +56,7 @@ from hoapstack.wholebody.safety import ChatterMeter, SafetyLimits, SafetyMonitor
 from hoapstack.wholebody.tick import kernels as tick_kernels
 from hoapstack.wholebody.tick.compiled import CompiledBalance
 from hoapstack.wholebody.tick.compiled import sense as compiled_sense
-from hoapstack.wholebody.tick.kernels import all_finite, planar_distance
+from hoapstack.wholebody.tick.kernels import all_finite, com_error
 from hoapstack.wholebody.tick.state import StartPose, TickState
 from hoapstack.wholebody.zmp import SoleGeometry, SupportPolygon, zmp_from_forces
 from hoapstack.wholebody.zmp_compensation import ZmpCompensator, com_velocity_command
@@ -307,14 +306,10 @@ class Controller:
         return start
 
     def _com_error(self, ref: ComReference) -> float:
-        """|x_r - x| [m] (position mode) or the deviation from the integrated v_ref."""
+        """|x_r - x| [m] (position mode) or the deviation from the integrated v_ref
+        (:func:`.tick.kernels.com_error`, which the compiled tick calls too)."""
         s, (_, pid, _) = self.state, self._running()
-        if ref.mode == "position":
-            s.com_ref[:] = ref.position
-            return planar_distance(ref.position, s.com)
-        # velocity mode: the PID's integral is the deviation from the integrated reference
-        s.com_ref[:] = s.com[:2] - pid.integral
-        return math.hypot(*pid.integral)
+        return com_error(ref.mode == "position", ref.position, s.com, pid.integral, s.com_ref)
 
     def _control(self, t: float, ref: ComReference, q_measured: np.ndarray, com: np.ndarray,
                  com_velocity: np.ndarray, zmp: np.ndarray) -> np.ndarray:

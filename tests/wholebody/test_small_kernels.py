@@ -16,10 +16,10 @@ from hoapstack.wholebody.controller import (
     ControllerConfig,
     all_finite,
     com_velocity_command,
-    planar_distance,
 )
 from hoapstack.wholebody.ik import kernels
 from hoapstack.wholebody.punch import PunchParams
+from hoapstack.wholebody.tick.kernels import planar_distance
 
 RNG = np.random.default_rng(11)
 
