@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from hoapstack.bench import Progress
+from hoapstack.constants import REFERENCE_PHYSICS_DT
 from hoapstack.exceptions import HoapError
 
 BASELINE = "2b8d986"  # the revision issue 12 measured its goals against
@@ -133,8 +134,13 @@ def compare(baseline: Path, episodes: int = 3, rounds: int = 2, physics_dt: floa
                      "episodes_per_core_s": float(np.median(1.0 / cpu)),
                      "returns": runs[0]["returns"]}
     out["speedup"] = out["this"]["episodes_per_core_s"] / out["baseline"]["episodes_per_core_s"]
-    out["same_episodes"] = all(np.allclose(a["returns"], b["returns"], rtol=1e-6, atol=1e-9)
-                               for a, b in zip(sides["this"], sides["baseline"], strict=True))
+    # on two physics steps the episodes are two simulations of the same jobs: their returns
+    # differ, and the check says nothing (None)
+    steps = [out[k]["physics_dt"] or REFERENCE_PHYSICS_DT for k in ("this", "baseline")]
+    same_step = steps[0] == steps[1]  # 0: the tree's backend default, the 0.2 ms reference
+    out["same_episodes"] = None if not same_step else all(
+        np.allclose(a["returns"], b["returns"], rtol=1e-6, atol=1e-9)
+        for a, b in zip(sides["this"], sides["baseline"], strict=True))
     out["goal_speedup"] = GOAL_SPEEDUP
     return out
 
@@ -150,4 +156,8 @@ def format_report(out: dict) -> str:
             f"  this tree: {this['episodes_per_core_s']:.3f} episodes per core-second\n"
             f"  baseline : {base['episodes_per_core_s']:.3f} ({base['tree']})\n"
             f"  speedup {out['speedup']:.2f}x (goal {out['goal_speedup']:.1f}x); same episodes: "
-            f"{out['same_episodes']}")
+            f"{_same(out['same_episodes'])}")
+
+
+def _same(same: bool | None) -> str:
+    return "not comparable (two physics steps)" if same is None else str(same)
