@@ -135,11 +135,13 @@ def add_backend_arguments(p: argparse.ArgumentParser, default: str = "dart") -> 
     p.set_defaults(**{BACKEND_FLAGS: {dest: flag for dest, (flag, _, _) in offered.items()}})
 
 
-def add_model_error_argument(p: argparse._ActionsContainer) -> None:
-    """``--model-error PRESET``: the controller's model is wrong (the paper's section 6)."""
+def add_model_error_argument(p: argparse._ActionsContainer,
+                             default: str | None = "nominal") -> None:
+    """``--model-error PRESET``: the controller's model is wrong (the paper's section 6);
+    ``default`` None tells a command whether it was given (nominal when not)."""
     from hoapstack.model_errors import PRESETS
 
-    p.add_argument("--model-error", choices=tuple(PRESETS), default="nominal",
+    p.add_argument("--model-error", choices=tuple(PRESETS), default=default,
                    metavar="PRESET",
                    help="make the controller's model wrong, the robot stays nominal (the "
                         f"paper's experiment): {', '.join(PRESETS)}; for errors of the "

@@ -26,6 +26,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from hoapstack.commands.common import (
+    BACKEND_FLAGS,
+    UsageError,
     add_backend_arguments,
     add_executor_arguments,
     add_model_error_argument,
@@ -55,19 +57,20 @@ _STEP_NOTE = ("On DART it trains on 0.5 ms physics steps unless --physics-dt is 
 def register(sub) -> None:
     p = sub.add_parser("train", help="learn the CoM policy for the ball punch",
                        description=__doc__.split("\n\n")[0] + " " + _STEP_NOTE)
-    p.add_argument("--algo", choices=tuple(ALGOS), default="ac",
+    # the run's settings default to None: --resume refuses them when given (_refuse_settings)
+    p.add_argument("--algo", choices=tuple(ALGOS),
                    help="ac: the paper's actor-critic (default); cmaes: CMA-ES")
     p.add_argument("--episodes", type=positive_int,
                    help="episodes (default: 300 for ac, 500 for cmaes; the paper: 2000 for ac)")
-    p.add_argument("--seed", type=int, default=0, help="seed of everything random (default 0)")
+    p.add_argument("--seed", type=int, help="seed of everything random (default 0)")
     p.add_argument("--workers", type=positive_int,
                    help="rollout processes (default: the number of cores; on --resume: the "
                         "run's)")
-    p.add_argument("--init-spread", type=spread_m, default=0.01,
+    p.add_argument("--init-spread", type=spread_m,
                    help="each training episode starts with the CoM offset along psi by a "
                         "uniform draw in [-SPREAD, SPREAD] m, so that the policy learns "
                         "feedback (default 0.01)")
-    p.add_argument("--task", choices=tuple(TASKS), default=DEFAULT_TASK,
+    p.add_argument("--task", choices=tuple(TASKS),
                    help="the task preset: its decision window (the RBF grid's t range), punch "
                         f"and ball; paper: the paper's timing and stroke (default {DEFAULT_TASK})")
     add_zmp_feedback_argument(p, "the controller's, 0.25")
@@ -75,12 +78,13 @@ def register(sub) -> None:
     p.add_argument("--run-dir", type=Path, help="checkpoints and PNGs (default: <out>_run)")
     p.add_argument("--resume", type=Path, metavar="DIR",
                    help="continue the run in DIR with its settings (--episodes: the new total; "
-                        "as many as done: just export)")
-    p.add_argument("--runs", type=positive_int, default=1,
+                        "as many as done: just export); options that would change them "
+                        "are refused")
+    p.add_argument("--runs", type=positive_int,
                    help="independent runs with seeds SEED, SEED+1, ... (Fig. 5 averages them; "
                         "the median run's policy is exported; default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
-    add_model_error_argument(p)
+    add_model_error_argument(p, default=None)
     add_executor_arguments(p)
     add_backend_arguments(p)
     p.set_defaults(func=run)
@@ -95,22 +99,46 @@ def _configs(args, run_dir: Path) -> list[tuple[TrainConfig, Path, bool]]:
         out = []
         for d in subdirs or [run_dir]:
             saved = saved_config(d)
+            _refuse_settings(args, d, saved)
             cfg = replace(saved, episodes=args.episodes or saved.episodes,
                           workers=args.workers or saved.workers)
             out.append((cfg, d, True))
         return out
-    preset = TASKS[args.task]
-    base = TrainConfig(algo=args.algo, episodes=args.episodes or DEFAULT_EPISODES[args.algo],
-                       seed=args.seed, workers=args.workers or os.cpu_count() or 1,
+    algo, task, seed = args.algo or "ac", args.task or DEFAULT_TASK, args.seed or 0
+    preset = TASKS[task]
+    spread = 0.01 if args.init_spread is None else args.init_spread
+    base = TrainConfig(algo=algo, episodes=args.episodes or DEFAULT_EPISODES[algo],
+                       seed=seed, workers=args.workers or os.cpu_count() or 1,
                        env=punch_spec(args.backend, backend_options(args),
-                                      init_spread=args.init_spread,
-                                      model_error=args.model_error, task=args.task,
+                                      init_spread=spread,
+                                      model_error=args.model_error or "nominal", task=task,
                                       zmp_feedback=args.zmp_feedback),
                        t_range=(preset.t_start, preset.t_end))
-    if args.runs == 1:
+    runs = args.runs or 1
+    if runs == 1:
         return [(base, run_dir, False)]
-    return [(replace(base, seed=args.seed + k), run_dir / f"seed{args.seed + k}", False)
-            for k in range(args.runs)]
+    return [(replace(base, seed=seed + k), run_dir / f"seed{seed + k}", False)
+            for k in range(runs)]
+
+
+RUN_SETTINGS = ("algo", "seed", "init_spread", "task", "zmp_feedback", "model_error", "runs")
+"""The options that make a run what it is: a resumed run keeps its own."""
+
+
+def _refuse_settings(args, run_dir: Path, saved: TrainConfig) -> None:
+    """On --resume: a run setting given on the command line (or another backend than the
+    run's) would be silently ignored; refuse it, naming the option."""
+    given = [f"--{name.replace('_', '-')}" for name in RUN_SETTINGS
+             if getattr(args, name) is not None]
+    given += [flag for dest, flag in getattr(args, BACKEND_FLAGS).items()
+              if getattr(args, dest) is not None]
+    backend = getattr(saved.env, "backend", None)
+    if backend is not None and args.backend != backend:
+        given.append(f"--backend {args.backend} (the run's: {backend})")
+    if given:
+        raise UsageError(f"--resume {run_dir} continues that run with its own settings; "
+                         f"{', '.join(given)} would change them: drop them, or start a new "
+                         "run (--run-dir)")
 
 
 def _plant_error(env) -> str:
