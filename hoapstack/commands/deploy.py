@@ -46,7 +46,7 @@ from hoapstack.paths import default_calibration
 
 SUMMARY = ("fell", "ticks", "overruns", "tick_rate", "rate_fraction", "commands_received",
            "commands_rejected", "stale_events", "ball_momentum", "handover_max_force_step_n",
-           "latency_us_p50", "latency_us_p99", "stopped_by")
+           "latency_us_p50", "latency_us_p99", "stopped_by", "end_reason")
 
 
 def register(sub) -> None:
@@ -154,10 +154,14 @@ def run(args) -> int:
         result = run_both(plan)
     if args.json:
         print_json(result)
-        return 0
-    for key in SUMMARY:
-        if key in result:
-            print(f"{key}: {result[key]}")
-    if "policy" in result:
-        print(f"policy: {result['policy']}")
+    else:
+        for key in SUMMARY:
+            if key in result:
+                print(f"{key}: {result[key]}")
+        if "policy" in result:
+            print(f"policy: {result['policy']}")
+    if result.get("fault"):  # the run ended on a fault of the robot: it failed, summary or not
+        if args.role == "robot":  # launched by run_both, its stderr is the launcher's too
+            print(f"error: the robot stopped on a fault: {result['fault']}", file=sys.stderr)
+        return 1
     return 0

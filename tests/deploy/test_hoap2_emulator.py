@@ -113,3 +113,47 @@ def test_hoap2_no_ball_run_completes_on_the_emulator(emulator, tmp_path):
     assert got["max_divergence"] == 0.0 and got["start"] == "take_over", got
     # the controller ran the task and the stop's 0.5 s: every tick of it replayed
     assert got["ticks"] >= round((DURATION + 0.5) / 1e-3) - 5
+
+
+def test_a_link_lost_mid_task_ends_the_run_with_a_summary(emulator, tmp_path):
+    """The device stops answering mid-task (the emulator frozen, SIGSTOP, as a hung USB
+    adapter would): the backend faults and holds, and the node still finishes the run: exit
+    1 with its JSON summary naming the fault, a ``fault`` phase, the recording closed and
+    replayable up to the fault (a fresh controller gives the recorded targets)."""
+    record = tmp_path / "lost.mcap"
+    argv = [sys.executable, "-m", "hoapstack.cli", "deploy", "--backend", "hoap2",
+            "--port", str(emulator.link), "--deadline", "0.2", "--yes", "--policy",
+            str(LEARNED), "--ramp", repr(RAMP), "--duration", repr(DURATION), "--record",
+            str(record), "--json"]
+    proc = subprocess.Popen(argv, env=_env(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    err: list[str] = []
+    try:
+        for line in proc.stderr:  # the robot node's phases, as they happen
+            err.append(line)
+            if "hold -> task" in line:
+                break
+        emulator.send_signal(signal.SIGSTOP)
+        try:
+            out, rest = proc.communicate(timeout=60)
+        finally:
+            emulator.send_signal(signal.SIGCONT)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    stderr = "".join(err) + rest
+    lines = [ln for ln in out.splitlines() if ln.startswith("{")]
+    assert proc.returncode == 1 and lines, f"deploy exited {proc.returncode}: {stderr[-2000:]}"
+    result = json.loads(lines[-1])
+    assert "no valid STATE" in result["fault"], result
+    assert result["end_reason"] == f"fault: {result['fault']}"
+    assert result["ended_held"] is False
+    assert [p["phase"] for p in result["phases"]][-1] == "fault"
+    assert "error: the robot stopped on a fault" in stderr
+    rep = subprocess.run([sys.executable, "-m", "hoapstack.cli", "replay", str(record),
+                          "--mode", "controller", "--json"], env=_env(), capture_output=True,
+                         text=True, timeout=60)
+    assert rep.returncode == 0, rep.stderr[-2000:]
+    got = json.loads(rep.stdout)
+    assert got["max_divergence"] == 0.0 and got["ticks"] > 0, got

@@ -19,6 +19,12 @@ measured outside (the emulator: ``hoapstack emulate --target car --report FILE``
 There is no ground truth: ``fell`` comes from the fall detector on what the robot senses
 (sole load below 10 % of the weight for 50 ms, the torso below 70 % of its start height by
 the joint angles) and the controller's safety monitor; ``ball_momentum`` is None.
+
+A fault of the backend mid-run (:class:`~hoapstack.hal.exceptions.HalError`: the serial link
+lost, a write that timed out, a device fault) ends the run: the backend is then in its error
+state, which holds or damps the robot (the device's own watchdog too), and the node finishes
+as after a stop: a ``fault`` phase (ERROR), the recording closed, the summary with ``fault``
+(the reason) and ``end_reason`` "fault: ...".
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 from hoapstack.constants import TICK
 from hoapstack.deploy.nodes.robot_wire import IDLE, SAFE_HOLD, TRACKING, lifecycle_code
 from hoapstack.hal.capabilities import Paced, feed_forward_lead
+from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.registry import make_backend
 from hoapstack.model import Hoap2Model
@@ -83,7 +90,7 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
         if ev.name == "done":
             node.forces.forget()
 
-    stopped_by, stop_ms, a = None, None, None
+    stopped_by, stop_ms, a, fault, active = None, None, None, None, False
     # built here rather than by the sequence, so that the recording taps it from the start
     controller = Controller(model, seq_cfg.controller)
     seq = RobotSequence(robot, seq_cfg, on_event=on_event, controller=controller)
@@ -102,6 +109,7 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
         task = "punch, nothing sensed of the target" if punch else "no-ball task"
         node.wire.event("INFO", f"active ({cfg.backend}, clock {cfg.clock}, {task})")
         seq.begin()
+        active = True  # a fault from here on ends the run with a summary
         waited: float | None = None
         while not seq.done:
             reason = node.inbox.stop_reason()
@@ -134,6 +142,11 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
             _after(node, seq, robot, state, max(k + 1, 0), first, end, every)
         received = node.inbox.estop_received_at
         stop_ms = None if received is None else (time.monotonic() - received) * 1e3
+    except HalError as err:  # the backend is in its error state: it holds or damps
+        if not active:  # no robot to report on (configure failed): the error says it all
+            raise
+        fault = str(err)
+        node.phase("fault", _t(robot), f"{type(err).__name__}: {fault}", "ERROR")
     finally:
         wall = time.monotonic() - node.t0_wall
         overruns = robot.late_tick_count() if isinstance(robot, Paced) else 0
@@ -146,13 +159,14 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
     # the task's length by the frames' stamps (the robot's clock), not by ticks counted
     t_task = t_last - state["t0"] if state["t0"] is not None else 0.0
     fell = state["fell"] if state["falls"] is not None else None
+    end_reason = (f"fault: {fault}" if fault is not None
+                  else fell or ("time" if state["stop"] == "end" else stopped_by))
     return node.summary(
         fell=fell is not None if state["falls"] is not None else None, fall_reason=fell,
         ticks=k_task, t=round(t_task, 6), robot_ticks=robot_ticks, wall=wall, overruns=overruns,
-        task="punch" if punch else "no-ball", ball_momentum=None,
-        end_reason=fell or ("time" if state["stop"] == "end" else stopped_by),
-        stopped_by=stopped_by, estop_receipt_to_stop_ms=stop_ms,
-        ended_held=fell is None and seq.done, commands_refused=seq.rejected,
+        task="punch" if punch else "no-ball", ball_momentum=None, end_reason=end_reason,
+        stopped_by=stopped_by, estop_receipt_to_stop_ms=stop_ms, fault=fault,
+        ended_held=fault is None and fell is None and seq.done, commands_refused=seq.rejected,
         **controller.com_bias.summary())
 
 
