@@ -184,6 +184,14 @@ class Recorder:
         return self._tick
 
     @property
+    def backlog(self) -> int:
+        """Ticks recorded and not yet taken by the writer (queued, and in the ring). A
+        lock-stepped loop, which has no deadline, can wait while it is high instead of
+        outrunning the writer into dropped ticks; a real-time loop never waits."""
+        ring = self._ring.backlog if self._ring is not None else 0
+        return len(self._deque) + ring
+
+    @property
     def pid(self) -> int | None:
         """The child process's id (process mode), e.g. to watch it."""
         return self._proc.pid if self._proc is not None else None

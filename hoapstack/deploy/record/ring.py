@@ -66,6 +66,11 @@ class TickRing:
         self._head += 1
         self._ctr[HEAD] = self._head
 
+    @property
+    def backlog(self) -> int:
+        """Rows published and not yet taken by the consumer."""
+        return self._head - int(self._ctr[TAIL])
+
     # -- consumer ------------------------------------------------------------------
     def take(self, limit: int = 512) -> np.ndarray:
         """Copy out up to ``limit`` published rows and free their slots."""

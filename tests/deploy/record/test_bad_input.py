@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import shutil
+import time
 
 import pytest
 
@@ -149,6 +150,25 @@ def test_ticks_the_ring_had_no_room_for_are_counted_and_show_as_gaps(tmp_path, m
         assert c["missing"] == stats["lost_ticks"]
         assert c["count"] == 400 - stats["dropped_ticks"]
     assert stats["lost_ticks"] <= stats["dropped_ticks"]
+
+
+@pytest.mark.parametrize("mode", ["process", "feeder"])
+def test_a_lockstepped_loop_that_waits_on_the_backlog_drops_nothing(tmp_path, model,
+                                                                   mock_ticks, mode):
+    """The same tiny ring, but the loop (lock-stepped: it has no deadline) waits while the
+    writer's backlog fills half of it: every tick is in the file."""
+    path = tmp_path / "waited.mcap"
+    rec = Recorder(path, model, RecorderConfig(mode=mode, ring_ticks=4, tf_rate=0))
+    with rec:
+        for frame, cmd, applied in mock_ticks(400):
+            rec.tick(frame, cmd, applied)
+            while rec.backlog > 2:
+                time.sleep(0.001)
+    stats = rec.close()
+    assert stats["dropped_ticks"] == 0 and stats["lost_ticks"] == 0
+    by_topic = {c["topic"]: c for c in info(path)["channels"]}
+    for topic in ch.TICK_TOPICS:
+        assert by_topic[topic]["count"] == 400 and by_topic[topic]["missing"] == 0
 
 
 def test_recover_refuses_to_overwrite_its_input(recorded, tmp_path):
