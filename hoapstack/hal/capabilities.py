@@ -9,7 +9,8 @@ The :class:`~hoapstack.hal.backend.Backend` contract is what every controller ne
 (frames in, commands out, ground truth in ``SensorFrame.truth`` when the backend has
 it). Experiments need more from a simulator: to push the robot, to place the ball and
 read its mass, the posture it was built in, counts of servo torque saturations and of
-late ticks; a runner needs to know when the wire drops the feed-forward velocity.
+late ticks; a runner needs to know when the wire drops the feed-forward velocity, and
+a recorder whether the loop may wait for it.
 A backend that offers one of these lists the ABC among its bases and
 implements its methods; callers test ``isinstance(backend, Pushable)`` (or call
 :func:`require`) instead of probing attributes, so a missing capability is a one-line
@@ -88,6 +89,17 @@ class Paced(abc.ABC):
         """Paced ticks whose work overran the 1 ms period."""
 
 
+class LockStepped(abc.ABC):
+    """Time stands still between ticks: the robot moves only in ``step()``, which nothing
+    paces to the wall clock (a simulation), so a loop may wait between ticks, e.g. for its
+    recorder, and change nothing the robot does. A real robot is never lock-stepped: its
+    servos and its watchdog run on in the meantime."""
+
+    @abc.abstractmethod
+    def lock_stepped(self) -> bool:
+        """True while ``step()`` is not paced to the wall clock."""
+
+
 class PositionOnly(abc.ABC):
     """The backend's wire carries joint positions only: ``JointCommand.dq_ff`` is dropped.
 
@@ -106,6 +118,11 @@ def feed_forward_lead(backend: Any) -> float:
     """The lead [s] to fold into ``backend``'s targets: its own when it is
     :class:`PositionOnly`, else 0 (the backend takes the feed-forward velocity itself)."""
     return float(backend.feed_forward_lead()) if isinstance(backend, PositionOnly) else 0.0
+
+
+def lock_stepped(backend: Any) -> bool:
+    """Whether a loop may wait between ``backend``'s ticks (:class:`LockStepped`)."""
+    return isinstance(backend, LockStepped) and bool(backend.lock_stepped())
 
 
 def require(backend: Any, capability: type, doing: str) -> Any:

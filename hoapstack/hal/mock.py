@@ -45,7 +45,7 @@ import pinocchio as pin
 from hoapstack.calibration import load_calibration
 from hoapstack.constants import GRAVITY, TICK
 from hoapstack.hal.backend import Backend
-from hoapstack.hal.capabilities import StartPosture
+from hoapstack.hal.capabilities import LockStepped, StartPosture
 from hoapstack.hal.config import BackendConfig
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
@@ -129,7 +129,7 @@ class MockState:
         return cls(q, np.zeros_like(q), q.copy(), start, np.random.default_rng(seed))
 
 
-class MockBackend(Backend, StartPosture):
+class MockBackend(Backend, StartPosture, LockStepped):
     """Commands become state (see the module docstring).
 
     Args:
@@ -176,6 +176,10 @@ class MockBackend(Backend, StartPosture):
     def start_posture(self) -> np.ndarray:
         """The posture the mock was configured in [rad], (21,)."""
         return self._live().q_start
+
+    def lock_stepped(self) -> bool:
+        """Always: the kinematic robot moves only in ``step()``."""
+        return True
 
     def _write(self, command: JointCommand) -> None:
         self._live().q_cmd = np.array(command.q_target, dtype=float)

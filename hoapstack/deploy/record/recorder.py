@@ -191,6 +191,23 @@ class Recorder:
         ring = self._ring.backlog if self._ring is not None else 0
         return len(self._deque) + ring
 
+    def wait_for_writer(self, timeout: float = CLOSE_TIMEOUT) -> bool:
+        """Wait while the backlog is above half the ring: a lock-stepped loop's pause, so
+        that a slow writer slows the run instead of losing ticks. Returns False when it
+        gave up (after ``timeout`` [s], or the writer is gone: :meth:`close` reports it)."""
+        limit = self.config.ring_ticks // 2
+        deadline = time.monotonic() + timeout
+        while self.backlog > limit:
+            if not self._writer_alive() or time.monotonic() > deadline:
+                return False
+            time.sleep(0.001)
+        return True
+
+    def _writer_alive(self) -> bool:
+        if self._proc is not None:
+            return self._proc.poll() is None
+        return self._thread is not None and self._thread.is_alive()
+
     @property
     def pid(self) -> int | None:
         """The child process's id (process mode), e.g. to watch it."""

@@ -18,6 +18,11 @@ the process are untouched, and ``isinstance`` checks such as ``Paced`` still hol
 
 Ticks written without a controller tick before them (the start-up ramp, frozen targets)
 are recorded with ``controlled = 0``.
+
+On a lock-stepped backend (:class:`~hoapstack.hal.capabilities.LockStepped`: a simulation
+not paced to the wall clock) each write waits while the writer's backlog is above half the
+ring (:meth:`~.recorder.Recorder.wait_for_writer`), so that a loaded machine slows the run
+rather than dropping ticks; on a real-time backend the control thread never waits.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ from hoapstack.deploy.record import channels as ch
 from hoapstack.deploy.record.layout import wholebody_internals
 from hoapstack.deploy.record.log_messages import ControllerStart
 from hoapstack.deploy.record.recorder import Recorder, RecorderConfig
+from hoapstack.hal.capabilities import lock_stepped
 
 TICK, FIRST_MEASURED, TAKE_OVER = 1, 2, 3
 """``ControlTick.controlled`` values (0: the controller did not run)."""
@@ -59,6 +65,7 @@ class RecordingTap:
         self._pending: tuple[Any, int, Any, Any] | None = None  # frame, controlled, ref, cmd
         self._controller: Any = None
         self._write = backend.write
+        self._wait = lock_stepped(backend)  # may the loop wait for the writer?
         backend.write = self._on_write  # instance attribute: shadows the class's method
         if controller is not None:
             self.controller(controller)
@@ -102,6 +109,8 @@ class RecordingTap:
             control = wholebody_internals(self._controller)  # its last state, not running
         if frame is not None:
             self.recorder.tick(frame, sent, applied, control)
+            if self._wait:
+                self.recorder.wait_for_writer()
         return applied
 
 

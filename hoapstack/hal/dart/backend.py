@@ -48,7 +48,14 @@ import numpy as np
 from hoapstack.calibration import load_calibration
 from hoapstack.constants import TICK
 from hoapstack.hal.backend import Backend
-from hoapstack.hal.capabilities import HasBall, Paced, Pushable, ServoStatistics, StartPosture
+from hoapstack.hal.capabilities import (
+    HasBall,
+    LockStepped,
+    Paced,
+    Pushable,
+    ServoStatistics,
+    StartPosture,
+)
 from hoapstack.hal.dart.pacing import WallClockPacer
 from hoapstack.hal.dart.targets import BallConfig
 from hoapstack.hal.dart.world import DartConfig
@@ -68,7 +75,8 @@ REALTIME_SLACK = 0.02  # [s] behind schedule before real-time pacing restarts fr
 __all__ = ["DartBackend", "DartConfig"]
 
 
-class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Paced):
+class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Paced,
+                  LockStepped):
     """The simulated HOAP-2 (see the module docstring).
 
     Args:
@@ -242,6 +250,10 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
     def late_tick_count(self) -> int:
         """Real-time ticks that ended after their deadline."""
         return int(self.late_ticks)
+
+    def lock_stepped(self) -> bool:
+        """Unless ``realtime``: the world waits for ``step()``."""
+        return not self.config.realtime
 
     def sole_corner_positions(self) -> np.ndarray:
         """World positions (8, 3) of the eight sole sensors (ground truth)."""

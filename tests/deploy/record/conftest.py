@@ -8,7 +8,6 @@ status, events).
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,8 +70,7 @@ def record_run(path: Path, ticks: int = TICKS, mode: str = "feeder") -> Recorded
                 rec.event(Event("hoap2", 0, frame.t, 20, "test", "halfway"), frame.t)
             backend.step()
             frame = backend.read()
-            while rec.backlog > config.ring_ticks // 2:  # lock-stepped: no tick must drop
-                time.sleep(0.002)  # because a loaded machine slowed the writer
+            rec.wait_for_writer()  # lock-stepped: no tick drops because the machine is loaded
     finally:
         stats = rec.close()
         backend.close()

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import shutil
-import time
 
 import pytest
 
@@ -23,7 +22,10 @@ from hoapstack.deploy.record.logs.reader import (
 )
 from hoapstack.deploy.record.recorder import Recorder, RecorderConfig
 from hoapstack.deploy.record.sink import McapSink, SinkConfig
+from hoapstack.deploy.record.tap import recording
 from hoapstack.exceptions import HoapError
+from hoapstack.hal.capabilities import lock_stepped
+from hoapstack.hal.registry import make_backend
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -153,8 +155,8 @@ def test_ticks_the_ring_had_no_room_for_are_counted_and_show_as_gaps(tmp_path, m
 
 
 @pytest.mark.parametrize("mode", ["process", "feeder"])
-def test_a_lockstepped_loop_that_waits_on_the_backlog_drops_nothing(tmp_path, model,
-                                                                   mock_ticks, mode):
+def test_a_lockstepped_loop_that_waits_for_the_writer_drops_nothing(tmp_path, model,
+                                                                    mock_ticks, mode):
     """The same tiny ring, but the loop (lock-stepped: it has no deadline) waits while the
     writer's backlog fills half of it: every tick is in the file."""
     path = tmp_path / "waited.mcap"
@@ -162,13 +164,41 @@ def test_a_lockstepped_loop_that_waits_on_the_backlog_drops_nothing(tmp_path, mo
     with rec:
         for frame, cmd, applied in mock_ticks(400):
             rec.tick(frame, cmd, applied)
-            while rec.backlog > 2:
-                time.sleep(0.001)
+            assert rec.wait_for_writer()
+            assert rec.backlog <= 2
     stats = rec.close()
-    assert stats["dropped_ticks"] == 0 and stats["lost_ticks"] == 0
+    _assert_every_tick(path, stats, 400)
+
+
+def test_the_tap_on_a_lockstepped_backend_waits_instead_of_dropping(tmp_path):
+    """A recording of a lock-stepped backend (the mock) through the tap, on the tiny ring:
+    the tap waits for the writer after each write, so no tick drops; the backend knows it
+    may (DART paced to the wall clock does not)."""
+    backend = make_backend("mock")
+    assert lock_stepped(backend)
+    assert lock_stepped(make_backend("dart")) and not lock_stepped(
+        make_backend("dart", realtime=True))
+    path = tmp_path / "tapped.mcap"
+    backend.configure()
+    backend.activate()
+    try:
+        config = RecorderConfig(mode="process", ring_ticks=4, tf_rate=0)
+        with recording(path, backend, config=config) as tap:
+            for _ in range(400):
+                backend.read()
+                backend.write(backend.hold_command())
+                backend.step()
+        stats = tap.recorder.stats
+    finally:
+        backend.close()
+    _assert_every_tick(path, stats, 400)
+
+
+def _assert_every_tick(path, stats: dict, n: int) -> None:
+    assert stats["dropped_ticks"] == 0 and stats["lost_ticks"] == 0, stats
     by_topic = {c["topic"]: c for c in info(path)["channels"]}
     for topic in ch.TICK_TOPICS:
-        assert by_topic[topic]["count"] == 400 and by_topic[topic]["missing"] == 0
+        assert by_topic[topic]["count"] == n and by_topic[topic]["missing"] == 0
 
 
 def test_recover_refuses_to_overwrite_its_input(recorded, tmp_path):
