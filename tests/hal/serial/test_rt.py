@@ -80,7 +80,12 @@ def test_paced_loop_keeps_its_period_in_the_backend_state(tmp_path, model, calib
     # spacing shows as periods some ns short of 1 ms (measured 999.999997 us after 9 h)
     periods_ok = s.period_p50_us >= 1000.0 - 0.01
     assert periods_ok and s.period_max_us >= s.period_p50_us
-    assert s.exec_p50_us < s.period_p50_us  # the work fits the period (the rest is waiting)
+    # whether the work fits the period depends on the machine's load (a benchmark's
+    # question, `bench serial`); what must hold is that a tick that overran is counted
+    if s.exec_p50_us > s.budget_us:
+        assert s.overruns >= s.ticks // 2, s
+    if s.exec_max_us <= s.budget_us:
+        assert s.overruns == 0, s
 
 
 def _sim_json(*args) -> dict:
