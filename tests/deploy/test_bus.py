@@ -165,3 +165,38 @@ def test_a_bad_config_file(tmp_path):
         make_config(config_file=f)
     with pytest.raises(BusConfigError):
         make_config(config_file=tmp_path / "missing.json5")
+
+
+@pytest.mark.timeout(120)
+def test_a_loop_that_never_blocks_still_lets_the_commands_in(bus, spawn):
+    """The DART robot under the whole-body controller, lock-stepped at full speed, while a
+    policy process streams 40 commands at 20 Hz: with ``yield_after_each_tick`` each one
+    gets in as it arrives. Without it the callbacks starve and the commands come in
+    batches (measured in this test: median 300 ms late, up to 1.05 s); with it, 1-3 ms.
+    The bound is on the median, 50 ms, far from both, so that a stall of the machine
+    cannot fail it and a starved loop cannot pass it."""
+    from hoapstack.deploy.nodes.inbox import Inbox, yield_after_each_tick
+    from hoapstack.hal.dart.backend import DartBackend
+    from hoapstack.wholebody.controller import Controller
+
+    inbox = Inbox()
+    bus.subscribe(bus.keys.cmd_com_velocity, ComVelocityCommand, inbox.on_command,
+                  inbox.on_command_rejected)
+    robot = DartBackend()
+    robot.configure()
+    robot.activate()
+    yield_after_each_tick(robot)
+    controller = Controller(robot.model)
+    child = spawn("stream", "--count", "40")
+    try:
+        for _ in range(60_000):  # bounded: 60 s of robot time
+            robot.write(controller.tick(robot.read()))
+            robot.step()
+            if child.poll() is not None:
+                break
+    finally:
+        robot.close()
+    assert child.returncode == 0
+    late = sorted(inbox._latencies)  # receipt - stamp [s], one per command (same host)
+    assert inbox.received == 40 and inbox.latest is not None and inbox.latest.seq == 40
+    assert late[len(late) // 2] < 0.05, [round(x * 1e3, 1) for x in late]

@@ -5,7 +5,8 @@ Run as ``python zenoh_child.py MODE --connect ENDPOINT [...]`` (the tests do thi
 - ``publish``: publish ``--count`` commands for robot ``test``, then a garbage payload and
   another robot's command, then exit;
 - ``token``: declare the policy token ``hoap/test/alive/policy/child`` and wait (to be killed);
-- ``echo``: send back every command payload it receives, unchanged, on ``hoap/test/echo``.
+- ``echo``: send back every command payload it receives, unchanged, on ``hoap/test/echo``;
+- ``stream``: publish ``--count`` commands at 20 Hz, as a policy node does, then exit.
 
 ``python zenoh_child.py measure`` prints the command round-trip latency across two
 processes (p50/p99) and how long a SIGKILLed peer's token takes to disappear.
@@ -71,10 +72,12 @@ def _child(args: argparse.Namespace) -> int:
     signal.alarm(int(args.lifetime) + 1)  # never outlive the test, whatever happens
     config = make_config(listen=[], connect=[args.connect], lease=args.lease)
     with Bus(config, ROBOT) as bus:
-        if args.mode == "publish":
+        if args.mode in ("publish", "stream"):
             pub = bus.publisher(bus.keys.cmd_com_velocity, ComVelocityCommand)
             if not _wait_until(lambda: pub.matching_status, args.lifetime):
                 return 2
+            if args.mode == "stream":
+                return _stream(pub, args.count)
             for i in range(args.count):
                 pub.put(ComVelocityCommand(ROBOT, i, time.time(), 0.001 * (i % 200) - 0.1,
                                            1e-4, i, 0.0).encode())
@@ -93,6 +96,14 @@ def _child(args: argparse.Namespace) -> int:
             print("ready", flush=True)
             time.sleep(args.lifetime)
             sub.undeclare()
+    return 0
+
+
+def _stream(pub, count: int) -> int:
+    for i in range(count):
+        pub.put(ComVelocityCommand(ROBOT, i + 1, time.time(), 0.0, 0.0, i, 0.0).encode())
+        time.sleep(0.05)
+    time.sleep(0.5)  # let the last samples leave before the session closes
     return 0
 
 
@@ -146,7 +157,7 @@ def measure(samples: int = 300, lease: float | None = 1.0) -> dict[str, float | 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("mode", choices=["publish", "token", "echo", "measure"])
+    p.add_argument("mode", choices=["publish", "stream", "token", "echo", "measure"])
     p.add_argument("--connect", default="")
     p.add_argument("--count", type=int, default=100)
     p.add_argument("--lease", type=float, default=1.0, help="[s]; 0: Zenoh's default")

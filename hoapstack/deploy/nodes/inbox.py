@@ -5,6 +5,12 @@ Zenoh calls the subscribers on its own threads; the control loop must never wait
 :meth:`hoapstack.deploy.bus.Bus.subscribe`), count and store under a lock, and the loop
 reads the newest command and the estop flag without blocking. Only the lock-stepped clock
 waits, on purpose, for the command that answers a given tick (:meth:`Inbox.wait_for_tick`).
+
+The callbacks need the GIL, and a loop that never blocks (lock-stepped between decisions,
+or real-time and behind) starves them: CPython makes the holder drop the GIL only after a
+waiter has seen no switch for 5 ms, and a loop whose DART and numpy calls release and retake
+it every few microseconds resets that clock each time. :func:`yield_after_each_tick` gives
+the GIL away once a tick instead.
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -108,3 +115,20 @@ class Inbox:
         if lat.size == 0:
             return float("nan"), float("nan")
         return float(np.percentile(lat, 50)), float(np.percentile(lat, 99))
+
+
+def yield_after_each_tick(backend: Any) -> None:
+    """Let Zenoh's callbacks run after each ``backend.step()`` (the module docstring).
+
+    Wraps ``step`` on the instance. Measured on this 2-core machine, a DART + whole-body
+    controller loop at full speed held a 20 Hz subscriber's callbacks back 271 ms at the
+    median (522 ms at most, 49 of 60 messages not delivered within 3 s); with
+    ``time.sleep(0)`` after each tick, 1.3 ms (15 ms at most), for a syscall of a few us.
+    """
+    step = backend.step
+
+    def step_then_yield() -> None:
+        step()
+        time.sleep(0)  # releases the GIL to a waiting thread
+
+    backend.step = step_then_yield

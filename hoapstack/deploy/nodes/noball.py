@@ -34,6 +34,7 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 from hoapstack.constants import TICK
+from hoapstack.deploy.nodes.inbox import yield_after_each_tick
 from hoapstack.deploy.nodes.robot_wire import IDLE, SAFE_HOLD, TRACKING, lifecycle_code
 from hoapstack.hal.capabilities import Paced, feed_forward_lead
 from hoapstack.hal.exceptions import HalError
@@ -103,6 +104,7 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
                 node.wire.event("WARN", "no policy node: the robot will punch with its CoM "
                                         "held")
         robot.configure()
+        yield_after_each_tick(robot)  # commands and stops get in between two ticks
         node.start_recording(robot, controller)  # ramp included: every tick is recorded
         node.t0_wall = time.monotonic()  # the rate is the loop's, not the recorder's start
         f.lifecycle = lifecycle_code(State.ACTIVE)

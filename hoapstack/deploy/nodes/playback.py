@@ -26,6 +26,7 @@ import zenoh
 
 from hoapstack.constants import TICK
 from hoapstack.deploy.errors import PayloadRejected
+from hoapstack.deploy.nodes.inbox import yield_after_each_tick
 from hoapstack.deploy.nodes.robot_wire import TRACKING, lifecycle_code
 from hoapstack.deploy.trajectory import (
     JointTrajectoryChunk,
@@ -96,6 +97,7 @@ class TrajectoryPlayer:
         q = self.q
         duration = cfg.duration if cfg.duration is not None else T.t_end + cfg.hold_after
         b = make_backend(env.backend_name, model, **env.backend_fields)
+        yield_after_each_tick(b)  # commands and stops get in between two ticks
         falls = FallDetector(fall_criteria(T), model, polygon=env.polygon)
         figures, ended, stopped_by, stop_ms = node.figures, None, None, None
         s_max, touching, k, t0 = 0.0, False, 0, time.monotonic()

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hoapstack.constants import TICK
+from hoapstack.deploy.nodes.inbox import yield_after_each_tick
 from hoapstack.deploy.nodes.playback import TrajectoryPlayer
 from hoapstack.deploy.nodes.robot_wire import SAFE_HOLD, TRACKING, lifecycle_code
 from hoapstack.deploy.nodes.scenario import DeployedPunch, StopRun
@@ -42,6 +43,7 @@ class PunchHooks:
     # -- the start ------------------------------------------------------------------------
     def before_start(self, env: DeployedPunch) -> np.ndarray | None:
         node, cfg = self.node, self.node.config
+        yield_after_each_tick(env.robot)  # commands and stops get in between two ticks
         node.start_recording(env.robot, env.ctrl)  # ramp included: every tick is recorded
         node.t0_wall = time.monotonic()
         if cfg.clock == "lockstep":

@@ -110,7 +110,12 @@ def test_deploy_lockstep_records_and_replays_to_zero(tmp_path):
     n_cmd = out["commands_received"]
     assert n_cmd >= 10 and len(a["cmd/com_velocity.seq"]) == n_cmd
     receipt = a["cmd/com_velocity/receipt.age"]
-    assert len(receipt) == n_cmd and (receipt >= 0).all() and (receipt < 1.0).all()
+    assert len(receipt) == n_cmd and (receipt >= 0).all() and np.isfinite(receipt).all()
+    # every command gets in within a few ticks of robot time (lock-stepped: the task clock is
+    # the robot's), the last one too, which answers a decision the loop does not wait for:
+    # before the loop gave the GIL away each tick, its callback waited 65-390 ms of robot time
+    late = a["cmd/com_velocity/receipt.received"] - a["cmd/com_velocity.observed_t"]
+    assert late.max() < 0.03, late
     assert any("phase stop" in e for e in a["events.text"])
 
 
