@@ -109,8 +109,8 @@ class RecordingTap:
             control = wholebody_internals(self._controller)  # its last state, not running
         if frame is not None:
             self.recorder.tick(frame, sent, applied, control)
-            if self._wait:
-                self.recorder.wait_for_writer()
+            if self._wait and not self.recorder.wait_for_writer():
+                self._wait = False  # the writer is stuck or gone: drop and count, as real time
         return applied
 
 
