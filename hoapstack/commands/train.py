@@ -87,7 +87,7 @@ def register(sub) -> None:
     add_model_error_argument(p, default=None)
     add_executor_arguments(p)
     add_backend_arguments(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, backend=None)  # dart for a new run; on --resume, the run's
 
 
 def _configs(args, run_dir: Path) -> list[tuple[TrainConfig, Path, bool]]:
@@ -104,6 +104,7 @@ def _configs(args, run_dir: Path) -> list[tuple[TrainConfig, Path, bool]]:
                           workers=args.workers or saved.workers)
             out.append((cfg, d, True))
         return out
+    args.backend = args.backend or "dart"
     algo, task, seed = args.algo or "ac", args.task or DEFAULT_TASK, args.seed or 0
     preset = TASKS[task]
     spread = 0.01 if args.init_spread is None else args.init_spread
@@ -133,7 +134,7 @@ def _refuse_settings(args, run_dir: Path, saved: TrainConfig) -> None:
     given += [flag for dest, flag in getattr(args, BACKEND_FLAGS).items()
               if getattr(args, dest) is not None]
     backend = getattr(saved.env, "backend", None)
-    if backend is not None and args.backend != backend:
+    if args.backend is not None and args.backend != backend:
         given.append(f"--backend {args.backend} (the run's: {backend})")
     if given:
         raise UsageError(f"--resume {run_dir} continues that run with its own settings; "

@@ -65,3 +65,24 @@ def test_resume_takes_the_run_settings_and_a_new_total(tmp_path):
     [(config, folder, resume)] = _configs(args, tmp_path / "run")
     assert resume and folder == tmp_path / "run"
     assert config.episodes == 25 and config.seed == 3 and config.env == saved.env
+
+
+def test_resume_keeps_the_runs_backend_unless_another_is_given(tmp_path, capsys):
+    """A run on another backend resumes on it when --backend is not given; a different
+    --backend is refused, naming both."""
+    import pickle
+    from dataclasses import replace
+
+    from hoapstack.cli import build_parser
+    from hoapstack.commands.train import _configs
+    from hoapstack.learning.train import CHECKPOINT
+
+    saved = _saved_run(tmp_path / "run")
+    other = replace(saved, env=replace(saved.env, backend="mock"))
+    with open(tmp_path / "run" / CHECKPOINT, "wb") as fh:
+        pickle.dump({"config": other}, fh)
+    args = build_parser().parse_args(["train", "--resume", str(tmp_path / "run")])
+    [(config, _, _)] = _configs(args, tmp_path / "run")
+    assert config.env.backend == "mock"
+    assert main(["train", "--resume", str(tmp_path / "run"), "--backend", "dart"]) == 2
+    assert "--backend dart (the run's: mock)" in capsys.readouterr().err
