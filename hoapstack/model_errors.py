@@ -24,7 +24,13 @@ The paper's two cases as named presets:
   whose CoM lies 0.058 m past the elbow, towards the hand), so the tip mass is that link:
   its mass (0.21 -> 0.42 kg) and inertia doubled, its CoM unchanged.
 - ``body_com_x_plus_1cm``: "position of body mass is 0.01 m biased in the x-axis
-  direction": the torso's CoM shifted by +0.01 m along the torso's x.
+  direction": the torso's CoM shifted by +0.01 m along the torso's x. The torso holds
+  2.46 of the 7.16 kg, so this moves the whole-body CoM by 3.4 mm.
+- ``wholebody_com_x_plus_1cm``: the other reading of the same sentence, the whole-body CoM
+  biased by +0.01 m in world x in the crouched stance. Carried by the torso: its CoM moves
+  by Delta c = (M / m_torso) R^T (0.01, 0, 0) = (29.09, 0, 1.02) mm in the torso frame
+  (M = 7.16 kg, m_torso = 2.46 kg, R the stance's torso pitch of 0.035 rad), which shifts
+  the model's whole-body CoM by (10.00, 0, 0.0005) mm in the world.
 """
 
 from __future__ import annotations
@@ -70,6 +76,7 @@ PRESETS: dict[str, tuple[LinkPerturbation, ...]] = {
     "nominal": (),
     "tip_mass_x2": (LinkPerturbation("r_forearm", mass_scale=2.0),),
     "body_com_x_plus_1cm": (LinkPerturbation("torso", com_shift=(0.01, 0.0, 0.0)),),
+    "wholebody_com_x_plus_1cm": (LinkPerturbation("torso", com_shift=(0.02909, 0.0, 0.00102)),),
 }
 """The named perturbation sets (module docstring)."""
 

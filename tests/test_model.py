@@ -188,3 +188,18 @@ def test_missing_or_broken_urdf_is_a_model_error(tmp_path):
                      "</link></robot>")
     with pytest.raises(ModelError, match="expected 21"):
         Hoap2Model(small)
+
+
+@pytest.mark.parametrize("name, shift_mm", [("body_com_x_plus_1cm", 3.43),
+                                            ("wholebody_com_x_plus_1cm", 10.0)])
+def test_body_com_model_errors_move_the_whole_body_com(model, crouched, name, shift_mm):
+    """The paper's "body mass 0.01 m biased in x", both readings: the torso link's CoM
+    (the whole-body CoM moves 3.4 mm) and the whole-body CoM itself (10 mm in world x, in
+    the crouched stance, nothing in y or z); the total mass unchanged."""
+    q, base = crouched, model.standing_base(crouched)
+    wrong = Hoap2Model(error=name)
+    shift = 1e3 * (wrong.com(q, base) - model.com(q, base))
+    assert shift[0] == pytest.approx(shift_mm, abs=0.05)
+    assert abs(shift[1]) < 1e-9
+    assert abs(shift[2]) < (0.05 if name.startswith("wholebody") else 0.2)
+    assert wrong.total_mass == pytest.approx(model.total_mass)
