@@ -53,17 +53,27 @@ class TaskPreset:
         punch: :class:`~hoapstack.wholebody.punch.PunchParams` fields (empty: the task's
             default punch, :data:`~hoapstack.learning.task.TASK_PUNCH`).
         task: further :class:`~hoapstack.learning.task.TaskConfig` fields.
+        controller: the ZMP law the task trains with, ``zmp_feedback`` (beta) and
+            ``zmp_gain`` (k) of :class:`~hoapstack.wholebody.controller.ControllerConfig`
+            (empty: the controller's defaults, beta 0.25 and k 0.05); an explicit
+            ``--zmp-feedback`` replaces beta.
     """
 
     t_start: float
     t_end: float
     punch: dict = field(default_factory=dict)
     task: dict = field(default_factory=dict)
+    controller: dict = field(default_factory=dict)
 
 
 PAPER_PUNCH = {"pre_punch": (0.1765, -0.10, 0.06), "t_raise": 0.3, "raise_duration": 1.2,
                "t_a": 2.16, "p": 0.03, "frequency": 1.5}
 """The paper preset's punch (module docstring); the return after the peak is the default's."""
+
+PAPER_LAW = {"zmp_feedback": 1.0, "zmp_gain": 0.01}
+"""The paper preset's ZMP law (docs/paper_pilot.md): the paper's measured-ZMP law (eqs. 3-4,
+beta = 1) with K = k f_z dt^2 / (z_CoM - z_OZMP) at k = 0.01 per 1 ms tick, the smallest
+change from the paper's K (k = 1) with which the still robot stands on DART."""
 
 TASKS: dict[str, TaskPreset] = {
     # the default task (docs/learning.md: compressed against the paper's timing)
@@ -71,6 +81,6 @@ TASKS: dict[str, TaskPreset] = {
     # the tests' short episode: punch 0.4 s earlier, 1.2 s long (a third faster to run)
     "short": TaskPreset(0.3, 1.2, {"t_raise": 0.1, "raise_duration": 0.6, "t_a": 0.9}),
     # the paper's timing and stroke (module docstring)
-    "paper": TaskPreset(0.5, 4.0, PAPER_PUNCH, {"ball_stance": "contact"}),
+    "paper": TaskPreset(0.5, 4.0, PAPER_PUNCH, {"ball_stance": "contact"}, PAPER_LAW),
 }
 DEFAULT_TASK = "default"

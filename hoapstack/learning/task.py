@@ -175,7 +175,8 @@ class PunchEnv(gym.Env):
         """The task's parameters (JSON-able), for learned.npz."""
         pe = self.backend_fields.get("plant_error", "nominal")
         return {"task": asdict(self.task), "punch": asdict(self.punch), "t_b": self.t_b,
-                "controller": {"zmp_feedback": self.controller_config.zmp_feedback},
+                "controller": {"zmp_feedback": self.controller_config.zmp_feedback,
+                               "zmp_gain": self.controller_config.zmp_gain},
                 "reward_window": list(self._window),
                 "ball_position": list(self.ball_position), "psi_dir": PSI_DIR.tolist(),
                 "model_error": describe(self.model_error), "plant_error": describe(pe),

@@ -100,9 +100,21 @@ class TaskConfig:
             object.__setattr__(self, f.name, value)
 
 
-def controller_with(zmp_feedback: object) -> ControllerConfig:
-    """The task's controller with the measured-ZMP share ``zmp_feedback`` (checked)."""
-    return ControllerConfig(zmp_feedback=check_zmp_feedback(zmp_feedback))
+def check_zmp_gain(k: object) -> float:
+    """k, the ZMP compensation's fraction of the dead-beat correction per tick, as a float
+    in (0, 1] (:mod:`hoapstack.wholebody.zmp_compensation`; 1 is the paper's K)."""
+    if (isinstance(k, bool) or not isinstance(k, (int, float)) or not 0.0 < k <= 1.0):
+        raise TaskError(f"zmp_gain (k) must be a number in (0, 1], got {k!r}")
+    return float(k)
+
+
+def controller_with(zmp_feedback: object, zmp_gain: object = None) -> ControllerConfig:
+    """The task's controller with the measured-ZMP share ``zmp_feedback`` and the gain
+    ``zmp_gain`` (None: the controller's), both checked."""
+    if zmp_gain is None:
+        return ControllerConfig(zmp_feedback=check_zmp_feedback(zmp_feedback))
+    return ControllerConfig(zmp_feedback=check_zmp_feedback(zmp_feedback),
+                            zmp_gain=check_zmp_gain(zmp_gain))
 
 
 def env_options(task_dict: dict, model_error: object = "nominal",
@@ -110,17 +122,18 @@ def env_options(task_dict: dict, model_error: object = "nominal",
     """PunchEnv keyword arguments that rebuild the task of :meth:`PunchEnv.task_dict`
     (starts not randomised: evaluation sets them); the controller's ZMP feedback share
     is the task's (a file from before it was stored: the default) unless ``zmp_feedback``
-    is given."""
+    is given, its gain k the task's (a file from before it was stored: the default)."""
     task = TaskConfig(**(task_dict["task"] | {"init_spread": 0.0}))
     p = dict(task_dict["punch"])
     p["pre_punch"] = tuple(p["pre_punch"])
     out = {"model_error": model_error, "task": task, "punch": PunchParams(**p)}
     if backend_options:
         out["backend_options"] = dict(backend_options)
-    if zmp_feedback is None and "controller" in task_dict:
-        zmp_feedback = task_dict["controller"]["zmp_feedback"]
+    held = task_dict.get("controller", {})
+    if zmp_feedback is None:
+        zmp_feedback = held.get("zmp_feedback")
     if zmp_feedback is not None:
-        out["controller"] = controller_with(zmp_feedback)
+        out["controller"] = controller_with(zmp_feedback, held.get("zmp_gain"))
     return out
 
 
@@ -166,7 +179,8 @@ def punch_spec(backend: str = "dart", backend_options: dict | None = None,
     """The training environment: the preset ``task`` (:data:`~.presets.TASKS`) on
     ``backend`` with ``backend_options`` (on the training step: :func:`training_options`),
     the controller's model wrong by ``model_error`` and its ZMP feedback share
-    ``zmp_feedback`` (None: the controller's default), starts spread by ``init_spread``
+    ``zmp_feedback`` (None: the preset's, else the controller's default; the gain k is
+    the preset's, :attr:`~.presets.TaskPreset.controller`), starts spread by ``init_spread``
     [m], the ball at ``contact_fraction`` of the stroke (None: the task's); all checked
     here, before any worker starts."""
     options = training_options(backend, backend_options)
@@ -184,6 +198,8 @@ def punch_spec(backend: str = "dart", backend_options: dict | None = None,
         env["backend_options"] = options
     if preset.punch:
         env["punch"] = PunchParams(**preset.punch)
-    if zmp_feedback is not None:
-        env["controller"] = controller_with(zmp_feedback)
+    law = preset.controller | ({} if zmp_feedback is None else {"zmp_feedback": zmp_feedback})
+    if law:
+        beta = law.get("zmp_feedback", ControllerConfig().zmp_feedback)
+        env["controller"] = controller_with(beta, law.get("zmp_gain"))
     return EnvSpec.for_backend("punch", env, backend)

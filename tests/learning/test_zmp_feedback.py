@@ -47,7 +47,7 @@ def test_the_pure_measured_zmp_law_changes_the_compensation_on_dart():
     pure, info1 = _still_zmp(1.0)
     assert np.array_equal(default, given)
     assert not info0["fell"] and info0["momentum"] > 0
-    assert info1["task"]["controller"] == {"zmp_feedback": 1.0}
+    assert info1["task"]["controller"] == {"zmp_feedback": 1.0, "zmp_gain": 0.05}
     assert np.abs(pure[:, :2] - default[:, :2]).max() > 0.005
 
     def rms_error(trace):
@@ -125,3 +125,27 @@ def test_the_sweep_setting_reaches_every_points_controller(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "zmp_feedback must be a number in [0, 1]" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_paper_preset_trains_with_its_law_and_its_files_keep_the_gain(tmp_path):
+    """The paper task's controller is the measured-ZMP law of docs/paper_pilot.md (beta and
+    k from the preset) in `train`, a sweep and its learned file, which eval rebuilds; the
+    default task's controller is untouched; a file from before k was stored runs k 0.05."""
+    from hoapstack.learning.presets import TASKS
+
+    law = TASKS["paper"].controller
+    spec = punch_spec("dart", task="paper")
+    c = spec.options["controller"]
+    assert (c.zmp_feedback, c.zmp_gain) == (law["zmp_feedback"], law["zmp_gain"])
+    assert "controller" not in punch_spec("dart").options
+    assert punch_spec("dart", task="paper", zmp_feedback=0.5).options["controller"].zmp_gain \
+        == law["zmp_gain"]
+    sweep = Sweep.make({"tasks": "paper", "seeds": [0]})
+    assert sweep.config(sweep.points()[0]).env.options["controller"] == c
+    task = PunchEnv(**spec.options).task_dict()
+    assert task["controller"] == law
+    _, again = learned_task(_learned_file(tmp_path / "paper.npz", task))
+    assert again.options["controller"] == c
+    old = task | {"controller": {"zmp_feedback": 1.0}}
+    _, spec = learned_task(_learned_file(tmp_path / "old.npz", old))
+    assert spec.options["controller"].zmp_gain == ControllerConfig().zmp_gain == 0.05
