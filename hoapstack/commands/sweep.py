@@ -15,6 +15,11 @@ checkpoint). Start the same command more than once (on one host or on hosts shar
 and the processes share the runs. At the end: OUT/results.json, OUT/results.md (mean +- std
 over seeds per condition) and OUT/momentum_curve.png, OUT/learning_curve.png (Fig. 5, a std
 band per condition).
+
+``hoapstack sweep --out OUT --export DEST [--export-learned]`` runs nothing: it writes what
+OUT has finished so far (per-episode return, momentum and fall flag of every run, complete
+or not; the evaluations of complete runs) compactly into DEST, to commit
+(:mod:`hoapstack.cluster.sweep_export`); it may run while the sweep does.
 """
 
 from __future__ import annotations
@@ -58,6 +63,12 @@ def register(sub) -> None:
                         "training step; 0.0002: the reference, as sweeps before this option)")
     p.add_argument("--out", type=Path, help="sweep folder (default: sweep_out)")
     p.add_argument("--json", action="store_true", help="print the per-condition results as JSON")
+    p.add_argument("--export", type=Path, metavar="DEST",
+                   help="train nothing: write what the sweep in --out finished so far "
+                        "(per-episode return, momentum, fall flag) compactly into DEST")
+    p.add_argument("--export-learned", action="store_true",
+                   help="with --export: also copy each condition's median complete run's "
+                        "learned file")
     add_executor_arguments(p)
     p.set_defaults(func=run)
 
@@ -93,7 +104,30 @@ def make_sweep(args) -> tuple[Sweep, Path]:
     return Sweep.make(axes, settings), out
 
 
+def export(args) -> int:
+    """``--export``: the compact results of the folder ``--out`` (its own sweep.json)."""
+    from hoapstack.cluster.sweep_export import export as write_export
+
+    if args.out is None:
+        raise SweepError("--export needs --out, the sweep folder to export")
+    index = write_export(args.out, args.export, learned=args.export_learned)
+    runs = index["runs"]
+    done = sum(e["episodes"] for e in runs)
+    complete = sum(e["complete"] for e in runs)
+    if args.json:
+        print_json(index)
+    else:
+        print(f"exported {len(runs)} of {index['points']} run(s) of {args.out} to "
+              f"{args.export}: {complete} complete, {done} of {index['planned']} episodes "
+              f"({100 * done / index['planned']:.1f} %)")
+    return 0
+
+
 def run(args) -> int:
+    if args.export is not None:
+        return export(args)
+    if args.export_learned:
+        raise SweepError("--export-learned needs --export DEST")
     sweep, out = make_sweep(args)            # every point checked before any runs
     pool = executor_choice(args).factory()   # the cluster reached before anything is written
     n = len(sweep.points())
