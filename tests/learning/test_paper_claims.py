@@ -1,4 +1,8 @@
-"""Issue 14's claims as slow tests, with statistics over 5 runs (docs/results.md).
+"""The paper's claims as slow tests, with statistics over 5 runs (docs/results.md).
+
+Two tables: the default (compressed) task at 150 episodes, the fast one (issue 14), and the
+paper's task at its scale, 2000 episodes with its measured-ZMP law (issue 23,
+docs/paper_pilot.md; the paper-task sweep lives in ``$HOAPSTACK_PAPER_RUNS/paper``).
 
 ``python -m pytest -m slow tests/learning/test_paper_claims.py`` runs the sweeps of
 docs/results.md (hours on 2 cores) into ``$HOAPSTACK_PAPER_RUNS`` (default: a temporary
@@ -70,10 +74,12 @@ def test_the_actor_critic_doubles_the_momentum_over_five_runs(main_sweep):
 @pytest.mark.timeout(4 * 3600)
 @pytest.mark.parametrize("error", [
     "tip_mass_x2",
-    # measured 2026-12-15 (docs/results.md): seed 2's policy falls in every evaluation run
-    # after its punch; the claim stands as written before the runs, marked as failed
-    pytest.param("body_com_x_plus_1cm", marks=pytest.mark.xfail(
-        strict=True, reason="one run of five learned a policy that falls after the punch")),
+    # Measured 2026-12-15 on the 0.2 ms step (docs/results.md): seed 2's policy fell in
+    # every evaluation run after its punch, and this claim was marked failed (a strict xfail).
+    # The sweep now trains on today's 0.5 ms training step (TRAINING_PHYSICS_DT), a different
+    # simulation of the same task, so the 0.2 ms verdict does not judge it: the claim stands
+    # as written, unmarked, for today's defaults, and a failure is reported, not retuned.
+    "body_com_x_plus_1cm",
 ])
 def test_learning_under_a_model_error_still_reaches_a_good_policy(main_sweep, error):
     """The controller's model wrong (the paper's two errors): the 95 % interval of the learned
@@ -101,3 +107,65 @@ def test_learning_helps_wherever_the_ball_stands(runs):
             assert lower_end([r["momentum_learned"] for r in points]) > 0.0, condition
         else:
             assert lower_end([r["ratio"] for r in points]) > 1.0, condition
+
+
+# -- the paper's task at its scale (issue 23; thresholds fixed 2026-12-22 17:00 UTC, before
+#    the first of its runs finished, with the settings of docs/paper_pilot.md) ------------
+PAPER_ERRORS = ("tip_mass_x2", "body_com_x_plus_1cm", "wholebody_com_x_plus_1cm")
+PAPER = ["--algos", "ac", "--tasks", "paper", "--seeds", "0-4", "--episodes", "2000",
+         "--zmp-feedback", "1", "--workers", "1",
+         "--model-errors", ",".join(("nominal", *PAPER_ERRORS))]
+PAPER_RATIO = 1.5  # the paper: about 2.3; the claim: clearly above the still robot
+
+
+@pytest.fixture(scope="module")
+def paper_sweep(runs) -> Path:
+    """The paper-task sweep's folder, run first unless complete (about 14 h on 2 cores)."""
+    folder = runs / "paper"
+    assert main(["sweep", *PAPER, "--out", str(folder), "--json"]) == 0
+    return folder
+
+
+def _centre_start(folder: Path, condition: str) -> list[tuple[float, float]]:
+    """(initial, learned) momentum from the centre start (CoM offset 0, as the paper
+    compares) of each complete run of ``condition``, with that run's controller model."""
+    from hoapstack.learning.evaluate import evaluate, learned_task
+
+    out = []
+    for result in sorted((folder / "runs").glob("*/result.json")):
+        point = json.loads(result.read_text())
+        if point["point"]["model_error"] != condition:
+            continue
+        policy, spec = learned_task(result.parent / "learned.npz", model_error=condition)
+        ev = evaluate(policy, spec, runs=1, spread=0.0)
+        out.append((float(ev.momentum_initial[0]), float(ev.momentum_learned[0])))
+    assert len(out) == 5, f"{condition}: {len(out)} complete runs, not 5"
+    return out
+
+
+def _figures(folder: Path, condition: str) -> list[dict]:
+    points = [json.loads(p.read_text()) for p in sorted((folder / "runs").glob("*/result.json"))]
+    return [p["figures"] for p in points if p["point"]["model_error"] == condition]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(16 * 3600)
+def test_paper_task_learned_punch_beats_the_still_robot_from_the_centre_start(paper_sweep):
+    """The paper's task and law, nominal model, 2000 episodes: from the centre start the 95 %
+    interval of learned / initial momentum lies above 1.5, and no evaluation run falls."""
+    pairs = _centre_start(paper_sweep, "nominal")
+    assert lower_end([learned / initial for initial, learned in pairs]) > PAPER_RATIO
+    assert all(f["fell_rate"] == 0.0 for f in _figures(paper_sweep, "nominal"))
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(16 * 3600)
+@pytest.mark.parametrize("error", PAPER_ERRORS)
+def test_paper_task_learns_under_each_model_error(paper_sweep, error):
+    """The controller's model wrong: from the centre start the 95 % interval of the learned
+    momentum lies above 1.5 x the nominal still robot's (the still robot with a wrong model
+    may miss the ball, so the nominal one is the reference), and no evaluation run falls."""
+    still = np.mean([initial for initial, _ in _centre_start(paper_sweep, "nominal")])
+    learned = [m for _, m in _centre_start(paper_sweep, error)]
+    assert lower_end(learned) > PAPER_RATIO * still
+    assert all(f["fell_rate"] == 0.0 for f in _figures(paper_sweep, error))
