@@ -22,7 +22,7 @@ from hoapstack.exceptions import HoapError
 SUBCOMMANDS: dict[str, str] = {
     name: f"hoapstack.commands.{name}"
     for name in ("info", "sim", "bench", "plot", "emulate", "train", "eval", "sweep", "deploy",
-                 "replay", "robustness")
+                 "replay", "robustness", "results")
 } | {
     name: f"hoapstack.commands.deployment.{name}" for name in ("estop", "status", "certs", "log")
 }

@@ -9,7 +9,9 @@ a results folder:
   (float32, [kg m/s]) and ``fell`` (bool): about 15 kB for 2000 episodes, compressed;
 - ``index.json``: the sweep's points and planned episodes; per run its condition, seed,
   episodes done of those planned, whether it is complete and, when it is, its evaluation
-  figures (``result.json``'s ``figures``);
+  figures (``result.json``'s ``figures``) and its centre-start figures (``centre``: the
+  ratio and the CoM at the impact, :func:`hoapstack.learning.impact.centre_start`; two
+  simulated episodes per run, computed once and kept by later exports);
 - with ``learned``: ``learned/<condition>.npz``, each condition's median complete run's
   learned file (median by evaluated learned momentum; with an even count the lower one).
 
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +32,7 @@ from hoapstack.cluster.sweep import Settings, Sweep, SweepError, replace_setting
 from hoapstack.cluster.sweep_report import write_json
 from hoapstack.cluster.sweep_run import RESULT, SWEEP_FILE
 from hoapstack.constants import REFERENCE_PHYSICS_DT
+from hoapstack.learning.impact import centre_start
 from hoapstack.learning.train import CHECKPOINT, Trainer, saved_config
 
 
@@ -60,11 +64,22 @@ def _median_run(entries: list[dict]) -> dict:
     return ranked[(len(ranked) - 1) // 2]
 
 
-def export(folder: Path, dest: Path, learned: bool = False) -> dict:
+def _kept_centres(dest: Path) -> dict[str, dict]:
+    """The centre-start figures an earlier export of ``dest`` computed, by run name."""
+    path = dest / "index.json"
+    if not path.is_file():
+        return {}
+    return {r["name"]: r["centre"] for r in json.loads(path.read_text())["runs"]
+            if "centre" in r}
+
+
+def export(folder: Path, dest: Path, learned: bool = False,
+           progress: Callable[[str], None] = lambda text: None) -> dict:
     """Write the compact results of the sweep in ``folder`` to ``dest`` (module docstring);
-    the index (what was written)."""
+    the index (what was written). ``progress`` hears of each centre-start evaluation."""
     folder, dest = Path(folder), Path(dest)
     sweep = load_sweep(folder)
+    kept = _kept_centres(dest)
     (dest / "runs").mkdir(parents=True, exist_ok=True)
     write_json(dest / SWEEP_FILE, json.loads((folder / SWEEP_FILE).read_text()))
     runs, total = [], 0
@@ -81,6 +96,10 @@ def export(folder: Path, dest: Path, learned: bool = False) -> dict:
                        "planned": planned, "complete": (run / RESULT).is_file()}
         if entry["complete"]:
             entry["figures"] = json.loads((run / RESULT).read_text())["figures"]
+            if name not in kept:
+                progress(f"centre start of {name}")
+                kept[name] = centre_start(run / "learned.npz", p.model_error)
+            entry["centre"] = kept[name]
         np.savez_compressed(dest / "runs" / f"{name}.npz", **history)
         runs.append(entry)
     index = {"source": str(folder), "points": len(sweep.points()), "planned": total,

@@ -110,7 +110,8 @@ def export(args) -> int:
 
     if args.out is None:
         raise SweepError("--export needs --out, the sweep folder to export")
-    index = write_export(args.out, args.export, learned=args.export_learned)
+    index = write_export(args.out, args.export, learned=args.export_learned,
+                         progress=lambda text: print(text, file=sys.stderr, flush=True))
     runs = index["runs"]
     done = sum(e["episodes"] for e in runs)
     complete = sum(e["complete"] for e in runs)

@@ -209,6 +209,7 @@ class PunchEnv(gym.Env):
                                          "com_x": []}
         self._s_max, self._k = 0.0, 0
         self._touching = False
+        self._impact_t: float | None = None  # first fist-ball contact [s]
         self._falls = FallDetector(fall_criteria(T), self.model, polygon=self.polygon)
         self._ended: str | None = None
         self._offset = float(offset)
@@ -319,6 +320,8 @@ class PunchEnv(gym.Env):
             self._trace["com_x"].append(self.controller.state.com[0])
         self._check_fall(frame)
         touching = "ball" in truth.contacts
+        if touching and self._impact_t is None:
+            self._impact_t = t
         counts = touching or self._touching
         self._touching = touching
         if not counts:  # only speed the fist gives: rolling off the stand's edge adds some too
@@ -345,6 +348,7 @@ class PunchEnv(gym.Env):
         info = {"momentum": self.ball_mass * math.sqrt(self._s_max),
                 "ball_speed": math.sqrt(self._s_max), "fell": self._ended is not None,
                 "end_reason": self._ended or "time", "com_offset": self._offset,
+                "impact_t": self._impact_t,
                 "task": self.task_dict()}
         if self._record:
             tr = self._trace

@@ -57,6 +57,25 @@ def test_export_writes_each_runs_episodes_and_the_median_learned_file(tmp_path, 
     size = sum(f.stat().st_size for f in dest.rglob("*.npz") if f.parent.name == "runs")
     assert size < 20_000  # compact: the per-episode figures only
 
+    # each complete run's centre start, simulated again: the learned file's own nominal run
+    for entry in index["runs"]:
+        meta = json.loads(str(np.load(out / "runs" / entry["name"] / "learned.npz")
+                              ["meta_json"]))
+        centre = entry["centre"]
+        assert centre["momentum_learned"] == pytest.approx(meta["momentum_nominal"], abs=1e-9)
+        assert centre["momentum_initial"] == pytest.approx(meta["momentum_initial"], abs=1e-9)
+        assert centre["impact_t"] is not None and centre["momentum_learned"] > 0  # it hit
+
+    # hoapstack results reads the export: one condition, both runs, the figures above
+    capsys.readouterr()
+    assert main(["results", str(dest), "--json"]) == 0
+    (rows,) = json.loads(capsys.readouterr().out).values()
+    (row,) = rows
+    assert (row["runs"], row["complete"], row["episodes"], row["planned"]) == (2, 2, 4, 4)
+    ratios = [e["centre"]["ratio"] for e in index["runs"]]
+    assert row["ratio_centre"]["mean"] == pytest.approx(np.mean(ratios))
+    assert row["plateau_episode"] in (1, 2)
+
 
 def test_export_of_a_folder_without_a_sweep_fails_in_one_line(tmp_path, capsys):
     assert main(["sweep", "--out", str(tmp_path), "--export", str(tmp_path / "r")]) != 0
