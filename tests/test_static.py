@@ -17,6 +17,11 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "hoapstack"
 MAX_LINES = 400  # a module past this is split (STYLE.md)
 MAX_MODULES = 12  # a folder past about this many modules is split into subpackages
+# ... unless the folder's concept is a list whose length is not ours to choose: splitting it
+# by a counter would put unrelated modules together (issue 24: guards by intent)
+ONE_CONCEPT_FOLDERS = {
+    "hoapstack/commands": "one module per hoapstack subcommand (cli.SUBCOMMANDS)",
+}
 
 
 def _run(tool: str, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -53,7 +58,7 @@ def test_modules_stay_small():
     crowded = []
     for folder in [PACKAGE, *[d for d in PACKAGE.rglob("*") if d.is_dir()]]:
         modules = [p for p in folder.glob("*.py") if p.name not in ("__init__.py", "__main__.py")]
-        if len(modules) > MAX_MODULES:
+        if len(modules) > MAX_MODULES and str(folder.relative_to(ROOT)) not in ONE_CONCEPT_FOLDERS:
             crowded.append(f"{folder.relative_to(ROOT)} ({len(modules)} modules)")
     assert not crowded, "split these folders: " + ", ".join(crowded)
 

@@ -17,7 +17,7 @@ summary per condition, beside the paper's figures (Matsubara et al. 2008, sec. 6
   at the first decision) and speed at the first fist-ball contact of the learned policy from
   the centre start (the paper: "high velocity when its position is about 0.02 m").
 - ``moves_back_first``: runs whose CoM went more than
-  :data:`hoapstack.learning.impact.BACK_MM` behind its place at the first decision before
+  :data:`hoapstack.learning.evaluate.BACK_MM` behind its place at the first decision before
   the contact (the paper: "tends to move the CoM backward ... then
   accelerates").
 - ``fall_rate``: evaluation runs that fell; ``train_fall_rate``: training episodes that fell.

@@ -10,7 +10,7 @@ a results folder:
 - ``index.json``: the sweep's points and planned episodes; per run its condition, seed,
   episodes done of those planned, whether it is complete and, when it is, its evaluation
   figures (``result.json``'s ``figures``) and its centre-start figures (``centre``: the
-  ratio and the CoM at the impact, :func:`hoapstack.learning.impact.centre_start`; two
+  ratio and the CoM at the impact, :func:`hoapstack.learning.evaluate.centre_start`; two
   simulated episodes per run, computed once and kept by later exports);
 - with ``learned``: ``learned/<condition>.npz``, each condition's median complete run's
   learned file (median by evaluated learned momentum; with an even count the lower one).
@@ -32,7 +32,7 @@ from hoapstack.cluster.sweep import Settings, Sweep, SweepError, replace_setting
 from hoapstack.cluster.sweep_report import write_json
 from hoapstack.cluster.sweep_run import RESULT, SWEEP_FILE
 from hoapstack.constants import REFERENCE_PHYSICS_DT
-from hoapstack.learning.impact import centre_start
+from hoapstack.learning.evaluate import centre_start
 from hoapstack.learning.train import CHECKPOINT, Trainer, saved_config
 
 

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from hoapstack.constants import TICK
 from hoapstack.hal.registry import make_config
 from hoapstack.learning.export import MalformedLearnedFile, decision_commands, load_learned
 from hoapstack.learning.features import RbfFeatures
@@ -157,3 +158,51 @@ def save_initial(path: str | Path, out: str | Path, backend: str = "dart") -> Pa
                         meta={"algo": "initial", "from": str(path),
                               "momentum_nominal": ep.momentum},
                         desc_hash=learned.description_hash)
+
+
+# -- the centre start: the paper's comparison and its Fig. 8 measure -----------------------
+BACK_MM = 1.0  # [mm] behind the first decision's CoM x counts as "moves back first"
+SPEED_TICKS = 10  # [ticks] the forward speed at the impact: over the last 10 ms
+
+
+def impact_figures(trace: dict, impact_t: float | None, t_start: float) -> dict:
+    """The CoM at the first fist-ball contact ``impact_t`` [s] of a recorded trace (``t``
+    (N,), ``com`` (N, 3), world): ``impact_com_x`` [m], the true CoM's forward (world x)
+    displacement from where it stood at the first decision ``t_start``; ``impact_com_v``
+    [m/s], its forward speed over the :data:`SPEED_TICKS` before the contact;
+    ``moves_back_first``, whether it went more than :data:`BACK_MM` behind its place at
+    the first decision before the contact. All None when the fist missed the ball."""
+    t, x = np.asarray(trace["t"]), np.asarray(trace["com"])[:, 0]
+    k0 = int(np.searchsorted(t, t_start - 1e-9))
+    if impact_t is None:
+        return {"impact_t": None, "impact_com_x": None, "impact_com_v": None,
+                "moves_back_first": None}
+    k = min(int(np.searchsorted(t, impact_t - 1e-9)), len(t) - 1)
+    j = max(k - SPEED_TICKS, 0)
+    behind = x[k0:k + 1] - x[k0]
+    return {"impact_t": float(impact_t), "impact_com_x": float(x[k] - x[k0]),
+            "impact_com_v": float((x[k] - x[j]) / ((k - j) * TICK)) if k > j else 0.0,
+            "moves_back_first": bool(behind.size and behind.min() < -BACK_MM * 1e-3)}
+
+
+def centre_start(path: str | Path, model_error: object = "nominal") -> dict:
+    """Both policies of the learned file ``path`` once from the centre start (CoM offset 0;
+    deterministic, so one run each), the controller's model wrong by ``model_error``.
+
+    The paper compares the learned policy with keeping the CoM at its initial point, and
+    describes what it learned (Fig. 8): the CoM "tends to move backward ... then accelerates
+    and propels the CoM forward, achieving high velocity when its position is about 0.02 m"
+    when the fist hits. Returns ``momentum_initial``, ``momentum_learned`` [kg m/s],
+    ``ratio`` (inf when the still robot misses the ball), ``fell`` and
+    :func:`impact_figures` of the learned run.
+    """
+    policy, spec = learned_task(path, model_error=model_error)
+    jobs = [Job(initial_policy(policy.features), False, 0, {"com_offset": 0.0}),
+            Job(policy, False, 0, {"com_offset": 0.0}, record=True)]
+    with local_pool(spec, 1) as executor:
+        still, learned = executor.run(jobs)
+    t_start = float(learned.info["task"]["task"]["t_start"])
+    ratio = learned.momentum / still.momentum if still.momentum > 0 else float("inf")
+    return {"momentum_initial": still.momentum, "momentum_learned": learned.momentum,
+            "ratio": ratio, "fell": learned.fell,
+            **impact_figures(learned.info["trace"], learned.info.get("impact_t"), t_start)}

@@ -8,7 +8,7 @@ import pytest
 
 from hoapstack.cluster.results import Spread, moving_average, plateau_episode
 from hoapstack.constants import TICK
-from hoapstack.learning.impact import impact_figures
+from hoapstack.learning.evaluate import impact_figures
 
 
 def test_moving_average_is_the_mean_of_the_last_window_values():
