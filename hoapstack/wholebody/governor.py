@@ -10,19 +10,21 @@ x_{i+1} = x_i + v dt where the robot can always stop it:
 
 .. math::
 
-    |v| \\le v_{max}, \\qquad |v - v_{prev}| \\le a_{max} \\min(\\tau, T), \\qquad
+    |v| \\le v_{max}, \\qquad |v - v_{prev}| \\le c, \\qquad
     n_k \\cdot v \\le s_k = \\sqrt{2 a_e h_k} - a_e\\,dt / 2 \\;\\; \\forall k,
 
 with h_k = b_k - n_k . x_i the distance of the reference to edge k of the polygon
-shrunk by ``margin`` (half-planes n_k . x <= b_k), tau the time since the governed
-velocity last changed and T the decision period.
+shrunk by ``margin`` (half-planes n_k . x <= b_k), and c the acceleration credit: a
+bucket that fills at a_max per second up to a_max T (T the decision period) and that
+every change of the governed velocity empties by |v - v_prev|.
 
 - **Speed**: what the command validator already enforces (deploy/validate.py).
-- **Acceleration**: the mean acceleration since the last change, counted over at most one
-  decision period, is at most a_max. A stream that changes once per decision may step by
-  a_max T (0.03 m/s at 0.6 m/s^2 and 50 ms: examples/learned.npz steps by 0.0242 m/s at
-  most, its first command from rest), the governor's own changes ramp at a_max dt per
-  tick, and over any window |v(t_2) - v(t_1)| <= a_max (t_2 - t_1 + T).
+- **Acceleration**: over any window |v(t_2) - v(t_1)| <= a_max (t_2 - t_1 + T): the
+  changes add up to at most the credit at t_1 plus what flowed in. A stream that changes
+  once per decision may step by a_max T (0.03 m/s at 0.6 m/s^2 and 50 ms:
+  examples/learned.npz steps by 0.0242 m/s at most, its first command from rest), a
+  fade-in slower than a_max passes, and the governor's own changes ramp at a_max dt per
+  tick (which the credit sustains).
 - **Braking**: s_k is the discrete form of w^2 <= 2 a_e h for the component w = n_k . v
   toward edge k. Decelerating it by a_e dt per tick from w covers
   dt (w + (w - a_e dt) + ...) <= (w + a_e dt/2)^2 / (2 a_e) =: F(w), and
@@ -91,8 +93,8 @@ class GovernorConfig:
 
     Attributes:
         v_max: largest |v| [m/s] (the command bound of deploy/validate.py).
-        a_max: largest acceleration [m/s^2] (mean since the last change, over at most
-            ``period``).
+        a_max: largest acceleration [m/s^2] (the credit's inflow; at most a_max
+            ``period`` at once).
         a_brake: the deceleration [m/s^2] the reference is braked with toward an edge
             (at most a_max sqrt((1 + c_min) / 2) is used, c_min of the polygon's corners).
         margin: the support polygon is shrunk by this much [m] for the reference.
@@ -119,10 +121,10 @@ class GovernorConfig:
 
 
 # The governor's state, one float array the compiled tick updates in place: [0:2] the
-# reference x_i [m], [2:4] the velocity in force [m/s], [SINCE] how long it has been in
-# force [s], [5:7] the last commanded velocity [m/s], [COMMAND_CLIPPED] 1.0 once that
+# reference x_i [m], [2:4] the velocity in force [m/s], [CREDIT] the acceleration credit
+# c [m/s], [5:7] the last commanded velocity [m/s], [COMMAND_CLIPPED] 1.0 once that
 # command was clipped, [ANCHORED] 1.0 once a position-mode reference placed the reference.
-SINCE, COMMAND_CLIPPED, ANCHORED, STATE_SIZE = 4, 7, 8, 9
+CREDIT, COMMAND_CLIPPED, ANCHORED, STATE_SIZE = 4, 7, 8, 9
 
 PASSED, CLIPPED, NEW_CLIP = 0, 1, 2  # what the tick did (NEW_CLIP: a command's first clip)
 
@@ -141,7 +143,7 @@ class ReferenceGovernor:
         self.commands_clipped = 0
         self.unstoppable_ticks = 0  # ticks with no admissible velocity (braked instead)
         self.state = np.zeros(STATE_SIZE)
-        self.state[SINCE] = config.period  # at rest for long
+        self.state[CREDIT] = config.a_max * config.period  # at rest for long: full
         self.state[5:7] = np.nan
         self._polygon: SupportPolygon | None = None
         self._inner: SupportPolygon | None = None
@@ -160,8 +162,10 @@ class ReferenceGovernor:
         if ref is None:
             return None
         if ref.mode != "velocity":
-            anchor_tick(np.asarray(ref.position, dtype=float), np.asarray(ref.velocity,
-                        dtype=float), self.state, self.config.dt)
+            cfg = self.config
+            anchor_tick(np.asarray(ref.position, dtype=float),
+                        np.asarray(ref.velocity, dtype=float), self.state, cfg.dt, cfg.a_max,
+                        cfg.period)
             return ref
         normals, offsets = self._edges(polygon)
         cfg = self.config
@@ -244,12 +248,12 @@ def govern_tick(v_c: np.ndarray, state: np.ndarray, v_max: float, a_max: float,
                 offsets: np.ndarray) -> tuple[int, bool]:
     """One tick of :meth:`ReferenceGovernor.govern` on a velocity v_c [m/s], (2,), and the
     state array (updated in place: the velocity in force, the reference moved by v dt,
-    the clocks): PASSED, CLIPPED or NEW_CLIP, and whether an admissible velocity existed
-    (else the velocity in force was braked by a_max min(tau, T) along itself).
+    the credit): PASSED, CLIPPED or NEW_CLIP, and whether an admissible velocity existed
+    (else the velocity in force was braked by the credit c along itself).
 
     Unanchored, or v_c not finite: the target is rest, with no edges."""
     v_prev = state[2:4].copy()
-    r_acc = a_max * min(state[SINCE], period)
+    r_acc = min(state[CREDIT] + a_max * dt, a_max * period)  # this tick's credit
     finite = math.isfinite(v_c[0]) and math.isfinite(v_c[1])
     if state[ANCHORED] and finite and len(offsets):
         target = v_c
@@ -269,27 +273,29 @@ def govern_tick(v_c: np.ndarray, state: np.ndarray, v_max: float, a_max: float,
     if clipped:
         code = CLIPPED if state[COMMAND_CLIPPED] else NEW_CLIP
         state[COMMAND_CLIPPED] = 1.0
-    _advance(v, state, dt)
+    _advance(v, state, dt, a_max, period)
     return code, found
 
 
 @njit(cache=True)
 def anchor_tick(position: np.ndarray, velocity: np.ndarray, state: np.ndarray,
-                dt: float) -> None:
+                dt: float, a_max: float, period: float) -> None:
     """A position-mode reference this tick: the governor's reference is its position, the
     velocity in force its velocity (then moved by one tick); the next velocity is a new
     command."""
     state[0], state[1] = position[0], position[1]
     state[ANCHORED] = 1.0
     state[5] = state[6] = np.nan
-    _advance(velocity, state, dt)
+    _advance(velocity, state, dt, a_max, period)
 
 
 @njit(cache=True)
-def _advance(v: np.ndarray, state: np.ndarray, dt: float) -> None:
-    """The velocity in force is v: its clock, and the reference integrated by one tick."""
-    same = v[0] == state[2] and v[1] == state[3]
-    state[SINCE] = state[SINCE] + dt if same else dt
+def _advance(v: np.ndarray, state: np.ndarray, dt: float, a_max: float,
+             period: float) -> None:
+    """The velocity in force is v: the credit (its inflow, less the change), and the
+    reference integrated by one tick."""
+    credit = min(state[CREDIT] + a_max * dt, a_max * period)
+    state[CREDIT] = max(credit - math.hypot(v[0] - state[2], v[1] - state[3]), 0.0)
     state[2], state[3] = v[0], v[1]
     state[0] += v[0] * dt
     state[1] += v[1] * dt
@@ -397,5 +403,5 @@ def warm_up() -> None:
     polygon = SupportPolygon(np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]))
     for normals, offsets in ((np.zeros((0, 2)), np.zeros(0)), (polygon.normals, polygon.offsets)):
         state = np.zeros(STATE_SIZE)
-        anchor_tick(z, z, state, 1e-3)
+        anchor_tick(z, z, state, 1e-3, 1.0, 0.05)
         govern_tick(np.ones(2), state, 1.0, 1.0, 0.05, 0.7, 1e-3, normals, offsets)

@@ -137,8 +137,8 @@ segments = st.lists(st.tuples(st.floats(-0.35, 0.35), st.floats(-0.35, 0.35),
 def test_any_stream_keeps_the_reference_inside_with_bounded_speed_and_acceleration(
         segs, where, name):
     """Commands of any size and direction, held for any number of ticks: the reference
-    never leaves the shrunk polygon, |v| <= v_max, each change is at most a_max times
-    the time the velocity before it was held (at most T), and over any window
+    never leaves the shrunk polygon, |v| <= v_max, each change is at most the credit
+    (filling at a_max up to a_max T, emptied by the changes), and over any window
     |v(t2) - v(t1)| <= a_max (t2 - t1 + T)."""
     polygon, cfg = POLYGONS[name], CFG
     inner = polygon.shrunk(cfg.margin)
@@ -152,10 +152,11 @@ def test_any_stream_keeps_the_reference_inside_with_bounded_speed_and_accelerati
     assert min(inner.margin(x) for x in np.vstack([xs, ends])) >= -1e-12
     assert np.linalg.norm(vs, axis=1).max() <= cfg.v_max + 1e-12
     steps = np.linalg.norm(np.diff(np.vstack([np.zeros(2), vs]), axis=0), axis=1)
-    held = 0.0 + cfg.period  # at rest before the stream
+    credit = cfg.a_max * cfg.period  # at rest before the stream: the bucket is full
     for step in steps:
-        assert step <= cfg.a_max * min(held, cfg.period) + 1e-12
-        held = held + cfg.dt if step == 0 else cfg.dt
+        credit = min(credit + cfg.a_max * cfg.dt, cfg.a_max * cfg.period)
+        assert step <= credit + 1e-12
+        credit = max(credit - step, 0.0)
     t = np.arange(len(vs)) * cfg.dt
     for i in range(0, len(vs), 37):
         spread = np.linalg.norm(vs[i:] - vs[i], axis=1)
