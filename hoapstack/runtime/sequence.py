@@ -56,6 +56,7 @@ from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.runtime.blend import FadeIn, HoldBlend, feed_forward
 from hoapstack.runtime.ramp import Ramp, SequenceError, make_ramp, targets_in_force
 from hoapstack.wholebody.controller import Controller, ControllerConfig
+from hoapstack.wholebody.governor import ReferenceGovernor
 from hoapstack.wholebody.references import ComReference
 
 __all__ = ["PhaseEvent", "RobotSequence", "SequenceConfig", "SequenceError"]
@@ -124,12 +125,16 @@ class RobotSequence:
         controller: a fresh controller to hand over to, built now (default: the sequence
             builds it here). Building one loads the model and compiles the IK kernels,
             hundreds of ms on a cold process: a hardware loop cannot spend that in a tick.
+        governor: a reference governor every controlled tick's CoM reference passes
+            through (:mod:`hoapstack.wholebody.governor`); None: none.
     """
 
     def __init__(self, backend: Backend, config: SequenceConfig = SequenceConfig(),
                  on_event: Callable[[PhaseEvent], None] | None = None,
-                 controller: Controller | None = None):
+                 controller: Controller | None = None,
+                 governor: ReferenceGovernor | None = None):
         self.backend, self.config, self.on_event = backend, config, on_event
+        self.governor = governor
         self._fresh = controller or Controller(backend.model, config.controller)
         self.phase = "idle"
         self.events: list[PhaseEvent] = []
@@ -268,6 +273,8 @@ class RobotSequence:
             self._ref = self._blend.at(tau, a if a is not None else 0.0)
         elif isinstance(self._blend, HoldBlend):
             self._ref = self._blend.at(tau)
+        if self.governor is not None:
+            self._ref = self.governor.govern(self._ref, c.polygon)
         command = c.tick(frame, self._ref)
         if c.tripped is not None:
             self._enter(frame, "fault", "fault", c.tripped)

@@ -138,6 +138,7 @@ def test_lockstep_equals_eval_and_bad_payloads_change_nothing(procs, eval_moment
     # eval's to the last digit (a 0.5 m/s or NaN command answering every tick would show).
     assert out["ball_momentum"] == pytest.approx(eval_momentum, abs=1e-9), (out, robot.lines)
     assert out["fell"] is False and out["stale_events"] == 0 and out["stopped_by"] is None
+    assert out["commands_clipped"] == 0  # the learned policy stays inside the governor's bounds
     by = out["commands_rejected_by"]
     assert {"size", "version", "robot_id", "bounds", "not_finite"} <= set(by), by
     assert min(by[k] for k in ("version", "robot_id", "bounds", "not_finite")) >= 5

@@ -94,7 +94,8 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
     stopped_by, stop_ms, a, fault, active = None, None, None, None, False
     # built here rather than by the sequence, so that the recording taps it from the start
     controller = Controller(model, seq_cfg.controller)
-    seq = RobotSequence(robot, seq_cfg, on_event=on_event, controller=controller)
+    seq = RobotSequence(robot, seq_cfg, on_event=on_event, controller=controller,
+                        governor=node.governor)
     node.t0_wall = time.monotonic()
     try:
         if punch:

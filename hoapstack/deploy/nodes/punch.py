@@ -22,7 +22,7 @@ from hoapstack.deploy.nodes.startup import StartUp, freeze_then_deactivate, ramp
 from hoapstack.hal.capabilities import Paced
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.types import SensorFrame
-from hoapstack.runtime.blend import FadeIn, HoldBlend, feed_forward
+from hoapstack.runtime.blend import FadeIn, HoldBlend
 from hoapstack.wholebody.references import PSI_DIR, ComReference
 
 if TYPE_CHECKING:
@@ -69,6 +69,10 @@ class PunchHooks:
 
     # -- each tick ------------------------------------------------------------------------
     def before_tick(self, env: DeployedPunch, ref: ComReference | None) -> ComReference | None:
+        """This tick's reference (:meth:`_reference`), through the reference governor."""
+        return self.node.governor.govern(self._reference(env, ref), env.ctrl.polygon)
+
+    def _reference(self, env: DeployedPunch, ref: ComReference | None) -> ComReference | None:
         node = self.node
         reason = node.inbox.stop_reason()
         if reason is not None:
@@ -117,8 +121,8 @@ class PunchHooks:
         return blend.at((k - k0) * TICK)
 
     def blend_to_hold(self, env: DeployedPunch) -> HoldBlend:
-        """A hold at the CoM estimate, decelerating from the last reference's velocity."""
-        v0 = feed_forward(self.last_ref) if self.last_ref is not None else np.zeros(2)
+        """A hold at the CoM estimate, decelerating from the velocity in force (governed)."""
+        v0 = self.node.governor.velocity if self.last_ref is not None else np.zeros(2)
         return HoldBlend(env.ctrl.state.com[:2].copy(), v0, self.node.config.blend)
 
     def after_tick(self, env: DeployedPunch) -> None:

@@ -51,6 +51,7 @@ from hoapstack.deploy.record.tap import RecordedPublisher, recording
 from hoapstack.deploy.watchdog import StalenessWatchdog
 from hoapstack.hal.capabilities import HasBall
 from hoapstack.hal.registry import backend_class
+from hoapstack.wholebody.governor import GovernorConfig, ReferenceGovernor
 
 CLOCKS = ("realtime", "lockstep")
 TASKS = ("auto", "punch", "no-ball")
@@ -165,6 +166,8 @@ class RobotNode:
         self.wire = RobotWire(bus, self.inbox, self.figures)
         self.watchdog = StalenessWatchdog(config.stale_timeout)
         self.forces = ForceSteps()
+        # every tick's CoM reference passes it: clipped where it would leave the polygon
+        self.governor = ReferenceGovernor(GovernorConfig(v_max=float(task["task"]["v_max"])))
         self.phases: list[dict[str, Any]] = []
         self.every = max(1, round(1.0 / (config.state_rate * TICK)))
         self._seen_seq: tuple[int, int] | None = None
@@ -310,6 +313,8 @@ class RobotNode:
             "commands_rejected_by": dict(self.inbox.rejected),
             "estops_rejected_by": dict(self.inbox.estop_rejected),
             "stale_events": self.figures.stale_events,
+            "commands_clipped": self.governor.commands_clipped,
+            "governor_ticks_clipped": self.governor.ticks_clipped,
             "handover_max_force_step_n": self.forces.summary(),
             "phases": self.phases,
             "latency_us_p50": p50, "latency_us_p99": p99, "clock": self.config.clock,
