@@ -36,9 +36,10 @@ every change of the governed velocity empties by |v - v_prev|.
   parallel feet), which keeps that inside the acceleration bound.
 
 Why these numbers. The reference is not the CoM: the IP PID's closed loop from v_ref to
-the CoM velocity, w^2 (K_P s + K_I) / (s + lam)^3 (:mod:`hoapstack.wholebody.ip_pid`, lam = 8 s^-1), has a
-slow zero at K_I / K_P (about 2 s^-1), so the CoM lags a reference that starts and
-overshoots one that stops; and the CoM of the pendulum x'' = w^2 (x - p) decelerates at a
+the CoM velocity, w^2 (K_P s + K_I) / (s + lam)^3 (:mod:`hoapstack.wholebody.ip_pid`,
+lam = 8 s^-1), has a slow zero at K_I / K_P (about 2 s^-1), so the CoM lags a reference
+that starts and overshoots one that stops; and the CoM of the pendulum x'' = w^2 (x - p)
+decelerates at a
 only with the ZMP a / w^2 ahead of it (w^2 = g / z, about 47 s^-2 at the crouched CoM
 height). A CoM reference at rest near the edge therefore still needs the ZMP beyond it
 to stop the CoM that overshoots it, and the controller keeps its objective ZMP
@@ -49,7 +50,11 @@ small (a_e / w^2 = 2 mm of ZMP lead). Measured on DART, lock-stepped, 0.2 m/s al
 for the whole learned task, margin 25 mm: braking at 0.7 m/s^2 the CoM ran 25 mm past the
 stopped reference and fell forward; at 0.2 m/s^2 it ran 25 mm past it sideways (the
 reference slides along the edge it reached) and fell; at 0.1 m/s^2 it stayed within 5 mm
-(forward) and stood. The learned punch's CoM reference comes within 27.5 mm of the toe
+(forward) and stood. With the defaults (margin 22 mm), +0.2 m/s then -0.2 m/s: the true
+CoM within x -13..30 mm, y 0..54 mm, standing; the reversal at the forward boundary puts
+the measured ZMP on the toe edge for a moment (accelerating away from an edge needs the
+ZMP beyond the CoM as well, and a_max is the same everywhere: a bound that shrinks near
+the edges is not made). The learned punch's CoM reference comes within 27.5 mm of the toe
 edge: a margin of 24 mm or more (at a_brake 0.1) clips it and its momentum drops, so the
 margin cannot grow much without a slower law or a faster controller.
 
