@@ -23,7 +23,10 @@ Lifecycle (every phase change an Event; docs/deploy.md):
 In the decision window the newest valid command is used while fresh
 (:class:`~hoapstack.deploy.watchdog.StalenessWatchdog`, 100 ms of robot clock); a stale
 stream decelerates to a hold (:class:`~hoapstack.runtime.blend.HoldBlend`), fresh commands
-fade back in. Lockstep waits at each decision for the command answering it. An estop ends
+fade back in. Every tick's CoM reference then passes the reference governor
+(:mod:`hoapstack.wholebody.governor`): clipped, and counted in ``commands_clipped``, where
+it would take the CoM reference out of the shrunk support polygon or change faster than
+the governor allows. Lockstep waits at each decision for the command answering it. An estop ends
 the run between two ticks (hold ``stop_hold``, deactivate: within 50 ms); SIGINT/SIGTERM
 stop it as the end does (decelerate, hold, deactivate). Never a jump.
 """
