@@ -23,7 +23,10 @@ Lifecycle (every phase change an Event; docs/deploy.md):
 In the decision window the newest valid command is used while fresh
 (:class:`~hoapstack.deploy.watchdog.StalenessWatchdog`, 100 ms of robot clock); a stale
 stream decelerates to a hold (:class:`~hoapstack.runtime.blend.HoldBlend`), fresh commands
-fade back in. Lockstep waits at each decision for the command answering it. An estop ends
+fade back in. Every tick's CoM reference then passes the reference governor
+(:mod:`hoapstack.wholebody.governor`): clipped, and counted in ``commands_clipped``, where
+it would take the CoM reference out of the shrunk support polygon or change faster than
+the governor allows. Lockstep waits at each decision for the command answering it. An estop ends
 the run between two ticks (hold ``stop_hold``, deactivate: within 50 ms); SIGINT/SIGTERM
 stop it as the end does (decelerate, hold, deactivate). Never a jump.
 """
@@ -51,6 +54,7 @@ from hoapstack.deploy.record.tap import RecordedPublisher, recording
 from hoapstack.deploy.watchdog import StalenessWatchdog
 from hoapstack.hal.capabilities import HasBall
 from hoapstack.hal.registry import backend_class
+from hoapstack.wholebody.governor import GovernorConfig, ReferenceGovernor
 
 CLOCKS = ("realtime", "lockstep")
 TASKS = ("auto", "punch", "no-ball")
@@ -165,6 +169,8 @@ class RobotNode:
         self.wire = RobotWire(bus, self.inbox, self.figures)
         self.watchdog = StalenessWatchdog(config.stale_timeout)
         self.forces = ForceSteps()
+        # every tick's CoM reference passes it: clipped where it would leave the polygon
+        self.governor = ReferenceGovernor(GovernorConfig(v_max=float(task["task"]["v_max"])))
         self.phases: list[dict[str, Any]] = []
         self.every = max(1, round(1.0 / (config.state_rate * TICK)))
         self._seen_seq: tuple[int, int] | None = None
@@ -310,6 +316,8 @@ class RobotNode:
             "commands_rejected_by": dict(self.inbox.rejected),
             "estops_rejected_by": dict(self.inbox.estop_rejected),
             "stale_events": self.figures.stale_events,
+            "commands_clipped": self.governor.commands_clipped,
+            "governor_ticks_clipped": self.governor.ticks_clipped,
             "handover_max_force_step_n": self.forces.summary(),
             "phases": self.phases,
             "latency_us_p50": p50, "latency_us_p99": p99, "clock": self.config.clock,
