@@ -15,11 +15,20 @@ Subclasses implement ``_read``, ``_write`` and ``_step`` and may override the
 safety clamps (:mod:`.clamps`) and the error state: any exception raised by a
 subclass while active sends the backend to ERROR with the reason attached, and
 ``_on_error`` makes the robot side hold or damp.
+
+The e-stop (:meth:`Backend.estop`) is the one call meant for another thread: the loop's
+``read``, ``write``, ``step`` and ``deactivate`` and the e-stop run under one lock, so an
+e-stop guard can cut to hold while the loop is stalled between two calls (or waits at
+most one call, e.g. one serial exchange, when it is inside one). Once engaged, the targets
+are frozen at the last applied ones and every later ``write`` sends those, whatever it is
+given, until the next ``activate``: a loop that wakes up again cannot move the joints.
 """
 
 from __future__ import annotations
 
 import abc
+import logging
+import threading
 from collections.abc import Callable
 from types import TracebackType
 from typing import Any, ClassVar, Self, TypeVar
@@ -35,6 +44,12 @@ from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
 
 R = TypeVar("R")
+log = logging.getLogger(__name__)
+
+ESTOP_LOCK_WAIT = 0.05
+"""Longest wait of :meth:`Backend.estop` for a loop call in progress to end [s]. Past it the
+loop is stuck inside the backend: the stop is latched without the lock (the loop's next
+write holds) and the device's own watchdog is the last line."""
 
 
 class Backend(abc.ABC):
@@ -66,6 +81,11 @@ class Backend(abc.ABC):
         self.clamp = SafetyClamp(model.joint_names, model.lower, model.upper,
                                  model.velocity_limit, TICK, max_step)
         self.last_frame: SensorFrame | None = None
+        self._lock = threading.RLock()  # the loop's calls and estop() (module docstring)
+        self.estopped: str | None = None
+        """Why the e-stop is engaged (None: it is not); cleared by ``activate``."""
+        self.estop_tick: int | None = None
+        """``ticks`` when the e-stop engaged: the first step run on the held targets."""
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -85,13 +105,44 @@ class Backend(abc.ABC):
         frame = self.read()
         self._guard(self._on_activate)
         self.clamp.reset(frame.q)
+        self.estopped, self.estop_tick = None, None
         self.state = State.ACTIVE
 
     def deactivate(self) -> None:
         """Servos off (or holding): ACTIVE -> INACTIVE."""
-        self._require("deactivate", (State.ACTIVE,))
-        self._guard(self._on_deactivate)
-        self.state = State.INACTIVE
+        with self._lock:
+            self._require("deactivate", (State.ACTIVE,))
+            self._guard(self._on_deactivate)
+            self.state = State.INACTIVE
+
+    def estop(self, reason: str = "e-stop") -> bool:
+        """Hold the joints now, from any thread: freeze the targets at the last applied ones
+        (the measured posture before any) and send them at once; every later ``write``
+        sends them too, until the next ``activate``. A backend with a device's own stop
+        (the serial HOAP-2's ESTOP frame) engages it as well (``_on_estop``).
+
+        Returns True if this call engaged the stop; False if it was engaged already or the
+        backend is not active (nothing to hold). Safe to call while the loop runs: it waits
+        for a loop call in progress (at most :data:`ESTOP_LOCK_WAIT`); if that call is stuck,
+        the stop is latched without the lock and logged.
+        """
+        if not self._lock.acquire(timeout=ESTOP_LOCK_WAIT):
+            if self.estopped is None and self.state is State.ACTIVE:
+                self.estopped, self.estop_tick = reason, self.ticks  # the next write holds
+                log.error("%s: e-stop latched while the loop is stuck inside the backend; "
+                          "the device watchdog is the last line", self.name)
+                return True
+            return False
+        try:
+            if self.estopped is not None or self.state is not State.ACTIVE:
+                return False
+            hold = self.hold_command()
+            self.estopped, self.estop_tick = reason, self.ticks
+            self.clamp.reset(hold.q_target)
+            self._guard(self._on_estop, hold)
+            return True
+        finally:
+            self._lock.release()
 
     def reset(self) -> None:
         """Leave the error state for UNCONFIGURED (configure again to reconnect)."""
@@ -128,23 +179,29 @@ class Backend(abc.ABC):
     # -- the loop --------------------------------------------------------------
     def read(self) -> SensorFrame:
         """The latest sensor frame (allowed once configured, also in ERROR)."""
-        self._require("read", READABLE)
-        frame = self._guard(self._read)
-        self.last_frame = frame
-        return frame
+        with self._lock:
+            self._require("read", READABLE)
+            frame = self._guard(self._read)
+            self.last_frame = frame
+            return frame
 
     def write(self, command: JointCommand) -> JointCommand:
-        """Clamp and send a command; returns the command actually sent."""
-        self._require("write", (State.ACTIVE,))
-        applied = self.clamp.apply(command)
-        self._guard(self._write, applied)
-        return applied
+        """Clamp and send a command; returns the command actually sent (after an e-stop:
+        the held targets, whatever ``command`` is)."""
+        with self._lock:
+            self._require("write", (State.ACTIVE,))
+            if self.estopped is not None:
+                command = self.hold_command()
+            applied = self.clamp.apply(command)
+            self._guard(self._write, applied)
+            return applied
 
     def step(self) -> None:
         """Advance one tick: lock-step in simulation, wait for the period on hardware."""
-        self._require("step", (State.INACTIVE, State.ACTIVE, State.ERROR))
-        self._guard(self._step)
-        self.ticks += 1
+        with self._lock:
+            self._require("step", (State.INACTIVE, State.ACTIVE, State.ERROR))
+            self._guard(self._step)
+            self.ticks += 1
 
     def hold_command(self) -> JointCommand:
         """Hold the last applied target (or the measured posture before any)."""
@@ -171,6 +228,10 @@ class Backend(abc.ABC):
 
     def _on_error(self, reason: str) -> None:
         """Make the robot safe (hold the last target, or damp)."""
+
+    def _on_estop(self, hold: JointCommand) -> None:
+        """Send ``hold`` (the frozen targets) at once; a device's own stop goes here too."""
+        self._write(hold)
 
     def _on_reset(self) -> None: ...
 

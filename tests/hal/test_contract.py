@@ -12,6 +12,7 @@ asks the backend and skips with the reason, never by the backend's name.
 from __future__ import annotations
 
 import dataclasses
+import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -372,6 +373,44 @@ def test_hold_command_holds_the_measured_then_the_applied_posture(backend):
     assert not np.shares_memory(hold.q_target, applied.q_target)  # the caller's own copy
     np.testing.assert_array_equal(backend.write(hold).q_target, applied.q_target)
     assert backend.clamp.counts.total == 0
+
+
+def test_estop_from_another_thread_holds_the_joints_until_the_next_activate(backend, case):
+    """estop() from another thread while the loop writes a moving target: from the tick it
+    engaged on, every applied target is the last one applied before it, whatever is written,
+    and the joints come to rest; a second estop does nothing; after deactivate (and the
+    device's stop released, where there is one) activate clears it."""
+    _active(backend)
+    q0 = np.array(backend.read().q)
+    engaged: list[bool] = []
+    other = threading.Thread(target=lambda: engaged.append(backend.estop("contract")))
+    applied: list[tuple[int, np.ndarray]] = []
+    for k in range(80):
+        if k == 20:
+            other.start()
+        backend.read()
+        tick = backend.ticks
+        applied.append((tick, backend.write(JointCommand(q0 + 0.0004 * k)).q_target))
+        backend.step()
+    other.join(5.0)
+    assert engaged == [True] and backend.estopped == "contract"
+    assert backend.estop("again") is False and backend.state is State.ACTIVE
+    k0 = backend.estop_tick
+    assert k0 is not None and 20 <= k0 < 80
+    before = [q for tick, q in applied if tick < k0]
+    held = [q for tick, q in applied if tick >= k0]
+    assert held and all(np.array_equal(q, before[-1]) for q in held)
+    q_then = np.array(backend.read().q)
+    for _ in range(20):
+        backend.write(JointCommand(q0 - 0.01))
+        backend.step()
+    assert np.abs(backend.read().q - q_then).max() <= max(case.track_tol, 1e-3)
+    backend.deactivate()
+    release = getattr(backend, "release_estop", None)
+    if release is not None:
+        release()
+    backend.activate()
+    assert backend.estopped is None and backend.estop_tick is None
 
 
 @pytest.mark.parametrize("joint", ["l_shoulder_roll", "r_hip_yaw", "waist"])

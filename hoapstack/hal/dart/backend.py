@@ -140,6 +140,12 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         if self._sim is not None:  # a fault while configuring has no world yet
             self._sim.hold()
 
+    def _on_estop(self, hold: JointCommand) -> None:
+        """The held targets at once: commands still in flight (a latency plant error) are
+        dropped, not applied after the stop."""
+        self._in_flight.clear()
+        self._actuate(hold)
+
     # -- the contract ------------------------------------------------------------
     def _write(self, command: JointCommand) -> None:
         if self.plant.latency_ticks:

@@ -11,7 +11,8 @@ takes a received ``(seq, message)`` and returns the messages to answer with.
   against the device's own limits (a target outside them is refused, the
   previous one kept, and a FAULT LIMIT sent).
 - HEARTBEAT ticks the plant holding the current target.
-- ESTOP engages (servos off until released) or releases the stop.
+- ESTOP engages (servos off until released) or releases the stop; each engaging frame's
+  receipt time is kept in ``estop_times`` (the host's latency is measured against it).
 - A command repeating the last seq is a retry: the last answer is sent again,
   the plant does not tick twice.
 - The watchdog: no command for ``deadline_ms`` while powered latches HOLDING
@@ -55,6 +56,7 @@ class Firmware:
         self.reading: PlantReading = plant.reading()
         self.limit_faults = 0
         self.ticks = 0
+        self.estop_times: list[float] = []  # receipt of each engaging ESTOP [s, the caller's clock]
 
     def version(self, version: int = P.PROTOCOL_VERSION) -> P.Version:
         return P.Version(version, len(self.calibration.wire_order),
@@ -72,6 +74,8 @@ class Firmware:
             return self.last_reply
         self.last_seq = seq
         self.last_command_t = now
+        if isinstance(msg, P.Estop) and msg.engage:
+            self.estop_times.append(now)
         replies = self._act(msg)
         replies.append(self.state(seq))
         self.last_reply = replies

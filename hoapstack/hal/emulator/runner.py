@@ -84,6 +84,11 @@ class EmulatorStats:
     link: dict[str, int]
     start_truth: dict | None = None
     truth: dict | None = None
+    estop_times: tuple[float, ...] = ()
+    """``time.monotonic()`` of each engaging ESTOP frame's receipt [s] (one clock for every
+    process of this host: a host measures its e-stop's latency against it)."""
+    device: dict | None = None
+    """The device's state at the end: ``servo_on``, ``estop``, ``status`` bits."""
 
 
 class Emulator:
@@ -242,7 +247,13 @@ class Emulator:
         return EmulatorStats(c["commands"], c["replies"], self.firmware.ticks, c["dropped"],
                              c["corrupted"], c["delayed"], c["disconnects"],
                              self.firmware.limit_faults, self.link.counters.as_dict(),
-                             self._start_truth, self.firmware.plant.truth())
+                             self._start_truth, self.firmware.plant.truth(),
+                             tuple(self.firmware.estop_times), self._device())
+
+    def _device(self) -> dict:
+        fw = self.firmware
+        status = fw.status | (P.Status.SERVO_ON if fw.servo_on else 0)
+        return {"servo_on": bool(fw.servo_on), "estop": bool(fw.estop), "status": int(status)}
 
     def close(self) -> None:
         """Remove the link (if it is still ours) and close the pty."""

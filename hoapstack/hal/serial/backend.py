@@ -196,16 +196,15 @@ class SerialBackend(Backend, Paced, PositionOnly):
         positions only, ``_write`` drops ``dq_ff``."""
         return float(self.config.feed_forward_lead)
 
-    def estop(self) -> None:
-        """Engage the device's emergency stop (servos off) and enter ERROR."""
-        s = self.session
-        if s is not None and not s.closed:
-            s.supervise = False
-            try:
-                s.exchange(P.Estop(True), slow=True)
-            except LinkLost:  # the device's own watchdog stops it anyway
-                pass
-        self.fault("e-stop engaged by the host")
+    def _on_estop(self, hold: JointCommand) -> None:
+        """The device's ESTOP frame (it switches the servos off until the stop is released
+        at the robot: ``release_estop``); from here on the ticks send HEARTBEAT, and a report
+        of the stop is no fault. A lost link raises: the backend faults, and the device's
+        own watchdog stops it anyway."""
+        s = self._open_session("e-stop")
+        s.supervise, s.pending = False, None
+        s.exchange(P.Estop(True), slow=True)
+        log.warning("hoap2: e-stop engaged (%s): device ESTOP sent", self.estopped)
 
     def release_estop(self) -> None:
         """Release the device's emergency stop (configured, not active)."""
@@ -248,7 +247,7 @@ class SerialBackend(Backend, Paced, PositionOnly):
         s = self.session
         if self.state is State.ERROR or s is None or s.closed:
             return
-        pending = s.pending if self.state is State.ACTIVE else None
+        pending = s.pending if self.state is State.ACTIVE and self.estopped is None else None
         s.exchange(P.Target(pending) if pending is not None else P.Heartbeat())
         done = time.monotonic()
         self.loop.record(s.tick_start, done)

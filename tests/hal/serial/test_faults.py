@@ -176,16 +176,22 @@ def test_protocol_version_mismatch_is_refused(tmp_path, model, calibration):
 
 
 def test_estop_powers_down_and_must_be_released(tmp_path, model, calibration):
-    """E-stop: ERROR with the ESTOP health bit and servos off; activation is refused until
-    the stop is released, then control resumes."""
+    """E-stop: the device gets its ESTOP frame (servos off, the ESTOP bit reported), the host
+    holds the last targets whatever it is asked to write, deactivates cleanly; activation is
+    refused until the stop is released, then control resumes."""
     with _emulator(tmp_path) as emu:
         with SerialBackend(model, port=str(emu.link), calibration=calibration, **EASY) as b:
             b.activate()
             _run(b, 50)
-            b.estop()
-            assert b.state is State.ERROR and b.read().health & Health.ESTOP
-            assert not b.device_status & Status.SERVO_ON
-            b.reconnect()
+            held = np.array(b.clamp.previous)
+            assert b.estop("test") is True and b.estop("again") is False
+            assert b.state is State.ACTIVE and b.estopped == "test"
+            sent = b.write(JointCommand(held + 0.05))
+            b.step()
+            assert np.array_equal(sent.q_target, held)
+            assert b.read().health & Health.ESTOP
+            assert not b.device_status & Status.SERVO_ON and b.device_status & Status.ESTOP
+            b.deactivate()
             with pytest.raises(HalError, match="e-stop engaged: release it"):
                 b.activate()
             b.reconnect()
@@ -193,3 +199,7 @@ def test_estop_powers_down_and_must_be_released(tmp_path, model, calibration):
             b.activate()
             _run(b, 50)
             assert b.state is State.ACTIVE and not b.read().health & Health.ESTOP
+            assert b.estopped is None
+        emu.stop()
+    device = json.loads(emu.stdout)
+    assert len(device["estop_times"]) == 1  # the one engaging frame (the release is not one)
