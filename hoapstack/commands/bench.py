@@ -9,6 +9,7 @@ Example::
     hoapstack bench train --baseline 2b8d986
     hoapstack bench train --baseline none --executor local,ray --json
     hoapstack bench fidelity --physics-dt 0.0005
+    hoapstack bench estop --stops 20 --json
 
 The measuring lives in :mod:`hoapstack.bench` (``measure`` / ``bench_serial``
 and ``format_report``); this module only parses the options, shows progress on
@@ -39,6 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _register_zenoh(inner)
     _register_train(inner)
     _register_fidelity(inner)
+    _register_estop(inner)
     p.set_defaults(func=lambda args: _missing(p))
 
 
@@ -241,6 +243,32 @@ def run_zenoh(args: argparse.Namespace) -> int:
         print_json(out)
     else:
         print(zenoh.format_report(out))
+    return 0
+
+
+# -- bench estop ------------------------------------------------------------------------
+def _register_estop(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("estop", help="e-stop receipt -> hold (ticks), -> device ESTOP, ack",
+                       description="E-stops over Zenoh on loopback to a 1 kHz loop with the "
+                                   "robot node's e-stop guard: receipt -> first held target "
+                                   "(robot ticks), the acknowledgement's round trip, the same "
+                                   "with the loop stalled, and receipt -> the device's ESTOP "
+                                   "frame through hoapstack emulate (kinematic plant).")
+    p.add_argument("--stops", type=positive_int, default=20,
+                   help="stops per part (default 20)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_estop)
+
+
+def run_estop(args: argparse.Namespace) -> int:
+    """``hoapstack bench estop``: :func:`hoapstack.bench.estop.measure`, printed."""
+    from hoapstack.bench import estop
+
+    out = estop.measure(args.stops)
+    if args.json:
+        print_json(out)
+    else:
+        print(estop.format_report(out))
     return 0
 
 

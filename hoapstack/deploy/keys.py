@@ -6,6 +6,7 @@ key expression                   kind       payload
 ``hoap/<id>/state``              put        :class:`RobotState`, 50-200 Hz, robot -> all
 ``hoap/<id>/cmd/com_velocity``   put        :class:`ComVelocityCommand`, policy -> robot
 ``hoap/<id>/estop``              put        :class:`EStop`, anyone -> robot
+``hoap/<id>/estop/ack``          put        :class:`EStopAck`, robot -> the stop's sender
 ``hoap/<id>/status``             queryable  :class:`Status`, the robot answers a ``get``
 ``hoap/<id>/events``             put        :class:`Event`, text events, robot -> all
 ``hoap/<id>/alive/robot``        liveliness token of the robot node
@@ -75,6 +76,10 @@ class Keys:
     @property
     def estop(self) -> str:
         return f"{self.prefix}/estop"
+
+    @property
+    def estop_ack(self) -> str:
+        return f"{self.prefix}/estop/ack"
 
     @property
     def status(self) -> str:

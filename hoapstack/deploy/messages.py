@@ -82,6 +82,27 @@ class EStop(Message):
     reason: str = wire("string", "why, free text")
 
 
+HELD_BY = ("LOOP", "GUARD", "INACTIVE")
+"""Who acted on an e-stop: the control loop, the e-stop guard (the loop had not acted within
+a tick), or nobody because the backend was not active (nothing powered to hold)."""
+
+
+@dataclass(frozen=True)
+class EStopAck(Message):
+    """The robot's acknowledgement of one EStop, on ``hoap/<id>/estop/ack``: the joints are
+    held (or nothing was powered). Keyed by the stop's ``estop_seq`` and ``estop_source``."""
+
+    NAME = "hoapstack_msgs/msg/EStopAck"
+    CONSTANTS = tuple(f"uint8 HELD_BY_{name}={i}" for i, name in enumerate(HELD_BY))
+
+    estop_seq: int = wire("uint64", "seq of the EStop acknowledged")
+    estop_source: str = wire("string", "source of the EStop acknowledged")
+    received_tick: int = wire("uint64", "robot ticks (1 ms) stepped when the stop arrived")
+    held_tick: int = wire("uint64", "robot ticks stepped when the joints were held")
+    t: float = wire("float64", "[s] robot clock (the last sensor frame) at the hold")
+    held_by: int = wire("uint8", "HELD_BY_*: who held the joints")
+
+
 @dataclass(frozen=True)
 class Status(Message):
     """Robot node status, the reply of the ``hoap/<id>/status`` queryable."""
@@ -114,5 +135,6 @@ class Event(Message):
     text: str = wire("string", "the message, one line")
 
 
-MESSAGE_TYPES: tuple[type[Message], ...] = (RobotState, ComVelocityCommand, EStop, Status, Event)
+MESSAGE_TYPES: tuple[type[Message], ...] = (RobotState, ComVelocityCommand, EStop, EStopAck,
+                                            Status, Event)
 """Every message type, for recorders (one MCAP schema each)."""

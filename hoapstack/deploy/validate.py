@@ -18,7 +18,15 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 from hoapstack.deploy.errors import PayloadRejected, Reject
-from hoapstack.deploy.messages import LEVELS, LIFECYCLE, MODES, ComVelocityCommand, Event
+from hoapstack.deploy.messages import (
+    HELD_BY,
+    LEVELS,
+    LIFECYCLE,
+    MODES,
+    ComVelocityCommand,
+    EStopAck,
+    Event,
+)
 from hoapstack.deploy.schema import Message
 
 M = TypeVar("M", bound=Message)
@@ -61,6 +69,9 @@ def validate(msg: M, *, robot_id: str, limits: Limits = Limits()) -> M:
     if isinstance(msg, Event) and msg.level not in LEVELS.values():
         raise PayloadRejected(Reject.BOUNDS, f"event level {msg.level} is not one of "
                                              f"{sorted(LEVELS.values())}")
+    if isinstance(msg, EStopAck) and msg.held_by >= len(HELD_BY):
+        raise PayloadRejected(Reject.BOUNDS, f"held_by {msg.held_by} is not one of "
+                                             f"0..{len(HELD_BY) - 1}")
     lifecycle, mode = getattr(msg, "lifecycle", 0), getattr(msg, "mode", 0)
     if lifecycle >= len(LIFECYCLE) or mode >= len(MODES):
         raise PayloadRejected(Reject.BOUNDS, f"lifecycle {lifecycle} or mode {mode} unknown")

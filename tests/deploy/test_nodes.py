@@ -201,10 +201,15 @@ def test_estop_from_another_process_stops_within_50ms(procs):
     status = procs([sys.executable, "-m", "hoapstack.cli", "status", "--connect", ep, "--json"])
     st = status.summary(30)
     assert {"robot", "policy/policy"} <= set(st["nodes"]) and st["status"]["lifecycle"] == "active"
-    estop = procs([sys.executable, "-m", "hoapstack.cli", "estop", "--connect", ep])
-    assert estop.popen.wait(30) == 0, estop.lines
+    estop = procs([sys.executable, "-m", "hoapstack.cli", "estop", "--connect", ep,
+                   "--timeout", "10"])  # a loaded machine's bound; the figure is bench estop's
+    assert estop.popen.wait(30) == 0, estop.lines  # acknowledged
     out = robot.summary()
     assert out["stopped_by"] == "estop" and out["fell"] is False, (out, robot.lines[-8:])
+    # the joints held within one robot tick of the receipt, and the stop acknowledged
+    assert out["estop_ticks"] is not None and out["estop_ticks"] <= 1, out
+    assert out["estop_held_by"] in ("loop", "guard") and out["estops_acked"] == 1, out
+    assert any("acknowledged" in line for _, line in estop.lines), estop.lines
     # the loop acts on the estop within 50 ms of its receipt (wall clock), and the stop itself
     # (hold, deactivate) takes under 50 ms of the robot's time; the wall time of the whole is
     # reported, not asserted: a loaded 2-core machine runs the simulated robot slower than

@@ -158,3 +158,11 @@ def test_flipped_bytes_never_raise_anything_else(kind, strategies):
         _only_rejected(kind, bytes(payload))
 
     check()
+
+
+def test_an_estop_ack_naming_no_known_actor():
+    from hoapstack.deploy.messages import EStopAck
+
+    ack = EStopAck("hoap2", 1, 0.0, 7, "estop@host", 10, 11, 0.011, 3)
+    e = rejected(ack.encode(), EStopAck)
+    assert e.code is Reject.BOUNDS and "held_by 3" in e.reason

@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 from hoapstack.constants import TICK
 from hoapstack.deploy.nodes.inbox import yield_after_each_tick
 from hoapstack.deploy.nodes.robot_wire import IDLE, SAFE_HOLD, TRACKING, lifecycle_code
+from hoapstack.deploy.nodes.startup import estop_stop
 from hoapstack.hal.capabilities import Paced, feed_forward_lead
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
@@ -105,6 +106,7 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
                                         "held")
         robot.configure()
         yield_after_each_tick(robot)  # commands and stops get in between two ticks
+        node.guard.attach(robot)
         node.start_recording(robot, controller)  # ramp included: every tick is recorded
         node.t0_wall = time.monotonic()  # the rate is the loop's, not the recorder's start
         f.lifecycle = lifecycle_code(State.ACTIVE)
@@ -117,6 +119,9 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
             reason = node.inbox.stop_reason()
             if reason is not None and state["stop"] is None:
                 state["stop"], stopped_by = reason, reason
+                if reason == "estop":  # held now, not the graceful stop's 0.7 s
+                    estop_stop(node, robot, _t(robot))
+                    break
                 seq.stop()
             k0 = state["k0"]
             if k0 is None and seq.phase == "hold":  # the controller holds: wait for a policy
@@ -168,7 +173,8 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
         ticks=k_task, t=round(t_task, 6), robot_ticks=robot_ticks, wall=wall, overruns=overruns,
         task="punch" if punch else "no-ball", ball_momentum=None, end_reason=end_reason,
         stopped_by=stopped_by, estop_receipt_to_stop_ms=stop_ms, fault=fault,
-        ended_held=fault is None and fell is None and seq.done, commands_refused=seq.rejected,
+        ended_held=fault is None and fell is None and (seq.done or stopped_by == "estop"),
+        commands_refused=seq.rejected,
         **controller.com_bias.summary())
 
 

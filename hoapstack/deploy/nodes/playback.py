@@ -98,6 +98,7 @@ class TrajectoryPlayer:
         duration = cfg.duration if cfg.duration is not None else T.t_end + cfg.hold_after
         b = make_backend(env.backend_name, model, **env.backend_fields)
         yield_after_each_tick(b)  # commands and stops get in between two ticks
+        node.guard.attach(b)
         falls = FallDetector(fall_criteria(T), model, polygon=env.polygon)
         figures, ended, stopped_by, stop_ms = node.figures, None, None, None
         s_max, touching, k, t0 = 0.0, False, 0, time.monotonic()
@@ -156,6 +157,8 @@ class TrajectoryPlayer:
     def _stop(self, b, hold: np.ndarray, reason: str) -> float | None:
         """Hold the last target for ``stop_hold``, then deactivate; receipt -> stop [ms]."""
         node = self.node
+        if reason == "estop":  # the joints held now; the ticks below write the held targets
+            node.guard.hold(b)
         node.wire.event("WARN", f"{reason}: holding the last target, then deactivate")
         for _ in range(max(1, round(node.config.stop_hold / TICK))):
             b.read()
@@ -185,4 +188,4 @@ class TrajectoryPlayer:
                 "backend": cfg.backend, "robot_id": node.wire.robot_id,
                 "mode": "joint-trajectory",
                 "trajectory_ticks": 0 if self.q is None else len(self.q),
-                "trajectory_refused": self.refused}
+                "trajectory_refused": self.refused} | node.guard.summary()

@@ -44,6 +44,7 @@ class PunchHooks:
     def before_start(self, env: DeployedPunch) -> np.ndarray | None:
         node, cfg = self.node, self.node.config
         yield_after_each_tick(env.robot)  # commands and stops get in between two ticks
+        node.guard.attach(env.robot)
         node.start_recording(env.robot, env.ctrl)  # ramp included: every tick is recorded
         node.t0_wall = time.monotonic()
         if cfg.clock == "lockstep":
@@ -232,6 +233,8 @@ def _stop(node: RobotNode, env: DeployedPunch, hooks: PunchHooks,
     noticed, tick0 = time.monotonic(), robot.ticks
     if robot.state is not State.ACTIVE:  # a fault left it in ERROR (already safe)
         return _NO_ESTOP
+    if reason == "estop":  # the joints held now; what follows writes the held targets
+        node.guard.hold(robot)
     node.phase("stop", _frame_t(env), reason, "WARN" if reason != "end of the task" else "INFO")
     if env.started:
         estop = reason == "estop"

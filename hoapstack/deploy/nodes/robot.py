@@ -23,9 +23,12 @@ Lifecycle (every phase change an Event; docs/deploy.md):
 In the decision window the newest valid command is used while fresh
 (:class:`~hoapstack.deploy.watchdog.StalenessWatchdog`, 100 ms of robot clock); a stale
 stream decelerates to a hold (:class:`~hoapstack.runtime.blend.HoldBlend`), fresh commands
-fade back in. Lockstep waits at each decision for the command answering it. An estop ends
-the run between two ticks (hold ``stop_hold``, deactivate: within 50 ms); SIGINT/SIGTERM
-stop it as the end does (decelerate, hold, deactivate). Never a jump.
+fade back in. Lockstep waits at each decision for the command answering it. An estop holds
+the joints within one tick of its receipt (:mod:`hoapstack.deploy.estop_guard`: the loop
+between two ticks, or the guard's own thread when the loop has not acted within a tick; on
+the serial HOAP-2 also the device's ESTOP frame), is acknowledged to its sender, and ends
+the run (held ``stop_hold``, deactivate); SIGINT/SIGTERM stop it as the end does
+(decelerate, hold, deactivate). Never a jump.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from typing import Any
 from hoapstack.constants import TICK
 from hoapstack.deploy.bus import Bus
 from hoapstack.deploy.errors import PayloadRejected
+from hoapstack.deploy.estop_guard import EStopGuard
 from hoapstack.deploy.messages import LEVELS, ComVelocityCommand, Event, RobotState
 from hoapstack.deploy.nodes.handovers import ForceSteps
 from hoapstack.deploy.nodes.inbox import Inbox
@@ -163,6 +167,7 @@ class RobotNode:
             lambda err: self._on_rejected("estop", err))
         self.figures = LoopFigures()
         self.wire = RobotWire(bus, self.inbox, self.figures)
+        self.guard = EStopGuard(bus)
         self.watchdog = StalenessWatchdog(config.stale_timeout)
         self.forces = ForceSteps()
         self.phases: list[dict[str, Any]] = []
@@ -315,17 +320,21 @@ class RobotNode:
             "latency_us_p50": p50, "latency_us_p99": p99, "clock": self.config.clock,
             "backend": self.config.backend, "robot_id": self.wire.robot_id,
             "recording": self.config.record,
-        }
+        } | self.guard.summary()
 
     # -- the run --------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         """Run the task, then stop; return the summary (``fell``, ``ticks``, ``overruns``,
         ``commands_received``, ``commands_rejected``, ``stale_events``, ``ball_momentum``,
         ``handover_max_force_step_n``, ``latency_us_p50``/``p99``, ...)."""
-        with _signals(self.inbox):
-            punch = self.config.resolved_task() == "punch"
-            if punch and self.config.has_ball():
-                from hoapstack.deploy.nodes.punch import run_punch
-                return run_punch(self)
-            from hoapstack.deploy.nodes.noball import run_no_ball
-            return run_no_ball(self, punch=punch)
+        self.guard.start()
+        try:
+            with _signals(self.inbox):
+                punch = self.config.resolved_task() == "punch"
+                if punch and self.config.has_ball():
+                    from hoapstack.deploy.nodes.punch import run_punch
+                    return run_punch(self)
+                from hoapstack.deploy.nodes.noball import run_no_ball
+                return run_no_ball(self, punch=punch)
+        finally:
+            self.guard.close()

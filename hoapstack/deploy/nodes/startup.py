@@ -13,13 +13,19 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hoapstack.calibration import load_calibration
+from hoapstack.deploy.nodes.robot_wire import lifecycle_code
 from hoapstack.hal.backend import Backend
+from hoapstack.hal.lifecycle import State
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.runtime.ramp import make_ramp, targets_in_force
+
+if TYPE_CHECKING:
+    from hoapstack.deploy.nodes.robot import RobotNode
 
 MAX_RAMP_SPEED = 0.5  # [rad/s] the largest target speed of the start-up ramp
 
@@ -97,3 +103,17 @@ def freeze_then_deactivate(backend: Backend, seconds: float,
         backend.step()
         on_tick(frame)
     backend.deactivate()
+
+
+def estop_stop(node: RobotNode, backend: Backend, t: float) -> None:
+    """The e-stop's safe state for a loop without a stop of its own: the joints held now
+    (:meth:`~hoapstack.deploy.estop_guard.EStopGuard.hold`), ``stop_hold`` of held ticks,
+    deactivate; phases ``stop`` and ``done`` at robot time ``t`` [s]."""
+    node.guard.hold(backend)
+    node.phase("stop", t, "estop", "WARN")
+    if backend.state is State.ACTIVE:
+        freeze_then_deactivate(backend, node.config.stop_hold, node.forces.see)
+    node.forces.forget()
+    node.figures.lifecycle = lifecycle_code(State.INACTIVE)
+    frame = backend.last_frame
+    node.phase("done", frame.t if frame is not None else t, "deactivated (estop)")

@@ -1,33 +1,72 @@
-"""One-shot bus clients: send an estop, ask for the live nodes and a robot's status."""
+"""One-shot bus clients: send an estop (and wait for its acknowledgement), ask for the live
+nodes and a robot's status."""
 
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
 from typing import Any
 
 import zenoh
 
 from hoapstack.deploy.bus import Bus
-from hoapstack.deploy.messages import LIFECYCLE, MODES, EStop
+from hoapstack.deploy.messages import LIFECYCLE, MODES, EStop, EStopAck
+
+ACK_TIMEOUT = 0.5
+"""How long ``hoapstack estop`` waits for the robot's acknowledgement by default [s]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EStopResult:
+    """What became of one stop sent by :func:`send_estop`.
+
+    Attributes:
+        seq: the stop's seq (the acknowledgement names it).
+        matched: a robot subscriber matched before it was sent.
+        ack: the robot's acknowledgement, or None if none came within the timeout.
+        round_trip: put -> acknowledgement received [s, wall]; None without one.
+    """
+
+    seq: int
+    matched: bool
+    ack: EStopAck | None
+    round_trip: float | None
 
 
 def send_estop(config: zenoh.Config, robot_id: str, source: str, reason: str,
-               wait: float = 3.0) -> bool:
-    """Publish one EStop for ``robot_id``; True if a robot subscriber matched within ``wait``.
+               wait: float = 3.0, timeout: float = ACK_TIMEOUT) -> EStopResult:
+    """Publish one EStop for ``robot_id`` and wait up to ``timeout`` [s] for its
+    acknowledgement (an :class:`EStopAck` with this stop's seq and source).
 
-    The stop is sent even when nothing matched yet (a robot that appears late may still
-    get it from a router); the samples are flushed before the session closes.
+    The seq is the wall clock in microseconds: it increases from one call to the next, as
+    a robot that checks per-sender seq wants. The stop is sent even when no subscriber
+    matched within ``wait`` [s] (a robot that appears late may still get it from a router).
     """
+    seq = time.time_ns() // 1000
+    got = threading.Event()
+    acks: list[tuple[EStopAck, float]] = []
+
+    def on_ack(ack: EStopAck) -> None:
+        if ack.estop_seq == seq and ack.estop_source == source and not got.is_set():
+            acks.append((ack, time.monotonic()))
+            got.set()
+
     with Bus(config, robot_id) as bus:
+        sub = bus.subscribe(bus.keys.estop_ack, EStopAck, on_ack)
         pub = bus.publisher(bus.keys.estop, EStop)
         deadline = time.monotonic() + wait
         while not _matching(pub) and time.monotonic() < deadline:
             time.sleep(0.01)
         matched = _matching(pub)
-        pub.put(EStop(robot_id, 1, time.time(), source=source, reason=reason).encode())
-        time.sleep(0.2)  # let the sample leave before the session closes
-    return matched
+        sent = time.monotonic()
+        pub.put(EStop(robot_id, seq, time.time(), source=source, reason=reason).encode())
+        if not got.wait(timeout):
+            time.sleep(0.1)  # let the sample leave before the session closes
+        sub.undeclare()
+    ack = acks[0] if acks else None
+    return EStopResult(seq, matched, ack[0] if ack else None,
+                       ack[1] - sent if ack else None)
 
 
 def _matching(pub: zenoh.Publisher) -> bool:
