@@ -115,10 +115,9 @@ class _Loop:
             if b.state is State.ACTIVE:
                 b.write(b.hold_command())
             b.step()
-            if self.pace:
+            if self.pace:  # as DART's real-time pacer: sleep to the next 1 ms deadline
                 nxt += TICK
-                while time.monotonic() < nxt:
-                    time.sleep(0)
+                time.sleep(max(0.0, nxt - time.monotonic()))
 
 
 def _arm(bus: Bus, loop: _Loop) -> tuple[EStopGuard, Any]:
