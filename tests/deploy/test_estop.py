@@ -216,3 +216,20 @@ def test_under_tls_an_unlisted_certificate_gets_no_ack(procs, tmp_path):
     out = robot.summary()
     assert out["stopped_by"] == "estop" and out["estops_acked"] == 1, out
     assert out["estops_rejected_by"] == {}  # the rogue's never reached the robot's code
+
+
+def test_estop_stops_a_played_joint_trajectory(procs):
+    """The playback path (a served joint trajectory, no controller): the stop is held within
+    a tick of its receipt, acknowledged, and the run ends held and standing."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    robot = procs(robot_argv("--backend", "dart", "--clock", "lockstep", "--no-record",
+                             "--listen", ep))
+    procs([sys.executable, "-m", "hoapstack.cli", "deploy", "--role", "policy", "--policy",
+           str(LEARNED), "--mode", "joint-trajectory", "--no-listen", "--connect", ep])
+    assert robot.wait_line("playing a joint trajectory", 150) is not None, robot.lines[-8:]
+    done = estop("--connect", ep)
+    assert done.returncode == 0, done.stderr
+    out = robot.summary()
+    assert out["mode"] == "joint-trajectory" and out["stopped_by"] == "estop", out
+    assert out["estop_ticks"] is not None and out["estop_ticks"] <= 1, out
+    assert out["estops_acked"] == 1 and out["fell"] is False and out["t"] < 10.0, out
