@@ -197,11 +197,15 @@ class Backend(abc.ABC):
             return applied
 
     def step(self) -> None:
-        """Advance one tick: lock-step in simulation, wait for the period on hardware."""
+        """Advance one tick: lock-step in simulation, wait for the period on hardware.
+
+        The wait for the period (``_pace``) runs outside the lock: an e-stop from another
+        thread gets in while the loop sleeps to its next tick, not a tick later."""
         with self._lock:
             self._require("step", (State.INACTIVE, State.ACTIVE, State.ERROR))
             self._guard(self._step)
             self.ticks += 1
+        self._pace()
 
     def hold_command(self) -> JointCommand:
         """Hold the last applied target (or the measured posture before any)."""
@@ -219,6 +223,10 @@ class Backend(abc.ABC):
 
     @abc.abstractmethod
     def _step(self) -> None: ...
+
+    def _pace(self) -> None:
+        """Wait for the next tick's start (a real-time backend); called after ``_step``,
+        outside the lock."""
 
     def _on_configure(self) -> None: ...
 

@@ -169,8 +169,12 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         sim.advance((self.ticks + 1) * TICK)
         if self._noise is not None:
             self._noise.draw()  # once per tick, however often the frame is read
-        if self.config.realtime:
-            self._pacer.wait(self.ticks + 1)
+
+    def _pace(self) -> None:
+        """Real time: wait for the wall clock of the tick just stepped (none for a diverged
+        world, which no longer integrates)."""
+        if self.config.realtime and self._sim is not None and not self._sim.diverged:
+            self._pacer.wait(self.ticks)
 
     def _read(self) -> SensorFrame:
         sim = self.simulation

@@ -95,6 +95,7 @@ class SerialBackend(Backend, Paced, PositionOnly):
         self.late_ticks = 0
         self._sessions = 0
         self._logged: dict[str, int] = {}  # the counters at the last link log
+        self._pace_to: float | None = None  # the deadline _pace sleeps to [s, monotonic]
 
     # -- what the last session saw ---------------------------------------------------
     @property
@@ -257,14 +258,21 @@ class SerialBackend(Backend, Paced, PositionOnly):
         if self.loop.ticks % 1000 == 0:
             self._log_link()
         if pace:
-            nxt = s.tick_start + self.dt
-            _sleep_until(nxt)
-            # keep the 1 ms grid; an overrun by more than half a period restarts it now
-            # rather than running short ticks to catch up
-            now = time.monotonic()
-            s.tick_start = now if now - nxt > 0.5 * self.dt else nxt
+            self._pace_to = s.tick_start + self.dt
         else:
             s.tick_start = done
+
+    def _pace(self) -> None:
+        """Sleep to the next tick of the 1 ms grid (``realtime``), outside the lock."""
+        nxt, self._pace_to = self._pace_to, None
+        s = self.session
+        if nxt is None or s is None:
+            return
+        _sleep_until(nxt)
+        # keep the 1 ms grid; an overrun by more than half a period restarts it now
+        # rather than running short ticks to catch up
+        now = time.monotonic()
+        s.tick_start = now if now - nxt > 0.5 * self.dt else nxt
 
     # -- helpers -------------------------------------------------------------------
     def _open_session(self, operation: str) -> Session:
