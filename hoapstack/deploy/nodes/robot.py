@@ -26,9 +26,12 @@ stream decelerates to a hold (:class:`~hoapstack.runtime.blend.HoldBlend`), fres
 fade back in. Every tick's CoM reference then passes the reference governor
 (:mod:`hoapstack.wholebody.governor`): clipped, and counted in ``commands_clipped``, where
 it would take the CoM reference out of the shrunk support polygon or change faster than
-the governor allows. Lockstep waits at each decision for the command answering it. An estop ends
-the run between two ticks (hold ``stop_hold``, deactivate: within 50 ms); SIGINT/SIGTERM
-stop it as the end does (decelerate, hold, deactivate). Never a jump.
+the governor allows. Lockstep waits at each decision for the command answering it. An estop
+holds the joints within one tick of its receipt (:mod:`hoapstack.deploy.estop_guard`: the
+loop between two ticks, or the guard's own thread when the loop has not acted within a tick;
+on the serial HOAP-2 also the device's ESTOP frame), is acknowledged to its sender, and ends
+the run (held ``stop_hold``, deactivate); SIGINT/SIGTERM stop it as the end does
+(decelerate, hold, deactivate). Never a jump.
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ from typing import Any
 from hoapstack.constants import TICK
 from hoapstack.deploy.bus import Bus
 from hoapstack.deploy.errors import PayloadRejected
+from hoapstack.deploy.estop_guard import EStopGuard
 from hoapstack.deploy.messages import LEVELS, ComVelocityCommand, Event, RobotState
 from hoapstack.deploy.nodes.handovers import ForceSteps
 from hoapstack.deploy.nodes.inbox import Inbox
@@ -167,6 +171,7 @@ class RobotNode:
             lambda err: self._on_rejected("estop", err))
         self.figures = LoopFigures()
         self.wire = RobotWire(bus, self.inbox, self.figures)
+        self.guard = EStopGuard(bus)
         self.watchdog = StalenessWatchdog(config.stale_timeout)
         self.forces = ForceSteps()
         # every tick's CoM reference passes it: clipped where it would leave the polygon
@@ -323,17 +328,21 @@ class RobotNode:
             "latency_us_p50": p50, "latency_us_p99": p99, "clock": self.config.clock,
             "backend": self.config.backend, "robot_id": self.wire.robot_id,
             "recording": self.config.record,
-        }
+        } | self.guard.summary()
 
     # -- the run --------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         """Run the task, then stop; return the summary (``fell``, ``ticks``, ``overruns``,
         ``commands_received``, ``commands_rejected``, ``stale_events``, ``ball_momentum``,
         ``handover_max_force_step_n``, ``latency_us_p50``/``p99``, ...)."""
-        with _signals(self.inbox):
-            punch = self.config.resolved_task() == "punch"
-            if punch and self.config.has_ball():
-                from hoapstack.deploy.nodes.punch import run_punch
-                return run_punch(self)
-            from hoapstack.deploy.nodes.noball import run_no_ball
-            return run_no_ball(self, punch=punch)
+        self.guard.start()
+        try:
+            with _signals(self.inbox):
+                punch = self.config.resolved_task() == "punch"
+                if punch and self.config.has_ball():
+                    from hoapstack.deploy.nodes.punch import run_punch
+                    return run_punch(self)
+                from hoapstack.deploy.nodes.noball import run_no_ball
+                return run_no_ball(self, punch=punch)
+        finally:
+            self.guard.close()

@@ -140,6 +140,12 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         if self._sim is not None:  # a fault while configuring has no world yet
             self._sim.hold()
 
+    def _on_estop(self, hold: JointCommand) -> None:
+        """The held targets at once: commands still in flight (a latency plant error) are
+        dropped, not applied after the stop."""
+        self._in_flight.clear()
+        self._actuate(hold)
+
     # -- the contract ------------------------------------------------------------
     def _write(self, command: JointCommand) -> None:
         if self.plant.latency_ticks:
@@ -163,8 +169,12 @@ class DartBackend(Backend, StartPosture, Pushable, HasBall, ServoStatistics, Pac
         sim.advance((self.ticks + 1) * TICK)
         if self._noise is not None:
             self._noise.draw()  # once per tick, however often the frame is read
-        if self.config.realtime:
-            self._pacer.wait(self.ticks + 1)
+
+    def _pace(self) -> None:
+        """Real time: wait for the wall clock of the tick just stepped (none for a diverged
+        world, which no longer integrates)."""
+        if self.config.realtime and self._sim is not None and not self._sim.diverged:
+            self._pacer.wait(self.ticks)
 
     def _read(self) -> SensorFrame:
         sim = self.simulation

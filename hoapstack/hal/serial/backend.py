@@ -95,6 +95,7 @@ class SerialBackend(Backend, Paced, PositionOnly):
         self.late_ticks = 0
         self._sessions = 0
         self._logged: dict[str, int] = {}  # the counters at the last link log
+        self._pace_to: float | None = None  # the deadline _pace sleeps to [s, monotonic]
 
     # -- what the last session saw ---------------------------------------------------
     @property
@@ -196,16 +197,15 @@ class SerialBackend(Backend, Paced, PositionOnly):
         positions only, ``_write`` drops ``dq_ff``."""
         return float(self.config.feed_forward_lead)
 
-    def estop(self) -> None:
-        """Engage the device's emergency stop (servos off) and enter ERROR."""
-        s = self.session
-        if s is not None and not s.closed:
-            s.supervise = False
-            try:
-                s.exchange(P.Estop(True), slow=True)
-            except LinkLost:  # the device's own watchdog stops it anyway
-                pass
-        self.fault("e-stop engaged by the host")
+    def _on_estop(self, hold: JointCommand) -> None:
+        """The device's ESTOP frame (it switches the servos off until the stop is released
+        at the robot: ``release_estop``); from here on the ticks send HEARTBEAT, and a report
+        of the stop is no fault. A lost link raises: the backend faults, and the device's
+        own watchdog stops it anyway."""
+        s = self._open_session("e-stop")
+        s.supervise, s.pending = False, None
+        s.exchange(P.Estop(True), slow=True)
+        log.warning("hoap2: e-stop engaged (%s): device ESTOP sent", self.estopped)
 
     def release_estop(self) -> None:
         """Release the device's emergency stop (configured, not active)."""
@@ -248,7 +248,7 @@ class SerialBackend(Backend, Paced, PositionOnly):
         s = self.session
         if self.state is State.ERROR or s is None or s.closed:
             return
-        pending = s.pending if self.state is State.ACTIVE else None
+        pending = s.pending if self.state is State.ACTIVE and self.estopped is None else None
         s.exchange(P.Target(pending) if pending is not None else P.Heartbeat())
         done = time.monotonic()
         self.loop.record(s.tick_start, done)
@@ -258,14 +258,21 @@ class SerialBackend(Backend, Paced, PositionOnly):
         if self.loop.ticks % 1000 == 0:
             self._log_link()
         if pace:
-            nxt = s.tick_start + self.dt
-            _sleep_until(nxt)
-            # keep the 1 ms grid; an overrun by more than half a period restarts it now
-            # rather than running short ticks to catch up
-            now = time.monotonic()
-            s.tick_start = now if now - nxt > 0.5 * self.dt else nxt
+            self._pace_to = s.tick_start + self.dt
         else:
             s.tick_start = done
+
+    def _pace(self) -> None:
+        """Sleep to the next tick of the 1 ms grid (``realtime``), outside the lock."""
+        nxt, self._pace_to = self._pace_to, None
+        s = self.session
+        if nxt is None or s is None:
+            return
+        _sleep_until(nxt)
+        # keep the 1 ms grid; an overrun by more than half a period restarts it now
+        # rather than running short ticks to catch up
+        now = time.monotonic()
+        s.tick_start = now if now - nxt > 0.5 * self.dt else nxt
 
     # -- helpers -------------------------------------------------------------------
     def _open_session(self, operation: str) -> Session:
