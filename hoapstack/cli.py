@@ -17,6 +17,7 @@ import importlib
 import sys
 
 from hoapstack.commands.common import UsageError
+from hoapstack.deploy.errors import InsecureBus
 from hoapstack.exceptions import HoapError
 
 SUBCOMMANDS: dict[str, str] = {
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help()
             return EXIT_USAGE
         return int(args.func(args) or 0)
-    except UsageError as err:
+    except (UsageError, InsecureBus) as err:  # InsecureBus: a bus exposure not allowed
         print(f"error: {err}", file=sys.stderr)
         return EXIT_USAGE
     except HoapError as err:

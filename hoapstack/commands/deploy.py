@@ -7,11 +7,14 @@ Example::
     hoapstack deploy --backend hoap2 --port /tmp/hoap2 --yes --json   # against the emulator
     hoapstack deploy --backend hoap2 --port /tmp/hoap2 --yes --task punch \
         --mode com-trajectory --policy learned.npz        # the paper's toy car (docs/toy_car.md)
-    hoapstack deploy --role robot --backend hoap2 --port /dev/ttyUSB0 --listen tcp/0.0.0.0:7447
-    hoapstack deploy --role policy --policy learned.npz --connect tcp/192.168.1.10:7447
+    hoapstack deploy --role robot --backend hoap2 --port /dev/ttyUSB0 --policy learned.npz \
+        --zenoh-config lab-certs/robot.hoap2/zenoh.json5        # certs: hoapstack certs
+    hoapstack deploy --role policy --policy learned.npz \
+        --zenoh-config lab-certs/policy.hoap2.policy/zenoh.json5
 
 ``--role both`` (default) starts the robot node and the policy node as two processes on
-this host, connected over loopback. See docs/deploy.md.
+this host, connected over loopback. A bus beyond loopback without TLS and access control
+is refused unless ``--insecure``. See docs/deploy.md.
 """
 
 from __future__ import annotations
@@ -134,7 +137,8 @@ def _plan(args) -> DeployPlan:
     options = _device(args, options)
     listen = () if args.no_listen else (tuple(args.listen) if args.listen else None)
     bus = BusOptions(listen=listen, connect=tuple(args.connect), zenoh_config=args.zenoh_config,
-                     lease=args.lease)
+                     lease=args.lease, insecure=args.insecure, scouting=args.scouting)
+    bus.check()  # refuse an exposed bus before anything starts (exit 2, InsecureBus)
     robot = RobotNodeConfig(backend=args.backend, backend_options=options, clock=args.clock,
                             task=args.task, ramp=args.ramp, duration=args.duration,
                             record=_record_path(args))

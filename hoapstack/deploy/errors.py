@@ -47,6 +47,25 @@ class BusConfigError(DeployError):
     """A Zenoh configuration that cannot be read or that Zenoh refuses."""
 
 
+class InsecureBus(BusConfigError):
+    """A bus config that reaches beyond loopback without TLS and access control.
+
+    A usage error (the CLI exits 2): the command line asked for an exposure it did not
+    allow with ``--insecure``. The message is one line that names the fix.
+
+    Attributes:
+        exposed: each way the config is exposed (:func:`hoapstack.deploy.bus.exposure`).
+    """
+
+    def __init__(self, exposed: list[str]):
+        self.exposed = list(exposed)
+        super().__init__(
+            f"refusing a bus beyond loopback without TLS and access control: "
+            f"{'; '.join(self.exposed)}; anyone on that network could command the robot. "
+            f"Use the node's config from `hoapstack certs` (--zenoh-config "
+            f"DIR/zenoh.json5, docs/security.md), keep to loopback, or pass --insecure")
+
+
 class Reject(StrEnum):
     """Why a payload was rejected: a small fixed set, so a node can count by it."""
 

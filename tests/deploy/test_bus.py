@@ -120,10 +120,11 @@ def test_status_queryable(bus, endpoint):
 
 # --- configuration -------------------------------------------------------------------
 
-def test_default_config_is_loopback_peer_without_multicast():
+def test_default_config_is_loopback_peer_without_scouting():
     c = make_config()
     assert c.get_json("mode") == '"peer"'
     assert c.get_json("scouting/multicast/enabled") == "false"
+    assert c.get_json("scouting/gossip/enabled") == "false"
     assert c.get_json("listen/endpoints") == '["tcp/127.0.0.1:0"]'
     assert c.get_json("connect/endpoints") == "[]"
 
@@ -140,9 +141,10 @@ def test_arguments_override(tmp_path):
     c = config_from_args(p.parse_args(["--zenoh-config", str(f)]))
     assert c.get_json("mode") == '"client"'
     assert c.get_json("connect/endpoints") == '["tcp/127.0.0.1:7600"]'  # the file's, kept
-    assert c.get_json("scouting/multicast/enabled") == "null"  # no loopback defaults
-    c = config_from_args(p.parse_args(["--zenoh-config", str(f), "--connect", "udp/h:1"]))
-    assert c.get_json("connect/endpoints") == '["udp/h:1"]'
+    assert c.get_json("scouting/multicast/enabled") == "false"  # the project's, not Zenoh's
+    assert c.get_json("listen/endpoints") == '["tcp/127.0.0.1:0"]'
+    c = config_from_args(p.parse_args(["--zenoh-config", str(f), "--connect", "udp/localhost:1"]))
+    assert c.get_json("connect/endpoints") == '["udp/localhost:1"]'
 
 
 @pytest.mark.parametrize("bad", ["127.0.0.1:7447", "tcp/127.0.0.1", "tcp/127.0.0.1:abc",

@@ -2,7 +2,7 @@
 
 Example::
 
-    hoapstack estop --robot-id hoap2 --connect tcp/192.168.1.10:7447
+    hoapstack estop --robot-id hoap2 --zenoh-config lab-certs/operator.hoap2.operator/zenoh.json5
 
 Publishes one :class:`~hoapstack.deploy.messages.EStop` on ``hoap/<id>/estop``; the robot
 node holds its CoM where it is and deactivates within 50 ms of receipt. There is no

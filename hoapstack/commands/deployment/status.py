@@ -3,10 +3,12 @@
 Example::
 
     hoapstack status --robot-id hoap2 --json
-    hoapstack status --connect tcp/192.168.1.10:7447
+    hoapstack status --zenoh-config lab-certs/operator.hoap2.operator/zenoh.json5
 
-Lists the liveliness tokens under ``hoap/<id>/alive/`` (the robot node, each policy node)
-and asks the robot node's ``status`` queryable.
+Lists the liveliness tokens under ``hoap/<id>/alive/`` that reach this session and asks the
+robot node's ``status`` queryable. It listens on nothing (unless ``--listen``) and gossip is
+off, so its only link is the one it connects: to the robot, which forwards no other peer's
+token. A fake node on the bus is not listed, and neither is the policy node.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ def register(sub) -> None:
                    help="how long to gather tokens and wait for the status [s] (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     busmod.add_arguments(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, listen=[])  # a client: no peer may link to it and feed it tokens
 
 
 def run(args) -> int:

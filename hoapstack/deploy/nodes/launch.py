@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from hoapstack.deploy.bus import Bus, make_config
+from hoapstack.deploy.bus import Bus, check_exposure, effective_config, make_config
 from hoapstack.deploy.errors import DeployError
 from hoapstack.deploy.nodes.policy import PolicyNode
 from hoapstack.deploy.nodes.robot import RobotNode, RobotNodeConfig
@@ -36,16 +36,27 @@ within about this long; a killed one's at once (its socket closes)."""
 
 @dataclass(frozen=True)
 class BusOptions:
-    """Where a node's Zenoh session listens and connects (see :mod:`hoapstack.deploy.bus`)."""
+    """Where a node's Zenoh session listens and connects (see :mod:`hoapstack.deploy.bus`);
+    ``insecure`` allows plain endpoints beyond loopback, ``scouting`` turns scouting on."""
 
     listen: tuple[str, ...] | None = None
     connect: tuple[str, ...] = ()
     zenoh_config: Path | None = None
     lease: float = DEFAULT_LEASE
+    insecure: bool = False
+    scouting: bool = False
+
+    def check(self) -> None:
+        """Raise what :meth:`open` would about the config (``InsecureBus``...), warning of
+        nothing: for a launcher that starts the nodes elsewhere."""
+        check_exposure(effective_config(listen=self.listen, connect=self.connect,
+                                        config_file=self.zenoh_config, lease=self.lease,
+                                        scouting=self.scouting), self.insecure)
 
     def open(self, robot_id: str) -> Bus:
         return Bus(make_config(listen=self.listen, connect=self.connect,
-                               config_file=self.zenoh_config, lease=self.lease), robot_id)
+                               config_file=self.zenoh_config, lease=self.lease,
+                               scouting=self.scouting, insecure=self.insecure), robot_id)
 
 
 @dataclass(frozen=True)
@@ -134,7 +145,20 @@ def node_argv(plan: DeployPlan, role: str) -> list[str]:
         argv += ["--connect", e]
     if b.zenoh_config is not None:
         argv += ["--zenoh-config", str(b.zenoh_config)]
+    if b.insecure:
+        argv += ["--insecure"]
+    if b.scouting:
+        argv += ["--scouting"]
     return argv
+
+
+def local_endpoint(endpoint: str) -> str:
+    """The endpoint a process on this host connects to for a listener on ``endpoint``:
+    the loopback address for every-interface hosts (``0.0.0.0``, ``[::]``)."""
+    proto, _, address = endpoint.partition("/")
+    host, sep, rest = address.rpartition(":")
+    loopback = {"0.0.0.0": "127.0.0.1", "[::]": "[::1]"}.get(host)
+    return f"{proto}/{loopback}{sep}{rest}" if loopback else endpoint
 
 
 def _summary(proc: subprocess.Popen, who: str) -> dict[str, Any]:
@@ -166,8 +190,11 @@ def run_both(plan: DeployPlan, timeout: float = 600.0) -> dict[str, Any]:
     """
     listen = plan.bus.listen or (f"tcp/127.0.0.1:{free_port()}",)
     robot_plan = replace(plan, bus=replace(plan.bus, listen=listen))
-    policy_plan = replace(plan, bus=BusOptions(listen=(), connect=(listen[0],),
-                                               lease=plan.bus.lease),
+    # over loopback where the robot listens on every interface: the policy is exposed only
+    # when the robot's own endpoint is (and then needs --insecure, as the robot does)
+    policy_plan = replace(plan, bus=BusOptions(listen=(), connect=(local_endpoint(listen[0]),),
+                                               lease=plan.bus.lease,
+                                               insecure=plan.bus.insecure),
                           nice=max(plan.nice, POLICY_NICE))
     env = dict(os.environ)
     kw: dict[str, Any] = {"stdin": subprocess.DEVNULL, "stdout": subprocess.PIPE, "text": True,

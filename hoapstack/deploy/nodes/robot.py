@@ -178,7 +178,7 @@ class RobotNode:
         if self.config.record is None or self._recording is not None:
             return
         conf = {"command": "deploy", "robot_node": dict(vars(self.config)),
-                "task": self.task_dict}
+                "task": self.task_dict, "bus": self.wire.bus.description}
         policy = Path(self.config.policy) if self.config.policy is not None else None
         ctx = recording(self.config.record, backend, controller, robot_id=self.wire.robot_id,
                         configuration=conf, policy=policy)
