@@ -200,7 +200,8 @@ def test_estop_from_another_process_stops_within_50ms(procs):
     assert wait_tick(ep, 700) is not None
     status = procs([sys.executable, "-m", "hoapstack.cli", "status", "--connect", ep, "--json"])
     st = status.summary(30)
-    assert {"robot", "policy/policy"} <= set(st["nodes"]) and st["status"]["lifecycle"] == "active"
+    # status links to the robot only (no gossip), which forwards no other peer's token
+    assert st["nodes"] == ["robot"] and st["status"]["lifecycle"] == "active"
     estop = procs([sys.executable, "-m", "hoapstack.cli", "estop", "--connect", ep])
     assert estop.popen.wait(30) == 0, estop.lines
     out = robot.summary()

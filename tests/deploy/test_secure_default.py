@@ -293,6 +293,17 @@ def on_loopback(line: str, port: int) -> list[str]:
     return [*CLI, *[str(LEARNED) if a == "learned.npz" else a for a in argv[1:]]]
 
 
+def wait_tick(config: Path, tick: int, robot: subprocess.Popen, timeout: float = 400) -> bool:
+    """Whether the robot's state reaches ``tick`` while it runs, read over ``config``."""
+    from hoapstack.deploy.messages import RobotState
+
+    ticks = [0]
+    with Bus(make_config(config_file=config), "hoap2") as bus:
+        bus.subscribe(bus.keys.state, RobotState, lambda m: ticks.append(m.tick))
+        return wait_for(lambda: ticks[-1] >= tick or robot.poll() is not None, timeout) and \
+            ticks[-1] >= tick
+
+
 @pytest.mark.timeout(600)
 def test_the_two_host_recipe_works_as_printed_on_loopback(tmp_path, reap):
     lines = recipe_lines()
@@ -307,12 +318,12 @@ def test_the_two_host_recipe_works_as_printed_on_loopback(tmp_path, reap):
     procs = [subprocess.Popen(robot_cmd, **popen)]
     try:
         procs.append(subprocess.Popen(policy_cmd, **popen))
-        status = ""
-        deadline = time.monotonic() + 180
-        while "mode: tracking" not in status and time.monotonic() < deadline:
-            assert procs[0].poll() is None, procs[0].communicate()[1][-2000:]
-            status = subprocess.run(status_cmd, capture_output=True, **kw).stdout
+        # past the task's start, the policy's commands tracked (watched as the operator)
+        operator = tmp_path / "lab-certs" / "operator.hoap2.operator" / "zenoh.json5"
+        assert wait_tick(operator, 700, procs[0]), procs[0].communicate()[1][-2000:]
+        status = subprocess.run(status_cmd, capture_output=True, **kw).stdout
         assert "live nodes: robot" in status and "lifecycle: active" in status, status
+        assert "mode: tracking" in status, status
         stop = subprocess.run(estop_cmd, capture_output=True, **kw)
         assert stop.returncode == 0, stop.stderr
         out, err = procs[0].communicate(timeout=120)
