@@ -7,7 +7,8 @@ The wire and the bus, and the nodes on them:
   the same bytes over Zenoh and into MCAP;
 - :mod:`.validate`: checks on receipt; every bad payload raises
   :class:`~.errors.PayloadRejected` with a countable code;
-- :mod:`.bus`: the loopback-only Zenoh config and session helpers;
+- :mod:`.zenoh_config`, :mod:`.bus`: the Zenoh config (loopback defaults, exposure checks)
+  and session helpers;
 - :mod:`.watchdog`: staleness of the command stream;
 - :mod:`.nodes`: the robot node, the policy node, running them, estop and status clients.
 

@@ -30,8 +30,9 @@ import pytest
 import zenoh
 
 from hoapstack.cli import main
-from hoapstack.deploy.bus import Bus, effective_config, exposure, make_config
+from hoapstack.deploy.bus import Bus
 from hoapstack.deploy.errors import InsecureBus
+from hoapstack.deploy.zenoh_config import effective_config, exposure, make_config
 
 ROOT = Path(__file__).resolve().parents[2]
 LEARNED = ROOT / "examples" / "learned.npz"
@@ -145,7 +146,7 @@ def test_exposure_names_what_is_missing(tmp_path):
 
 
 def test_insecure_logs_a_warning_each_time(caplog):
-    with caplog.at_level(logging.WARNING, logger="hoapstack.deploy.bus"):
+    with caplog.at_level(logging.WARNING, logger="hoapstack.deploy.zenoh_config"):
         for _ in range(2):
             make_config(listen=["tcp/0.0.0.0:0"], insecure=True)
     warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]

@@ -19,10 +19,11 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from hoapstack.deploy.bus import Bus, check_exposure, effective_config, make_config
+from hoapstack.deploy.bus import Bus
 from hoapstack.deploy.errors import DeployError
 from hoapstack.deploy.nodes.policy import PolicyNode
 from hoapstack.deploy.nodes.robot import RobotNode, RobotNodeConfig
+from hoapstack.deploy.zenoh_config import check_exposure, effective_config, make_config
 from hoapstack.learning.export import load_learned
 
 POLICY_NICE = 5
