@@ -1,10 +1,21 @@
-"""Zenoh session and bus helpers: a loopback-only default config, typed publish/subscribe.
+"""Zenoh session and bus helpers: safe defaults, a refusal to expose the bus, typed pub/sub.
 
 By default a node works with no configuration on one machine and is visible on loopback
-only: peer mode, multicast scouting off (nothing is sent to the LAN), listening on
-``tcp/127.0.0.1:<port>`` and connecting only to the endpoints given. ``--listen`` and
-``--connect`` override the endpoints; ``--zenoh-config FILE`` (JSON5, Zenoh's own format)
-replaces the defaults altogether, with ``--listen``/``--connect`` still applied on top.
+only (:data:`~.zenoh_config.SAFE_DEFAULTS`): peer mode, listening on
+``tcp/127.0.0.1:<port>``, connecting only to the endpoints given, multicast and gossip
+scouting off with no autoconnect (nothing is announced to the LAN, and no node links to a
+peer it was not told of). ``--listen`` and ``--connect`` override the endpoints;
+``--zenoh-config FILE`` (JSON5, Zenoh's own format) is merged over these defaults, never
+over Zenoh's own: whatever the file leaves out is the project's default, not Zenoh's (which
+listens on every interface and scouts by multicast with autoconnect). ``--scouting`` asks
+for multicast and gossip scouting.
+
+Secure by default: :func:`make_config` (:mod:`.zenoh_config`) refuses
+(:class:`~.errors.InsecureBus`) a config that reaches beyond loopback without TLS and
+access control (:func:`~.zenoh_config.exposure`), unless
+``insecure=True`` (``--insecure``), which logs a warning at every start. The configs that
+``hoapstack certs`` writes pass (docs/security.md). Every :class:`Bus` logs its effective
+config and keeps it, secrets redacted, in :attr:`Bus.description` for the recording.
 
 Everything else is Zenoh's: liveliness tokens and subscribers for "is the peer there",
 ``RingChannel`` for latest-value subscribers, a queryable for the status.
@@ -14,103 +25,50 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
+import logging
 import threading
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
 import zenoh
 
-from hoapstack.deploy.errors import BusConfigError, InvalidEndpoint, PayloadRejected
+from hoapstack.deploy.errors import BusConfigError, PayloadRejected
 from hoapstack.deploy.keys import Keys
 from hoapstack.deploy.messages import Status
 from hoapstack.deploy.schema import Message
 from hoapstack.deploy.validate import Limits, receive
+from hoapstack.deploy.zenoh_config import DEFAULT_LISTEN as DEFAULT_LISTEN
+from hoapstack.deploy.zenoh_config import check_endpoint as check_endpoint
+from hoapstack.deploy.zenoh_config import exposure, redacted
+from hoapstack.deploy.zenoh_config import make_config as make_config
 
 M = TypeVar("M", bound=Message)
-
-DEFAULT_LISTEN = "tcp/127.0.0.1:0"
-"""Listen on loopback, on a port the OS picks."""
-
-_IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
-_HOST_PORT = re.compile(r"(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):(\d{1,5})")
-
-
-def check_endpoint(endpoint: str) -> str:
-    """Return ``endpoint`` if it is ``<proto>/<host>:<port>`` (or ``unixsock-stream/<path>``).
-
-    Zenoh itself accepts e.g. ``tcp/127.0.0.1:abc`` in a config and fails only later, so
-    endpoints from the command line are checked here, with a message that says what is wrong.
-
-    Raises:
-        InvalidEndpoint: naming the endpoint and the problem.
-    """
-    proto, sep, address = endpoint.partition("/")
-    if not sep or not address:
-        raise InvalidEndpoint(endpoint, "no '<protocol>/' prefix")
-    if proto == "unixsock-stream":
-        return endpoint
-    if proto not in _IP_PROTOCOLS:
-        raise InvalidEndpoint(endpoint, f"protocol {proto!r} is not one of "
-                                        f"{', '.join(_IP_PROTOCOLS)}, unixsock-stream")
-    m = _HOST_PORT.fullmatch(address)
-    if m is None:
-        raise InvalidEndpoint(endpoint, "address is not <host>:<port>")
-    if not 0 <= int(m.group(2)) <= 65535:
-        raise InvalidEndpoint(endpoint, f"port {m.group(2)} is not in 0..65535")
-    return endpoint
-
-
-def make_config(*, listen: Iterable[str] | None = None, connect: Iterable[str] = (),
-                config_file: str | Path | None = None, lease: float | None = None) -> zenoh.Config:
-    """Build the Zenoh config of a hoapstack node.
-
-    Args:
-        listen: endpoints to listen on; default ``tcp/127.0.0.1:0`` (none from a file).
-        connect: endpoints of peers to connect to (none: the file's, if any).
-        config_file: a Zenoh JSON5 config that replaces the loopback defaults.
-        lease: transport lease [s]; how long a silent (not closed) link is kept.
-
-    Raises:
-        InvalidEndpoint: for a malformed endpoint.
-        BusConfigError: if the file cannot be read or Zenoh refuses a setting.
-    """
-    listen = None if listen is None else [check_endpoint(e) for e in listen]
-    connect = [check_endpoint(e) for e in connect]
-    try:
-        if config_file is not None:
-            config = zenoh.Config.from_file(str(config_file))
-        else:
-            config = zenoh.Config()
-            config.insert_json5("mode", json.dumps("peer"))
-            # Off: multicast scouting would announce us to, and join, anything on the LAN.
-            config.insert_json5("scouting/multicast/enabled", "false")
-            listen = [DEFAULT_LISTEN] if listen is None else listen
-        if listen is not None:
-            config.insert_json5("listen/endpoints", json.dumps(listen))
-        if connect or config_file is None:
-            config.insert_json5("connect/endpoints", json.dumps(connect))
-        if lease is not None:
-            config.insert_json5("transport/link/tx/lease", str(round(lease * 1000)))
-    except zenoh.ZError as e:
-        raise BusConfigError(f"zenoh config: {e}") from None
-    return config
+log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--listen``, ``--connect`` (each repeatable) and ``--zenoh-config`` to a parser."""
+    """Add ``--listen``, ``--connect`` (each repeatable), ``--zenoh-config``, ``--scouting``
+    and ``--insecure`` to a parser."""
     parser.add_argument("--listen", action="append", metavar="ENDPOINT",
                         help=f"endpoint to listen on (default {DEFAULT_LISTEN})")
     parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                         help="endpoint of a peer to connect to, e.g. tcp/127.0.0.1:7447")
     parser.add_argument("--zenoh-config", type=Path, metavar="FILE",
-                        help="Zenoh JSON5 config file, replaces the loopback defaults")
+                        help="Zenoh JSON5 config file, merged over the loopback defaults "
+                             "(e.g. a node's zenoh.json5 from `hoapstack certs`)")
+    parser.add_argument("--scouting", action="store_true",
+                        help="multicast and gossip scouting on (off by default): find and "
+                             "link to peers nobody named")
+    parser.add_argument("--insecure", action="store_true",
+                        help="allow endpoints beyond loopback without TLS and access "
+                             "control (anyone on the network can command the robot)")
 
 
 def config_from_args(args: argparse.Namespace) -> zenoh.Config:
-    """The config for arguments added by :func:`add_arguments`."""
-    return make_config(listen=args.listen, connect=args.connect, config_file=args.zenoh_config)
+    """The checked config for arguments added by :func:`add_arguments`."""
+    return make_config(listen=args.listen, connect=args.connect, config_file=args.zenoh_config,
+                       scouting=args.scouting, insecure=args.insecure)
 
 
 class Bus:
@@ -126,10 +84,18 @@ class Bus:
 
     def __init__(self, config: zenoh.Config, robot_id: str, limits: Limits | None = None):
         self.keys, self.limits = Keys(robot_id), limits or Limits()
+        exposed = exposure(config)
+        self.description: dict[str, Any] = {
+            "insecure": bool(exposed), "exposed": exposed,
+            "zenoh_config": redacted(json.loads(str(config)))}
+        """What the recording keeps of this bus: ``insecure`` (reaches beyond loopback
+        without TLS and access control), how (``exposed``), and the effective config."""
         try:
             self.session = zenoh.open(config)
         except zenoh.ZError as e:  # e.g. the listen port is taken
             raise BusConfigError(f"cannot open a zenoh session: {e}") from None
+        log.info("zenoh session %s, effective config: %s", self.session.zid(),
+                 json.dumps(self.description["zenoh_config"], sort_keys=True))
 
     def __enter__(self) -> Bus:
         return self
