@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import socket
 import threading
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -22,6 +23,7 @@ from typing import Any, TypeVar
 
 import zenoh
 
+from hoapstack.deploy.command_gate import Sender, sender_of
 from hoapstack.deploy.errors import BusConfigError, InvalidEndpoint, PayloadRejected
 from hoapstack.deploy.keys import Keys
 from hoapstack.deploy.messages import Status
@@ -152,18 +154,26 @@ class Bus:
 
         The callbacks run on a Zenoh thread: keep them short (count, store, hand over).
         """
+        return self.subscribe_from(key, kind, lambda msg, _sender: on_message(msg), on_reject)
+
+    def subscribe_from(self, key: str, kind: type[M],
+                       on_message: Callable[[M, Sender | None], Any],
+                       on_reject: Callable[[PayloadRejected], Any] | None = None
+                       ) -> zenoh.Subscriber:
+        """As :meth:`subscribe`, with the sample's :class:`~.command_gate.Sender` (None
+        without source info); ``on_message`` may reject it in turn by raising
+        :class:`PayloadRejected`, which goes to ``on_reject`` as a decoding failure does."""
         robot_id, limits = self.keys.robot_id, self.limits
 
         def handle(sample: zenoh.Sample) -> None:
             data = sample.payload.to_bytes()
             try:
-                msg = receive(kind, data, robot_id=robot_id, limits=limits)
+                on_message(receive(kind, data, robot_id=robot_id, limits=limits),
+                           sender_of(sample))
             except PayloadRejected as e:
                 if on_reject is not None:
                     e.size = len(data)  # for the receiver's log (the recording's event)
                     on_reject(e)
-                return
-            on_message(msg)
 
         return self.session.declare_subscriber(key, handle)
 
@@ -199,19 +209,76 @@ class Bus:
         return self.session.declare_queryable(key, reply)
 
     def query_status(self, timeout: float = 1.0) -> Status | None:
-        """Ask the robot for its status; None if no valid answer within ``timeout`` [s]."""
-        for reply in self.session.get(self.keys.status, timeout=timeout):
-            if reply.ok is not None:
-                try:
-                    return receive(Status, reply.ok.payload.to_bytes(),
-                                   robot_id=self.keys.robot_id)
-                except PayloadRejected:
-                    continue
+        """Ask the robot for its status; None if no valid answer within ``timeout`` [s].
+
+        Takes the first valid answer of any session: :meth:`status_replies` says who answered.
+        """
+        for _, status in self.status_replies(timeout):
+            if status is not None:
+                return status
         return None
+
+    def status_replies(self, timeout: float = 1.0) -> list[tuple[str | None, Status | None]]:
+        """Every answer to a status ``get`` within ``timeout`` [s]: (the replying session's
+        Zenoh id, or None if unknown; the Status, or None if it was rejected).
+
+        Not consolidated: Zenoh's default keeps one reply per key, so a second session
+        answering on the status key would hide the robot's in some runs and not in others.
+        The replier id is set by the replying Zenoh session, not taken from the payload.
+        """
+        out: list[tuple[str | None, Status | None]] = []
+        for reply in self.session.get(self.keys.status, timeout=timeout,
+                                      consolidation=zenoh.ConsolidationMode.NONE):
+            replier = reply.replier_id
+            zid = None if replier is None else str(replier.zid)
+            if reply.ok is None:
+                out.append((zid, None))
+                continue
+            try:
+                out.append((zid, receive(Status, reply.ok.payload.to_bytes(),
+                                         robot_id=self.keys.robot_id)))
+            except PayloadRejected:
+                out.append((zid, None))
+        return out
+
+    def peer_at(self, endpoints: Iterable[str]) -> str | None:
+        """The Zenoh id of the peer this session is linked to at one of ``endpoints``
+        (``tcp/<host>:<port>`` as given to ``--connect``), or None.
+
+        The link's far end is what the transport connected to, so this names the session
+        that listens at the address the user gave (the robot), whatever its payloads say.
+        """
+        wanted = {_locator(e) for e in endpoints}
+        for link in self.session.info.links():
+            if _locator(str(link.dst)) in wanted:
+                return str(link.zid)
+        return None
+
+
+def _locator(endpoint: str) -> str:
+    """``proto/host:port`` with the host resolved to an address (endpoint options dropped),
+    so that ``tcp/localhost:7447`` and a link's ``tcp/127.0.0.1:7447`` compare equal."""
+    endpoint = endpoint.split("#", 1)[0].split("?", 1)[0]
+    proto, _, address = endpoint.partition("/")
+    host, sep, port = address.rpartition(":")
+    if not sep:
+        return endpoint
+    try:
+        host = socket.gethostbyname(host.strip("[]")) if not host.startswith("[") else host
+    except OSError:
+        pass  # unresolvable: compared as written
+    return f"{proto}/{host}:{port}"
+
+
+MAX_TOKENS = 256
+"""Live tokens a :class:`Liveliness` keeps; more (a peer declaring tokens by the thousand)
+are counted in ``overflow`` and not kept, so its memory is bounded."""
 
 
 class Liveliness:
     """The set of live tokens matching a key expression, kept by a liveliness subscriber.
+
+    At most :data:`MAX_TOKENS` are kept (the network feeds the set).
 
     Args:
         session: an open session.
@@ -225,6 +292,8 @@ class Liveliness:
         self._changed = threading.Condition()
         self.lost = 0
         """Tokens that disappeared since the start."""
+        self.overflow = 0
+        """Tokens not kept because :data:`MAX_TOKENS` were live."""
         self._on_change = on_change
         self.subscriber = session.liveliness().declare_subscriber(key_expr, self._handle,
                                                                  history=True)
@@ -232,8 +301,10 @@ class Liveliness:
     def _handle(self, sample: zenoh.Sample) -> None:
         key, alive = str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT
         with self._changed:
-            if alive:
+            if alive and (key in self._alive or len(self._alive) < MAX_TOKENS):
                 self._alive.add(key)
+            elif alive:
+                self.overflow += 1
             elif key in self._alive:
                 self._alive.discard(key)
                 self.lost += 1

@@ -60,6 +60,12 @@ class Reject(StrEnum):
     BOOL = "bool"                # a bool byte other than 0 or 1
     NOT_FINITE = "not_finite"    # a NaN or infinity in a float field
     BOUNDS = "bounds"            # a value outside the configured limits
+    # the command gate (hoapstack.deploy.command_gate): well formed, but not to be obeyed
+    SENDER = "sender"            # not from the policy session the robot is bound to
+    SEQ = "seq"                  # a seq not above the sender's last, or a jump too far
+    TICK_AHEAD = "tick_ahead"    # answers a tick the robot has not published yet
+    TICK_OLD = "tick_old"        # answers a state too many decisions old
+    STAMP = "stamp"              # stamped too far from the robot's clock
 
 
 class PayloadRejected(DeployError):

@@ -6,7 +6,10 @@ Example::
     hoapstack status --connect tcp/192.168.1.10:7447
 
 Lists the liveliness tokens under ``hoap/<id>/alive/`` (the robot node, each policy node)
-and asks the robot node's ``status`` queryable.
+and asks the robot node's ``status`` queryable. Only the reply of the robot's own session
+is shown: the peer at the ``--connect`` endpoint (or ``--robot-session ZID``, e.g. through a
+router). Any other session that answers is named, and the command then exits 1; it exits 1
+too when the robot gave no status.
 """
 
 from __future__ import annotations
@@ -23,20 +26,31 @@ def register(sub) -> None:
     p.add_argument("--wait", type=positive_float, default=1.0,
                    help="how long to gather tokens and wait for the status [s] (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--robot-session", metavar="ZID",
+                   help="the robot node's Zenoh session id (default: the peer at --connect)")
     busmod.add_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    result = robot_status(busmod.config_from_args(args), args.robot_id, args.wait)
+    result = robot_status(busmod.config_from_args(args), args.robot_id, args.wait,
+                          connect=args.connect, robot_session=args.robot_session)
+    ok = result["status"] is not None and not result["other_repliers"]
     if args.json:
         print_json(result)
-        return 0
+        return 0 if ok else 1
     print(f"robot {args.robot_id}: live nodes: {', '.join(result['nodes']) or 'none'}")
-    status = result["status"]
-    if status is None:
-        print("  no status answer (no robot node reachable)")
+    session, status = result["robot_session"], result["status"]
+    if session is None:
+        print("  robot session unknown: give --connect to the robot's endpoint or "
+              "--robot-session ZID; no reply is taken as its status")
+    elif status is None:
+        print(f"  no status answer from the robot's session {session}")
     else:
+        print(f"  session: {session}")
         for key, value in status.items():
             print(f"  {key}: {value}")
-    return 0
+    for other in result["other_repliers"]:
+        print(f"  WARNING: session {other}, not the robot's, answered on the status key "
+              "(ignored)")
+    return 0 if ok else 1

@@ -17,38 +17,61 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from hoapstack.deploy.command_gate import CommandGate, Sender
 from hoapstack.deploy.errors import PayloadRejected
 from hoapstack.deploy.messages import ComVelocityCommand, EStop
+
+LATENCY_WINDOW = 10_000
+"""Command latencies kept for the percentiles: the newest 10 000 (a run's decisions are
+~30; a flood must not grow the list: 80 kB at most)."""
 
 
 class Inbox:
     """Commands and stops received by the robot node, with their counters.
 
+    Everything the network feeds is bounded: counters by a fixed set of codes, the newest
+    command, the first stop, the last :data:`LATENCY_WINDOW` latencies.
+
+    Args:
+        gate: decides which valid commands are obeyed (default: :class:`CommandGate`'s
+            rules, no peer check).
+
     Attributes:
-        received: valid commands received.
-        rejected: rejected command payloads by :class:`~hoapstack.deploy.errors.Reject` code.
+        received: valid commands received (and admitted by the gate).
+        rejected: rejected command payloads by :class:`~hoapstack.deploy.errors.Reject` code,
+            the gate's rejections included.
         estop_rejected: rejected stop payloads by code (they are not acted on either).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, gate: CommandGate | None = None) -> None:
         self._lock = threading.Condition()
+        self.gate = gate if gate is not None else CommandGate()
         self.received = 0
         self.rejected: Counter[str] = Counter()
         self.estop_rejected: Counter[str] = Counter()
         self._latest: ComVelocityCommand | None = None
-        self._latencies: list[float] = []
+        self._latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self.estop: EStop | None = None
         self.estop_received_at: float | None = None
         """``time.monotonic()`` when the first valid stop arrived [s]."""
         self.interrupted = False  # set by the signal handler (from the main thread)
 
     # -- Zenoh threads --------------------------------------------------------------
+    def on_command_from(self, cmd: ComVelocityCommand, sender: Sender | None) -> None:
+        """A valid command from ``sender``: through the gate, then :meth:`on_command`.
+
+        Raises:
+            PayloadRejected: the gate's verdict (the bus counts it via the reject callback).
+        """
+        self.gate.admit(cmd, sender, time.time())
+        self.on_command(cmd)
+
     def on_command(self, cmd: ComVelocityCommand) -> None:
         now = time.time()
         with self._lock:
@@ -115,6 +138,38 @@ class Inbox:
         if lat.size == 0:
             return float("nan"), float("nan")
         return float(np.percentile(lat, 50)), float(np.percentile(lat, 99))
+
+
+class RateBudget:
+    """At most ``per_second`` events per key in each second (one-second windows); the rest
+    are refused, so a flood of rejected payloads is recorded at a bounded rate (the
+    counters still count every one, and each recorded event carries the count so far).
+
+    Args:
+        per_second: events allowed per key and second (20: with the ~16 reject codes of
+            commands and stops, at most ~320 recorded events a second, against the 10 000
+            payloads a second of the flood test).
+        max_keys: keys tracked; a new key beyond them is refused (the keys are reject
+            codes, a fixed set: this only bounds the dict).
+    """
+
+    def __init__(self, per_second: int = 20, max_keys: int = 64):
+        self.per_second, self.max_keys = per_second, max_keys
+        self._window: dict[str, tuple[int, int]] = {}  # key -> (second, events in it)
+        self.refused = 0
+
+    def take(self, key: str, now: float) -> bool:
+        """Whether an event of ``key`` at ``now`` [s, monotonic] is within the budget."""
+        second = int(now)
+        start, n = self._window.get(key, (second, 0))
+        if start != second:
+            n = 0
+        if n >= self.per_second or (key not in self._window
+                                    and len(self._window) >= self.max_keys):
+            self.refused += 1
+            return False
+        self._window[key] = (second, n + 1)
+        return True
 
 
 def yield_after_each_tick(backend: Any) -> None:

@@ -35,6 +35,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -42,6 +43,7 @@ import zenoh
 
 from hoapstack.constants import TICK
 from hoapstack.deploy.bus import Bus
+from hoapstack.deploy.command_gate import source_info
 from hoapstack.deploy.errors import PayloadRejected
 from hoapstack.deploy.messages import ComVelocityCommand, RobotState
 from hoapstack.deploy.trajectory import JointTrajectoryChunk, chunks, trajectory_key
@@ -79,8 +81,9 @@ class PolicyNode:
         self.sent = self.states = 0
         self.rejected: dict[str, int] = {}
         self.robot_lost = self.robot_found = 0
-        self.lost_at: list[float] = []
-        """``time.time()`` of each noticed loss of the robot node."""
+        self.lost_at: deque[float] = deque(maxlen=100)
+        """``time.time()`` of each noticed loss of the robot node (the last 100: a flapping
+        link must not grow it)."""
         self._pub = bus.publisher(k.cmd_com_velocity, ComVelocityCommand)
         self._sub = bus.subscribe(k.state, RobotState, self._on_state, self._on_reject)
         self.robot = bus.watch(k.alive_robot, self._on_robot)
@@ -138,7 +141,8 @@ class PolicyNode:
         took = min(time.perf_counter() - t0, 0.05)
         cmd = ComVelocityCommand(self.robot_id, seq, time.time(), velocity=v, decision_time=took,
                                  observed_tick=state.tick, observed_t=state.t)
-        self._pub.put(cmd.encode())
+        # the source info names this session: the robot binds to it (deploy/command_gate.py)
+        self._pub.put(cmd.encode(), source_info=source_info(self._pub, seq))
 
     def _on_reject(self, err: PayloadRejected) -> None:
         with self._lock:

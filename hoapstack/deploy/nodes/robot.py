@@ -41,10 +41,11 @@ from typing import Any
 
 from hoapstack.constants import TICK
 from hoapstack.deploy.bus import Bus
+from hoapstack.deploy.command_gate import CommandGate, GateRules, link_names
 from hoapstack.deploy.errors import PayloadRejected
 from hoapstack.deploy.messages import LEVELS, ComVelocityCommand, Event, RobotState
 from hoapstack.deploy.nodes.handovers import ForceSteps
-from hoapstack.deploy.nodes.inbox import Inbox
+from hoapstack.deploy.nodes.inbox import Inbox, RateBudget
 from hoapstack.deploy.nodes.robot_wire import LoopFigures, RobotWire
 from hoapstack.deploy.record import channels as ch
 from hoapstack.deploy.record.tap import RecordedPublisher, recording
@@ -144,7 +145,8 @@ class RobotNode:
 
     def __init__(self, bus: Bus, task: dict, config: RobotNodeConfig):
         self.config, self.task_dict = config, task
-        self.inbox = Inbox()
+        self.inbox = Inbox(CommandGate(GateRules.for_task(task),  # obeys one policy session
+                                       peers=lambda: link_names(bus.session)))
         self._recording: Any = None  # (context, RecordingTap) while recording
         # a received payload is counted and recorded under one lock, and none is taken once
         # the run has stopped (stop_recording): the summary's counts are the file's
@@ -157,6 +159,7 @@ class RobotNode:
         self._inbox_rejected = {"command": self.inbox.on_command_rejected,
                                 "estop": self.inbox.on_estop_rejected}
         self._rejections = 0  # rejected payloads recorded
+        self._rejection_events = RateBudget()
         self.inbox.on_command_rejected = (  # type: ignore[method-assign]
             lambda err: self._on_rejected("command", err))
         self.inbox.on_estop_rejected = (  # type: ignore[method-assign]
@@ -222,8 +225,9 @@ class RobotNode:
                 return
             self._inbox_rejected[what](err)
             rec = self._recording
-            if rec is None:
-                return
+            if rec is None or not self._rejection_events.take(f"{what}/{err.code}",
+                                                              time.monotonic()):
+                return  # counted; a flood is recorded at a bounded rate (RateBudget)
             counts = self.inbox.rejected if what == "command" else self.inbox.estop_rejected
             self._rejections += 1
             text = (f"rejected {what} payload: code={err.code} size={err.size} bytes, "
@@ -309,6 +313,7 @@ class RobotNode:
             "commands_rejected": sum(self.inbox.rejected.values()),
             "commands_rejected_by": dict(self.inbox.rejected),
             "estops_rejected_by": dict(self.inbox.estop_rejected),
+            "policy_binding": self.inbox.gate.summary(),
             "stale_events": self.figures.stale_events,
             "handover_max_force_step_n": self.forces.summary(),
             "phases": self.phases,

@@ -78,8 +78,8 @@ class RobotWire:
         self._event_pub = bus.publisher(k.events, Event)
         self._seq = {"state": 0, "event": 0, "status": 0}
         self._subs = [
-            bus.subscribe(k.cmd_com_velocity, ComVelocityCommand, inbox.on_command,
-                          inbox.on_command_rejected),
+            bus.subscribe_from(k.cmd_com_velocity, ComVelocityCommand, inbox.on_command_from,
+                               inbox.on_command_rejected),
             bus.subscribe(k.estop, EStop, inbox.on_estop, inbox.on_estop_rejected),
         ]
         self._queryable = bus.serve_status(self.status)
@@ -101,6 +101,7 @@ class RobotWire:
                          zmp=np.asarray(zmp, dtype=float).tolist(),
                          q=np.asarray(q, dtype=float).tolist(),
                          health=f.health, lifecycle=f.lifecycle, mode=f.mode)
+        self.inbox.gate.published(tick)  # before the put: an answer may come at once
         self._state_pub.put(msg.encode())
 
     def event(self, level: str, text: str) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Iterable
 from typing import Any
 
 import zenoh
@@ -36,14 +37,28 @@ def _matching(pub: zenoh.Publisher) -> bool:
     return bool(pub.matching_status.matching)  # type: ignore[attr-defined]
 
 
-def robot_status(config: zenoh.Config, robot_id: str, wait: float = 1.0) -> dict[str, Any]:
-    """The live node tokens of ``robot_id`` and its robot node's status (None if no answer)."""
+def robot_status(config: zenoh.Config, robot_id: str, wait: float = 1.0,
+                 connect: Iterable[str] = (), robot_session: str | None = None
+                 ) -> dict[str, Any]:
+    """The live node tokens of ``robot_id`` and its robot node's status.
+
+    Only a reply from the robot's own session is taken: ``robot_session`` (a Zenoh id) if
+    given, else the peer this session linked to at one of the ``connect`` endpoints (the
+    transport's fact, see :meth:`Bus.peer_at`). A reply from any other session is never
+    shown as the status; its id is listed under ``other_repliers``. ``status`` is None when
+    the robot did not answer or its session is not known (``robot_session`` None).
+    """
     with Bus(config, robot_id) as bus:
         alive = bus.watch(bus.keys.alive_any)
         time.sleep(min(wait, 0.5))  # tokens of peers arrive once the link is up
-        status = bus.query_status(timeout=wait)
+        robot_session = robot_session or bus.peer_at(connect)
+        replies = bus.status_replies(timeout=wait)
         nodes = sorted(k.removeprefix(bus.keys.prefix + "/alive/") for k in alive.alive)
-    out: dict[str, Any] = {"robot_id": robot_id, "nodes": nodes, "status": None}
+    ours = [s for zid, s in replies if zid is not None and zid == robot_session]
+    status = next((s for s in ours if s is not None), None)
+    others = sorted({zid or "unknown" for zid, _ in replies if zid != robot_session})
+    out: dict[str, Any] = {"robot_id": robot_id, "nodes": nodes, "status": None,
+                           "robot_session": robot_session, "other_repliers": others}
     if status is not None:
         d = dataclasses.asdict(status)
         d["lifecycle"] = LIFECYCLE[status.lifecycle].lower()
