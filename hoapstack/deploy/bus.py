@@ -158,18 +158,23 @@ class Bus:
 
     def subscribe_from(self, key: str, kind: type[M],
                        on_message: Callable[[M, Sender | None], Any],
-                       on_reject: Callable[[PayloadRejected], Any] | None = None
+                       on_reject: Callable[[PayloadRejected], Any] | None = None,
+                       screen: Callable[[Sender | None], Any] | None = None
                        ) -> zenoh.Subscriber:
         """As :meth:`subscribe`, with the sample's :class:`~.command_gate.Sender` (None
         without source info); ``on_message`` may reject it in turn by raising
-        :class:`PayloadRejected`, which goes to ``on_reject`` as a decoding failure does."""
+        :class:`PayloadRejected`, which goes to ``on_reject`` as a decoding failure does.
+        ``screen(sender)``, if given, runs before the payload is decoded and may reject the
+        same way: a flood from a sender already refused costs no decoding."""
         robot_id, limits = self.keys.robot_id, self.limits
 
         def handle(sample: zenoh.Sample) -> None:
             data = sample.payload.to_bytes()
             try:
-                on_message(receive(kind, data, robot_id=robot_id, limits=limits),
-                           sender_of(sample))
+                sender = sender_of(sample)
+                if screen is not None:
+                    screen(sender)
+                on_message(receive(kind, data, robot_id=robot_id, limits=limits), sender)
             except PayloadRejected as e:
                 if on_reject is not None:
                     e.size = len(data)  # for the receiver's log (the recording's event)

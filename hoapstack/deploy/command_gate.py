@@ -16,7 +16,9 @@ The rules, in the order they are checked (:class:`GateRules` holds the numbers):
    rejected. At binding the session must be a peer directly connected to the robot
    (``Session.info().links()``, a fact the transport established, not the payload), and
    its link's authentication identifier is recorded with the binding (under mutual TLS,
-   what Zenoh took from the peer's certificate; ``None`` on plain TCP).
+   what Zenoh took from the peer's certificate; ``None`` on plain TCP). Once bound, this
+   rule runs before the payload is even decoded (:meth:`CommandGate.screen`), so another
+   session's payloads are all counted ``sender``, whatever else is wrong with them.
 2. **Tick** (``tick_ahead``, ``tick_old``). ``observed_tick`` must name a state the robot
    has published: not above the newest published task tick P (a sender cannot answer the
    future, so ``2**64 - 1`` can never pin the command slot), and not below
@@ -200,6 +202,17 @@ class CommandGate:
             return self._bound
 
     # -- Zenoh threads ----------------------------------------------------------------
+    def screen(self, sender: Sender | None) -> None:
+        """Reject before decoding what rule 1 refuses once bound (a flood from another
+        session then costs no decoding); unbound, everything goes on to :meth:`admit`.
+
+        Raises:
+            PayloadRejected: code ``sender``.
+        """
+        bound = self._bound  # one read of a reference: no lock needed
+        if bound is not None:
+            self._check_sender(sender, bound)
+
     def admit(self, cmd: ComVelocityCommand, sender: Sender | None, now: float) -> None:
         """Return if ``cmd`` from ``sender``, received at robot wall clock ``now`` [s], is
         to be obeyed (binding if unbound); else raise.

@@ -79,7 +79,7 @@ class RobotWire:
         self._seq = {"state": 0, "event": 0, "status": 0}
         self._subs = [
             bus.subscribe_from(k.cmd_com_velocity, ComVelocityCommand, inbox.on_command_from,
-                               inbox.on_command_rejected),
+                               inbox.on_command_rejected, screen=inbox.gate.screen),
             bus.subscribe(k.estop, EStop, inbox.on_estop, inbox.on_estop_rejected),
         ]
         self._queryable = bus.serve_status(self.status)

@@ -101,19 +101,18 @@ class Intruder:
             self.attacks += 1
 
     def flood(self, rate: float, seconds: float) -> int:
-        """``rate`` payloads a second for ``seconds``, paced in batches of 1 ms."""
-        n, t0, garbage = 0, time.monotonic(), b"\x00\x01\x00\x00garbage"
-        replay = ComVelocityCommand(self.k.robot_id, 1, time.time(), 0.2, 0.001, 0, 0.0)
+        """``rate`` payloads a second for ``seconds``, paced in batches of 1 ms: garbage, a
+        command of its own session, a command without source info (encoded once: the
+        sender's own cost must not set the rate)."""
+        cmd = ComVelocityCommand(self.k.robot_id, 1, time.time(), 0.2, 0.001, 0, 0.0).encode()
+        mine = source_info(self.pub, 1)
+        payloads = ((b"\x00\x01\x00\x00garbage", None), (cmd, mine), (cmd, None))
+        n, t0, put = 0, time.monotonic(), self.pub.put
         while (now := time.monotonic()) - t0 < seconds:
             due = int((now - t0) * rate)
             while n < due:
-                kind = n % 3
-                if kind == 0:
-                    self.pub.put(garbage)
-                elif kind == 1:
-                    self.own(0.2, 0)
-                else:
-                    self.pub.put(dataclasses.replace(replay, stamp=time.time()).encode())
+                data, info = payloads[n % 3]
+                put(data, source_info=info)
                 n += 1
             time.sleep(0.001)
         return n

@@ -132,3 +132,14 @@ def test_recorded_rejections_are_rate_limited_per_code():
     assert sum(taken) == 20 and budget.refused == 980
     assert budget.take("command/seq", 100.5)      # another code has its own budget
     assert budget.take("command/size", 101.0)     # the next second
+
+
+def test_once_bound_other_senders_are_screened_before_decoding(gate):
+    gate.screen(OTHER)  # unbound: nothing is refused before the payload is read
+    gate.screen(None)
+    assert code(gate, cmd(1, 500), POLICY) is None
+    gate.screen(POLICY)
+    for who in (OTHER, None):
+        with pytest.raises(PayloadRejected) as e:
+            gate.screen(who)
+        assert e.value.code == Reject.SENDER
