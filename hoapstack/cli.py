@@ -6,6 +6,9 @@ Example::
 
 Each subcommand lives in ``hoapstack/commands/<name>.py`` and provides
 ``register(subparsers)``, which adds its parser and sets ``func(args) -> int``.
+Only the subcommand that runs is imported: ``hoapstack --help`` lists the others by the
+first line of their module's docstring, read from the file, so that it does not load
+DART, Zenoh, pinocchio or numba (a whole-parser build took about 2 s on 2 cores).
 Errors that hoapstack raises on purpose (:class:`~hoapstack.HoapError`) and bad
 usage end in one line on stderr and a non-zero exit code, never a traceback.
 """
@@ -13,10 +16,14 @@ usage end in one line on stderr and a non-zero exit code, never a traceback.
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
+import importlib.util
 import sys
+import tokenize
+from typing import cast
 
-from hoapstack.commands.common import UsageError
+from hoapstack.commands import UsageError
 from hoapstack.exceptions import HoapError
 
 SUBCOMMANDS: dict[str, str] = {
@@ -37,20 +44,63 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: {message} (see --help)")
 
 
+def summary(where: str) -> str | None:
+    """The first line of module ``where``'s docstring without importing it, None if the
+    module does not exist; ``"``hoapstack sim``: run a backend ..."`` -> ``"run a backend ..."``."""
+    spec = importlib.util.find_spec(where)
+    if spec is None or spec.origin is None:
+        return None
+    with tokenize.open(spec.origin) as source:  # the docstring is the file's first token
+        first = next(t for t in tokenize.generate_tokens(source.readline)
+                     if t.type == tokenize.STRING)
+    line = ast.literal_eval(first.string).strip().splitlines()[0].split("``: ", 1)[-1]
+    return line if line.endswith("...") else line.removesuffix(".")
+
+
+class _LazySubcommands(argparse._SubParsersAction):
+    """Subparsers that import a subcommand's module only when that subcommand is chosen.
+
+    Until then each name maps to None (so argparse accepts it) and ``--help`` shows its
+    :func:`summary`; :meth:`load` swaps the placeholder for the module's own parser.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._modules: dict[str, str] = {}
+
+    def add_lazy(self, name: str, where: str, help: str) -> None:
+        self._modules[name] = where
+        self._name_parser_map[name] = None
+        self._choices_actions.append(self._ChoicesPseudoAction(name, (), help))
+
+    def load(self, name: str) -> argparse.ArgumentParser:
+        """The parser of subcommand ``name``, its module imported and registered now."""
+        if name in self._modules:
+            where = self._modules.pop(name)
+            del self._name_parser_map[name]
+            self._choices_actions = [a for a in self._choices_actions if a.dest != name]
+            importlib.import_module(where).register(self)
+        return self._name_parser_map[name]
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if values:
+            self.load(values[0])
+        super().__call__(parser, namespace, values, option_string)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    """The ``hoapstack`` parser; a subcommand's own options are added when it is parsed."""
     parser = _Parser(prog="hoapstack", description=__doc__.splitlines()[0])
     from hoapstack import __version__
 
     parser.add_argument("--version", action="version", version=f"hoapstack {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for where in SUBCOMMANDS.values():
-        try:
-            module = importlib.import_module(where)
-        except ModuleNotFoundError as err:
-            if err.name == where:
-                continue  # not built yet
-            raise
-        module.register(sub)
+    parser.register("action", "lazy_parsers", _LazySubcommands)
+    sub = cast(_LazySubcommands, parser.add_subparsers(
+        dest="command", metavar="COMMAND", parser_class=_Parser, action="lazy_parsers"))
+    for name, where in SUBCOMMANDS.items():
+        line = summary(where)
+        if line is not None:  # None: not built yet
+            sub.add_lazy(name, where, line)
     return parser
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import json
 import subprocess
 import sys
@@ -104,12 +105,45 @@ def test_json_output_is_strict():
         "a": None, "b": [1.0, None], "c": 2.5}
 
 
-def test_building_the_parser_imports_no_heavy_library():
-    """Every CLI call builds the whole parser: it must not import the learners' cma (scipy,
-    0.8 s), matplotlib or Ray, which only the commands that use them load when they run."""
-    code = ("import sys; from hoapstack.cli import build_parser; build_parser(); "
-            "print(sorted(m for m in ('cma', 'scipy', 'matplotlib', 'ray') if m in sys.modules))")
+HEAVY = ("numba", "dartpy", "zenoh", "matplotlib", "ray", "gymnasium", "cma", "scipy",
+         "pinocchio", "numpy", "mcap", "cryptography")
+"""What only the commands that use them import (together about 2 s before the first output)."""
+
+
+def _heavy_after(code: str) -> list[str]:
+    """The :data:`HEAVY` modules loaded in a fresh interpreter after running ``code``."""
+    code += f"\nimport sys; print(sorted(m for m in {HEAVY!r} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "[]"
+    return ast.literal_eval(out.stdout.strip().splitlines()[-1])
+
+
+def test_building_the_parser_and_help_import_no_heavy_library():
+    """`hoapstack --help` builds the parser and lists every subcommand without importing
+    one: no numba, DART, Zenoh, matplotlib, Ray, gymnasium, pinocchio, not even numpy."""
+    code = ("import contextlib, io\n"
+            "from hoapstack.cli import build_parser, main\n"
+            "build_parser()\n"
+            "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
+            "    try:\n"
+            "        main(['--help'])\n"
+            "    except SystemExit as done:\n"
+            "        assert done.code == 0, done.code\n"
+            "assert 'robustness' in out.getvalue() and 'deploy' in out.getvalue()\n")
+    assert _heavy_after(code) == []
+
+
+def test_info_imports_only_the_model():
+    """`hoapstack info` needs the model (pinocchio, numpy), not DART, Zenoh or numba."""
+    code = ("import contextlib, io\n"
+            "from hoapstack.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    assert main(['info']) == 0\n")
+    assert _heavy_after(code) == ["numpy", "pinocchio"]
+
+
+def test_a_subcommand_parses_its_own_options():
+    """The chosen subcommand's module is loaded when parsed: its options and func exist."""
+    args = build_parser().parse_args(["sim", "--duration", "0.25", "--backend", "mock"])
+    assert args.duration == 0.25 and args.backend == "mock" and callable(args.func)

@@ -14,24 +14,24 @@ import dataclasses
 import json
 import math
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hoapstack.argtypes import finite_float, positive_float, positive_int, unit_fraction
-from hoapstack.cluster.executors import EXECUTORS, ExecutorChoice, MissingExtra
-from hoapstack.exceptions import HoapError
+from hoapstack.commands import UsageError
 from hoapstack.hal.config import CLI, cli_fields
 from hoapstack.hal.exceptions import HalError
-from hoapstack.hal.registry import config_class, make_config, names
 
-__all__ = ["finite_float", "positive_float", "positive_int"]  # re-exported argument types
+if TYPE_CHECKING:
+    from hoapstack.cluster.executors import ExecutorChoice
+
+# The executors (the learning package, multiprocessing) and the backend registry (entry
+# points) are imported by the functions that use them: `hoapstack info` needs neither.
+
+__all__ = ["UsageError", "finite_float", "positive_float", "positive_int"]  # re-exported
 
 BACKEND_FLAGS = "backend_flags"  # the parsed args' attribute: dest -> (flag, backends)
-
-
-class UsageError(HoapError):
-    """Bad command-line usage (exit code 2)."""
 
 
 def spread_m(text: str) -> float:
@@ -66,6 +66,8 @@ def print_json(obj: dict[str, Any]) -> None:
 
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     """``--executor local|ray``, ``--ray-address`` and ``--ray-cpus-per-worker``."""
+    from hoapstack.cluster.executors import EXECUTORS
+
     p.add_argument("--executor", choices=EXECUTORS, default="local",
                    help="local: processes on this machine (default); ray: actors on a Ray "
                         "cluster (pip install \"hoapstack[cluster]\")")
@@ -83,6 +85,8 @@ def executor_choice(args: argparse.Namespace) -> ExecutorChoice:
         UsageError: ``--ray-address`` without ``--executor ray``, or Ray not installed.
         ExecutorError: the Ray address is unreachable (exit 1).
     """
+    from hoapstack.cluster.executors import ExecutorChoice, MissingExtra
+
     if args.ray_address is not None and args.executor != "ray":
         raise UsageError("--ray-address needs --executor ray")
     choice = ExecutorChoice(args.executor, args.ray_address, args.ray_cpus_per_worker)
@@ -112,6 +116,8 @@ def add_backend_arguments(p: argparse.ArgumentParser, default: str = "dart") -> 
     A backend whose class cannot be imported offers no options here (choosing it fails
     with the import error); a flag the command already has is not offered again.
     """
+    from hoapstack.hal.registry import config_class, names
+
     p.add_argument("--backend", choices=names(), default=default,
                    help=f"robot backend (default {default})")
     offered: dict[str, tuple[str, list[str], dataclasses.Field]] = {}
@@ -163,6 +169,8 @@ def backend_options(args: argparse.Namespace) -> dict[str, Any]:
         UsageError: an option given that ``args.backend`` does not have (named, exit 2).
         HalError: a value the backend's config refuses (exit 1).
     """
+    from hoapstack.hal.registry import config_class, make_config
+
     known = {f.name for f in dataclasses.fields(config_class(args.backend))}
     out = {}
     for dest, flag in getattr(args, BACKEND_FLAGS).items():
