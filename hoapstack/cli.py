@@ -19,6 +19,7 @@ import argparse
 import ast
 import importlib
 import importlib.util
+import logging
 import sys
 import tokenize
 from typing import cast
@@ -104,7 +105,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _StderrLines(logging.Handler):
+    """Log records as plain lines on the ``sys.stderr`` of the moment they are logged."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            sys.stderr.write(self.format(record) + "\n")
+            sys.stderr.flush()
+        except Exception:
+            self.handleError(record)
+
+
+def show_progress_lines() -> None:
+    """Show the runtime's INFO lines (a slow set-up saying what it does) on stderr, once per
+    process; the other packages' INFO lines stay as quiet as before."""
+    runtime = logging.getLogger("hoapstack.runtime")
+    if not any(isinstance(h, _StderrLines) for h in runtime.handlers):
+        runtime.addHandler(_StderrLines())
+        runtime.setLevel(logging.INFO)
+
+
 def main(argv: list[str] | None = None) -> int:
+    show_progress_lines()
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -98,8 +98,10 @@ def run(args: argparse.Namespace) -> int:
     options = ControllerOptions(duration=args.duration, com_ref=args.com_ref, push=args.push,
                                 push_dir=args.push_dir, push_at=args.push_at, punch=args.punch,
                                 model_error=args.model_error)
+    # delay: no bar during the set-up (which says itself when slow); run_stance resets it
+    # at the first tick, so that the rate it shows is the loop's
     with tqdm(total=round(args.duration / TICK), unit="tick", file=sys.stderr,
-              leave=False, mininterval=0.5) as bar:
+              leave=False, mininterval=0.5, delay=0.5) as bar:
         out = run_stance(args.backend, fields, args.controller, options,
                          log=args.log, progress=bar, record=_recorder(args, fields))
     if getattr(args, "record", None):
