@@ -89,6 +89,7 @@ def run_plot(args) -> int:
 
     output = args.output or str(Path(args.file).with_suffix(".png"))
     out = plot(args.file, output)
+    margin = out["zmp_min_margin_m"]
     print(f"{out['output']}: {out['ticks']} ticks, {out['duration_s']:.2f} s, "
-          f"ZMP margin >= {out['zmp_min_margin_m'] * 1000:.1f} mm")
+          + ("no controller ran" if margin is None else f"ZMP margin >= {margin * 1000:.1f} mm"))
     return 0
