@@ -80,15 +80,19 @@ def policy_heat_map(path, policy: GaussianPolicy, com_axis, t_axis, *,
 
 
 def com_trajectories(path, trajectories: list[tuple[np.ndarray, np.ndarray, str]], *,
-                     t_hit: float | None = None, title: str = "CoM from various starts") -> Path:
-    """Fig. 8: CoM x [m] against t [s] for several runs; ``t_hit`` marks the planned impact."""
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+                     t_hit: float | None = None, t_start: float | None = None,
+                     title: str = "CoM from several initial offsets along psi") -> Path:
+    """Fig. 8: CoM x [m] against t [s] for several runs; ``t_hit`` marks the planned impact,
+    ``t_start`` the first decision (the runs settle to their offsets before it)."""
+    fig, ax = plt.subplots(figsize=(9, 3.5))
     for t, x, label in trajectories:
         ax.plot(t, np.asarray(x) * 1000, lw=1.2, label=label)
+    if t_start is not None:
+        ax.axvline(t_start, color="0.5", ls="--", lw=1, label="first decision: offset reached")
     if t_hit is not None:
         ax.axvline(t_hit, color="k", ls=":", lw=1, label="planned impact")
     ax.set(xlabel="t [s]", ylabel="CoM x [mm]", title=title)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the curves
     ax.grid(alpha=0.3)
     return _save(fig, path)
 

@@ -7,7 +7,9 @@
   the paper's Fig. 5: mean over runs of a 50-episode moving average;
 - ``policy.png``, the mean policy over (CoM x, t), as Fig. 6;
 - ``com_trajectories.png``, CoM x of the learned policy from several initial CoM
-  positions against the initial policy's, as Fig. 8.
+  offsets against the initial policy's, as Fig. 8. Every run starts from the same
+  posture; the offset along psi (x: sin(psi) of it) is reached while the controller
+  settles, before the first decision at t_start, which the figure marks.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from hoapstack.learning.evaluate import initial_policy
 from hoapstack.learning.export import decision_commands, feedback_table, save_learned
 from hoapstack.learning.policy import GaussianPolicy
 from hoapstack.learning.rollout import EnvSpec, Job, PoolFactory, local_pool
+from hoapstack.wholebody.references import PSI_DIR
 
 STARTS = (-0.02, -0.01, 0.0, 0.01, 0.02)  # initial CoM offsets along psi [m] for Fig. 8
 
@@ -57,16 +60,26 @@ def finish(out, run_dir, policy: GaussianPolicy, spec: EnvSpec, runs_returns: li
     plots.policy_heat_map(run_dir / "policy.png", policy, com, t)
     start_offsets = [0.0, *others_at]
     from_starts = list(zip(start_offsets, [nominal, *others], strict=True))
-    lines = [(base.info["trace"]["t"], base.info["trace"]["com_x"], "initial policy")]
-    for d, ep in zip(start_offsets, [nominal, *others], strict=True):
-        lines.append((ep.info["trace"]["t"], ep.info["trace"]["com_x"],
-                      f"learned, start {d * 1000:+.0f} mm: {ep.momentum:.4f} kg m/s"))
-    plots.com_trajectories(run_dir / "com_trajectories.png", lines, t_hit=task.get("t_b"))
+    plot_from_starts(run_dir / "com_trajectories.png", base, from_starts, task)
     return {"out": str(path), "run_dir": str(run_dir),
             "momentum_initial": base.momentum, "momentum_learned": nominal.momentum,
             "fell_learned": nominal.fell,
             "momentum_from_starts": {f"{d:+.3f}": ep.momentum for d, ep in from_starts},
             "fell_from_starts": {f"{d:+.3f}": ep.fell for d, ep in from_starts}}
+
+
+def plot_from_starts(path, base, from_starts: list[tuple[float, Any]], task: dict) -> Path:
+    """Fig. 8 from the initial policy's episode ``base`` and the learned policy's episodes
+    ``(offset [m], episode)``: each labelled by the offset it settles to, with t_start."""
+    from hoapstack.learning import plots
+
+    lines = [(base.info["trace"]["t"], base.info["trace"]["com_x"], "initial policy")]
+    for d, ep in from_starts:
+        offset = f"offset {d * 1000:+.0f} mm along psi (x {d * PSI_DIR[0] * 1000:+.1f})"
+        lines.append((ep.info["trace"]["t"], ep.info["trace"]["com_x"],
+                      f"learned, {offset}: {ep.momentum:.4f} kg m/s"))
+    t_start = task.get("task", {}).get("t_start")
+    return plots.com_trajectories(path, lines, t_hit=task.get("t_b"), t_start=t_start)
 
 
 def mean_recent(values, n: int = 50) -> float:
