@@ -164,7 +164,8 @@ def run(args) -> int:
               file=sys.stderr)
         if c.algo == "ac" and c.episodes < PAPER_EPISODES:
             print(f"(the paper trains the actor-critic for {PAPER_EPISODES} episodes: "
-                  f"--episodes {PAPER_EPISODES}, about 20 min on 2 cores)", file=sys.stderr)
+                  f"--episodes {PAPER_EPISODES}: about 25 min on 2 idle cores, 0.75 s an "
+                  "episode)", file=sys.stderr)
         trainer.train(progress=True, pool=pool)
         trainers.append(trainer)
     # the exported policy: the median run by ball momentum over its last 50 episodes (the
