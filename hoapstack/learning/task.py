@@ -61,6 +61,7 @@ backend option ``plant_error``).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, replace
 
 import gymnasium as gym
@@ -85,7 +86,9 @@ from hoapstack.learning.task_config import (  # noqa: F401  (re-exported: the ta
 )
 from hoapstack.model import Hoap2Model
 from hoapstack.model_errors import describe
+from hoapstack.runtime.ball import BallSpeed
 from hoapstack.runtime.falls import FallCriteria, FallDetector
+from hoapstack.runtime.loop import Hook, TickLoop
 from hoapstack.wholebody.controller import Controller, ControllerConfig
 from hoapstack.wholebody.punch import PunchParams
 from hoapstack.wholebody.references import PSI_DIR, ComReference
@@ -147,6 +150,10 @@ class PunchEnv(gym.Env):
         self.action_space = gym.spaces.Box(-T.v_max, T.v_max, shape=(1,), dtype=np.float64)
         self.backend: Backend | None = None
         self._q_in_force: np.ndarray | None = None
+        self.loop: TickLoop | None = None  # each episode's tick loop, on its backend
+        self.hook_factories: list[Callable[[PunchEnv], Hook]] = []
+        """Called with the env at each reset, once its backend and controller exist: the
+        episode's hooks (e.g. a recording tap), in order, after :meth:`episode_hooks`'s."""
 
     # -- setup ----------------------------------------------------------------------
     def _place_ball(self) -> tuple[float, float, float]:
@@ -206,11 +213,13 @@ class PunchEnv(gym.Env):
         self._record = bool(options.get("record", False))
         self._trace: dict[str, list] = {"t": [], "com": [], "q": [], "q_target": [],
                                          "com_x": []}
-        self._s_max, self._k = 0.0, 0
-        self._touching = False
+        self._k = 0
+        self.ball = BallSpeed()  # the speed the fist gave the ball (the reward's S)
         self._falls = FallDetector(fall_criteria(T), self.model, polygon=self.polygon)
         self._ended: str | None = None
         self._offset = float(offset)
+        self.loop = TickLoop(self.backend, [*self.episode_hooks(),
+                                            *(make(self) for make in self.hook_factories)])
         self._q_in_force = self.before_start()
         self._tick(None)  # the first tick fixes the controller's origin
         target = self.controller.com_origin[:2] + self._offset * PSI_DIR
@@ -246,6 +255,11 @@ class PunchEnv(gym.Env):
             self.backend = None
 
     # -- hooks: a node that runs the episode tick by tick overrides these ---------------
+    def episode_hooks(self) -> list[Hook]:
+        """The episode's tick-loop hooks (:class:`~hoapstack.runtime.loop.Hook`), asked at
+        each reset once the backend and controller exist (default: none)."""
+        return []
+
     def before_start(self) -> np.ndarray | None:
         """After ``activate``, before the controller's first tick (e.g. a start-up ramp):
         the servo targets in force [rad], (21,), for :meth:`Controller.take_over`, or None
@@ -284,22 +298,21 @@ class PunchEnv(gym.Env):
 
     def _tick(self, ref: ComReference | None) -> float:
         """One 1 ms tick through the hooks; returns its reward share (before k)."""
+        if self.loop is not None:
+            self.loop.between()  # the loop's before_tick hooks (may raise StopLoop)
         reward = self._tick_task(self.before_tick(ref))
         self.after_tick()
         return reward
 
     def _tick_task(self, ref: ComReference | None) -> float:
-        b, T = self.backend, self.task
-        if b is None:
+        loop, T = self.loop, self.task
+        if loop is None or self.backend is None:
             raise HalError("PunchEnv.step before reset: no backend")
         try:
-            frame = b.read()
-            if self._k == 0 and self._q_in_force is not None:
-                command = self.controller.take_over(frame, self._q_in_force, ref)
-            else:
-                command = self.controller.tick(frame, ref)
-            applied = b.write(command)
-            b.step()
+            frame = loop.read()
+            q_in_force = self._q_in_force if self._k == 0 else None
+            step = loop.control(self.controller, frame, ref, q_in_force)
+            applied = loop.write(frame, step.command, step)
         except HalError as err:
             self._ended = f"simulation: {err}"
             self._k += 1
@@ -317,15 +330,9 @@ class PunchEnv(gym.Env):
             self._trace["q_target"].append(applied.q_target)
             self._trace["com_x"].append(self.controller.state.com[0])
         self._check_fall(frame)
-        touching = "ball" in truth.contacts
-        counts = touching or self._touching
-        self._touching = touching
-        if not counts:  # only speed the fist gives: rolling off the stand's edge adds some too
+        gain = self.ball.see(truth)
+        if gain == 0.0:
             return 0.0
-        s = float(truth.ball_velocity[0] ** 2 + truth.ball_velocity[1] ** 2)
-        if s <= self._s_max:
-            return 0.0
-        gain, self._s_max = s - self._s_max, s
         weight = 1.0 if self._window[0] <= t <= self._window[1] else -1.0
         return T.reward_scale * weight * gain
 
@@ -341,8 +348,8 @@ class PunchEnv(gym.Env):
         self._ended = self._falls.cannot_stop()
 
     def _final_info(self) -> dict:
-        info = {"momentum": self.ball_mass * math.sqrt(self._s_max),
-                "ball_speed": math.sqrt(self._s_max), "fell": self._ended is not None,
+        info = {"momentum": self.ball.momentum(self.ball_mass),
+                "ball_speed": self.ball.speed, "fell": self._ended is not None,
                 "end_reason": self._ended or "time", "com_offset": self._offset,
                 "task": self.task_dict()}
         if self._record:

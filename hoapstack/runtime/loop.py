@@ -1,5 +1,26 @@
 """The fixed-rate loop every run goes through: read -> control -> write -> step, each tick.
 
+:class:`TickLoop` is that tick, once: every loop that drives a backend (``run_loop``,
+:class:`~hoapstack.learning.task.PunchEnv`, :class:`~.sequence.RobotSequence`, the robot
+node's start-up ramp, stop and joint-trajectory play) reads, writes and steps through one,
+so that what must happen around every tick is a :class:`Hook` passed in, never a method
+patched onto a live backend or controller:
+
+- ``before_tick(k)``: between two ticks, before the frame is read (an e-stop check: raise
+  :class:`StopLoop` to end the run there; the caller then runs its stop);
+- ``reference(frame, ref)``: the CoM reference on its way to the controller, returned as
+  the controller is to track it (a reference governor: clip the commanded CoM velocity so
+  that the CoM stays inside the support polygon); every controller tick of a loop goes
+  through :meth:`TickLoop.control`, which passes the reference through these in order;
+- ``after_tick(tick)``: after the step, with the :class:`Tick` (frame, command sent,
+  command applied, how the controller ran): the recording tap, the GIL hand-over,
+  publishing the state;
+- ``on_event(event)``: a phase change the loop's owner reports (:meth:`TickLoop.event`);
+- ``on_stop(reason)``: the run stops (:meth:`TickLoop.stop`).
+
+Hooks run in the order given. A hook that does not override a method costs nothing per
+tick: the loop keeps only the overriding methods.
+
 Example::
 
     from hoapstack.hal.registry import make_backend
@@ -15,15 +36,17 @@ Time comes from the frame stamps; the backend decides whether a tick is lock-ste
 
 from __future__ import annotations
 
+import enum
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from hoapstack.constants import TICK
+from hoapstack.exceptions import HoapError
 from hoapstack.hal.backend import Backend
 from hoapstack.hal.capabilities import Paced, ServoStatistics, StartPosture
 from hoapstack.hal.exceptions import HalError
@@ -31,8 +54,176 @@ from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
 from hoapstack.runtime.falls import FallDetector, run_criteria
 
+if TYPE_CHECKING:  # the loop itself runs any law; only the helper ticks the controller
+    from hoapstack.wholebody.controller import Controller
+    from hoapstack.wholebody.references import ComReference
+
 ControlLaw = Callable[[SensorFrame], JointCommand]
 """What the loop calls once per tick: a sensor frame in, a joint command out."""
+
+
+class Control(enum.IntEnum):
+    """How the whole-body controller ran in a tick (``ControlTick.controlled``)."""
+
+    NONE = 0            # it did not run (a ramp, frozen targets, a joint trajectory)
+    TICK = 1            # a tick
+    FIRST_MEASURED = 2  # its first tick, from the measured posture
+    TAKE_OVER = 3       # its first tick, from the targets in force (``take_over``)
+
+
+@dataclass(slots=True)  # not frozen: made every tick, and a frozen init costs ~10x more
+class ControlStep:
+    """One run of the controller: how, the reference it was given (None: it held its
+    start) and its own command (before a loop transforms it, e.g. folds q' in). Read it;
+    do not change it."""
+
+    kind: Control
+    reference: ComReference | None
+    command: JointCommand
+
+
+def run_controller(controller: Controller, frame: SensorFrame,
+                   reference: ComReference | None = None,
+                   q_in_force: np.ndarray | None = None) -> ControlStep:
+    """Tick ``controller`` on ``frame`` (``take_over`` from ``q_in_force`` when given)."""
+    first = controller.start is None
+    if q_in_force is not None:
+        command = controller.take_over(frame, q_in_force, reference)
+    else:
+        command = controller.tick(frame, reference)
+    kind = _TICK
+    if first and controller.start is not None:
+        kind = Control.FIRST_MEASURED if controller.start.q_from is None else Control.TAKE_OVER
+    return ControlStep(kind, reference, command)
+
+
+_TICK = Control.TICK  # looked up once: an enum member's lookup costs a little every tick
+
+
+@dataclass(slots=True)  # not frozen: made every tick that has after_tick hooks
+class Tick:
+    """What one tick did, for the hooks (read it; do not change it).
+
+    Attributes:
+        index: the loop's tick count before this tick (0 first).
+        frame: the frame read at its start.
+        sent: the command written; applied: what the backend applied (clamped).
+        control: how the controller ran, or None (it did not).
+    """
+
+    index: int
+    frame: SensorFrame
+    sent: JointCommand
+    applied: JointCommand
+    control: ControlStep | None
+
+
+class StopLoop(HoapError):
+    """Raised by a ``before_tick`` hook to end the run before the next tick (estop, signal).
+
+    Attributes:
+        reason: what the summary reports ("estop", "signal").
+    """
+
+    def __init__(self, reason: str):
+        self.reason = reason
+        super().__init__(reason)
+
+
+class Hook:
+    """What runs around each tick (module docstring); every method a no-op here."""
+
+    def before_tick(self, k: int) -> None:
+        """Between ticks, before tick ``k`` reads (may raise :class:`StopLoop`)."""
+
+    def reference(self, frame: SensorFrame, ref: ComReference | None
+                  ) -> ComReference | None:
+        """The reference the controller tracks this tick (None: it holds its start)."""
+        return ref
+
+    def after_tick(self, tick: Tick) -> None:
+        """After tick ``tick.index`` stepped."""
+
+    def on_event(self, event: object) -> None:
+        """A phase change of the run (its owner's event object)."""
+
+    def on_stop(self, reason: str) -> None:
+        """The run stops (``reason``: "end", "estop", "signal", "fault: ...")."""
+
+
+def _overriding(hooks: Sequence[Hook], name: str) -> tuple[Callable[..., Any], ...]:
+    base = getattr(Hook, name)
+    return tuple(getattr(h, name) for h in hooks if getattr(type(h), name) is not base)
+
+
+class TickLoop:
+    """The tick on one backend: :meth:`read`, the law (:meth:`control` for the whole-body
+    controller), :meth:`write` (writes, steps, then the ``after_tick`` hooks);
+    :meth:`between` runs the ``before_tick`` hooks.
+
+    Args:
+        backend: an active backend.
+        hooks: run in this order around every tick.
+    """
+
+    def __init__(self, backend: Backend, hooks: Sequence[Hook] = ()):
+        self.backend = backend
+        self.hooks = tuple(hooks)
+        self.ticks = 0
+        self._before = _overriding(self.hooks, "before_tick")
+        self._filters = _overriding(self.hooks, "reference")
+        self._after = _overriding(self.hooks, "after_tick")
+
+    def between(self) -> None:
+        """The ``before_tick`` hooks (raise :class:`StopLoop` to end the run here)."""
+        for hook in self._before:
+            hook(self.ticks)
+
+    def read(self) -> SensorFrame:
+        return self.backend.read()
+
+    def control(self, controller: Controller, frame: SensorFrame,
+                ref: ComReference | None = None,
+                q_in_force: np.ndarray | None = None) -> ControlStep:
+        """Tick ``controller`` on ``frame`` with ``ref`` as the ``reference`` hooks leave it
+        (:func:`run_controller`)."""
+        for hook in self._filters:
+            ref = hook(frame, ref)
+        return run_controller(controller, frame, ref, q_in_force)
+
+    def write(self, frame: SensorFrame, command: JointCommand,
+              control: ControlStep | None = None) -> JointCommand:
+        """Write ``command`` (read from ``frame``), step, run the ``after_tick`` hooks;
+        the command applied."""
+        applied = self.backend.write(command)
+        self.backend.step()
+        if self._after:
+            tick = Tick(self.ticks, frame, command, applied, control)
+            for hook in self._after:
+                hook(tick)
+        self.ticks += 1
+        return applied
+
+    def tick(self, law: ControlLaw) -> JointCommand:
+        """One whole tick: between, read, ``law``, write; the command applied."""
+        self.between()
+        frame = self.backend.read()
+        return self.write(frame, law(frame))
+
+    def event(self, event: object) -> None:
+        for hook in self.hooks:
+            hook.on_event(event)
+
+    def stop(self, reason: str) -> None:
+        for hook in self.hooks:
+            hook.on_stop(reason)
+
+
+@runtime_checkable
+class Controlled(Protocol):
+    """A control law that says how the controller ran (the recording needs it)."""
+
+    def control(self, frame: SensorFrame) -> ControlStep: ...
 
 
 def joint_hold(backend: Backend, options: object = None) -> ControlLaw:
@@ -87,15 +278,19 @@ class RunResult:
 
 
 def run_loop(backend: Backend, controller: ControlLaw, duration: float,
-             progress: Any = None) -> RunResult:
+             progress: Any = None, hooks: Sequence[Hook] = ()) -> RunResult:
     """Run an ACTIVE backend for ``duration`` [s]: read, control, write, step, each tick.
 
     Args:
         backend: a configured and activated backend.
-        controller: frame -> command, called once per tick.
+        controller: frame -> command, called once per tick (a :class:`Controlled` one
+            through its ``control``, so that the hooks see how the controller ran).
         duration: simulated (or real) time to run [s].
         progress: optional tqdm-like object, updated in ticks.
+        hooks: around every tick (e.g. the recording tap).
     """
+    loop = TickLoop(backend, hooks)
+    control = controller.control if isinstance(controller, Controlled) else None
     model = backend.model
     first = backend.read()
     com0 = _com(model, first)
@@ -107,8 +302,12 @@ def run_loop(backend: Backend, controller: ControlLaw, duration: float,
     error = None
     try:
         for k in range(n):
-            backend.write(controller(frame))
-            backend.step()
+            loop.between()
+            if control is not None:
+                step = control(frame)
+                loop.write(frame, step.command, step)
+            else:
+                loop.write(frame, controller(frame))
             frame = backend.read()
             drift = max(drift, float(np.linalg.norm(_com(model, frame) - com0)))
             min_force = min(min_force, float(frame.sole_forces.sum()))

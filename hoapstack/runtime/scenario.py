@@ -33,6 +33,7 @@ from hoapstack.hal.capabilities import HasBall, Pushable, require
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.model import Hoap2Model
 from hoapstack.runtime.controllers import ControllerOptions
+from hoapstack.runtime.loop import ControlStep, run_controller
 from hoapstack.wholebody.controller import Controller
 from hoapstack.wholebody.references import Hold
 
@@ -87,17 +88,21 @@ class WholeBodyRun:
         self.ball_mass = backend.ball_mass() if isinstance(backend, HasBall) else math.nan
 
     def __call__(self, frame: SensorFrame) -> JointCommand:
+        return self.control(frame).command
+
+    def control(self, frame: SensorFrame) -> ControlStep:
+        """One tick of the controller on the schedule's reference (and the push)."""
         c = self.controller
         t = c.time(frame) if c.q_target is not None else 0.0
         origin = c.com_origin if c.q_target is not None else None
         ref = self.schedule.at(t, origin) if origin is not None else None
-        command = c.tick(frame, ref)
+        step = run_controller(c, frame, ref)
         if self.push is not None and not self._pushed and c.state.t >= self.push.t:
             require(self.backend, Pushable, "be pushed").push(self.push.force(),
                                                               self.push.duration)
             self._pushed = True
         self._record(frame)
-        return command
+        return step
 
     # -- metrics -------------------------------------------------------------------
     def summary(self) -> dict:

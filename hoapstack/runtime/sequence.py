@@ -44,7 +44,7 @@ The backend knows its lead (``hal.capabilities.feed_forward_lead``: a
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -54,6 +54,7 @@ from hoapstack.hal.backend import Backend
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.runtime.blend import FadeIn, HoldBlend, feed_forward
+from hoapstack.runtime.loop import ControlStep, Hook, TickLoop
 from hoapstack.runtime.ramp import Ramp, SequenceError, make_ramp, targets_in_force
 from hoapstack.wholebody.controller import Controller, ControllerConfig
 from hoapstack.wholebody.references import ComReference
@@ -124,12 +125,16 @@ class RobotSequence:
         controller: a fresh controller to hand over to, built now (default: the sequence
             builds it here). Building one loads the model and compiles the IK kernels,
             hundreds of ms on a cold process: a hardware loop cannot spend that in a tick.
+        hooks: the tick loop's (:class:`~hoapstack.runtime.loop.Hook`: a recording tap,
+            the GIL hand-over); each :class:`PhaseEvent` goes to their ``on_event`` too.
     """
 
     def __init__(self, backend: Backend, config: SequenceConfig = SequenceConfig(),
                  on_event: Callable[[PhaseEvent], None] | None = None,
-                 controller: Controller | None = None):
+                 controller: Controller | None = None, hooks: Sequence[Hook] = ()):
         self.backend, self.config, self.on_event = backend, config, on_event
+        self.loop = TickLoop(backend, hooks)
+        self._step: ControlStep | None = None  # how the controller ran this tick
         self._fresh = controller or Controller(backend.model, config.controller)
         self.phase = "idle"
         self.events: list[PhaseEvent] = []
@@ -190,12 +195,13 @@ class RobotSequence:
         """
         if self.phase in ("idle", "done"):
             raise SequenceError(f"tick: the sequence is {self.phase} (call begin first)")
-        b = self.backend
-        frame = b.read()
+        b, loop = self.backend, self.loop
+        loop.between()
+        frame = loop.read()
         a = self._accept(command)
+        self._step = None
         out = self._decide(frame, a)
-        self.last = b.write(self._folded(out))
-        b.step()
+        self.last = loop.write(frame, self._folded(out), self._step)
         self.ticks += 1
         if self.phase == "held" and frame.t - self._t_phase >= self.config.held_time:
             b.deactivate()
@@ -241,7 +247,8 @@ class RobotSequence:
         c = self.controller = self._fresh
         q_in_force = self.last.q_target if self.last is not None else targets_in_force(
             self.backend)
-        command = c.take_over(frame, q_in_force)
+        self._step = self.loop.control(c, frame, None, q_in_force)
+        command = self._step.command
         self._ref = c.start.hold if c.start is not None else None
         self._blend = None
         self._enter(frame, "hold", "handover")
@@ -268,7 +275,8 @@ class RobotSequence:
             self._ref = self._blend.at(tau, a if a is not None else 0.0)
         elif isinstance(self._blend, HoldBlend):
             self._ref = self._blend.at(tau)
-        command = c.tick(frame, self._ref)
+        self._step = self.loop.control(c, frame, self._ref)
+        command = self._step.command
         if c.tripped is not None:
             self._enter(frame, "fault", "fault", c.tripped)
         return command
@@ -300,6 +308,7 @@ class RobotSequence:
         self.events.append(event)
         if self.on_event is not None:
             self.on_event(event)
+        self.loop.event(event)
 
     def _require_ramp(self) -> Ramp:
         if self._ramp is None:

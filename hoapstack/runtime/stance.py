@@ -25,14 +25,14 @@ from typing import Any
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.registry import make_backend
 from hoapstack.runtime.controllers import ControllerOptions, make_controller
-from hoapstack.runtime.loop import backend_counts, run_loop
+from hoapstack.runtime.loop import Hook, backend_counts, run_loop
 from hoapstack.runtime.scenario import WholeBodyRun
 
 
 def run_stance(backend: str, backend_options: dict[str, Any], controller: str,
                options: ControllerOptions, log: str | Path | None = None,
                progress: Any = None,
-               record: Callable[[Any, Any], AbstractContextManager[Any]] | None = None
+               record: Callable[[Any, Any], AbstractContextManager[Hook]] | None = None
                ) -> dict[str, Any]:
     """Run ``controller`` on a new ``backend`` for ``options.duration`` [s].
 
@@ -43,9 +43,10 @@ def run_stance(backend: str, backend_options: dict[str, Any], controller: str,
         options: what the controller is asked to do.
         log: write the run log (.npz) here; only a controller that keeps one (wholebody).
         progress: optional tqdm-like object, updated in ticks.
-        record: the recorder hook: called with the active backend and the control law
-            before the first tick, its context held around the loop (``hoapstack sim
-            --record``; the runtime does not import the recorder, which is in deploy).
+        record: the recorder: called with the active backend and the control law before
+            the first tick, its context held around the loop and the :class:`Hook` it
+            gives passed to the loop (``hoapstack sim --record``; the runtime does not
+            import the recorder, which is in deploy).
 
     Returns:
         The report (see the module docstring); ``error`` is the backend's error reason.
@@ -56,8 +57,9 @@ def run_stance(backend: str, backend_options: dict[str, Any], controller: str,
         law = make_controller(controller, robot, options)
         if log and not isinstance(law, WholeBodyRun):
             raise HalError(f"--log needs --controller wholebody, not {controller!r}")
-        with record(robot, law) if record is not None else contextlib.nullcontext():
-            result = run_loop(robot, law, options.duration, progress)
+        with record(robot, law) if record is not None else contextlib.nullcontext() as tap:
+            result = run_loop(robot, law, options.duration, progress,
+                              hooks=(tap,) if tap is not None else ())
     out = {"backend": backend, "controller": controller,
            "model_error": options.model_error,
            "plant_error": backend_options.get("plant_error", "nominal"), **asdict(result),

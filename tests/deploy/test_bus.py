@@ -170,13 +170,14 @@ def test_a_bad_config_file(tmp_path):
 @pytest.mark.timeout(120)
 def test_a_loop_that_never_blocks_still_lets_the_commands_in(bus, spawn):
     """The DART robot under the whole-body controller, lock-stepped at full speed, while a
-    policy process streams 40 commands at 20 Hz: with ``yield_after_each_tick`` each one
+    policy process streams 40 commands at 20 Hz: with the ``YieldGil`` hook each one
     gets in as it arrives. Without it the callbacks starve and the commands come in
     batches (measured in this test: median 300 ms late, up to 1.05 s); with it, 1-3 ms.
     The bound is on the median, 50 ms, far from both, so that a stall of the machine
     cannot fail it and a starved loop cannot pass it."""
-    from hoapstack.deploy.nodes.inbox import Inbox, yield_after_each_tick
+    from hoapstack.deploy.nodes.inbox import Inbox, YieldGil
     from hoapstack.hal.dart.backend import DartBackend
+    from hoapstack.runtime.loop import TickLoop
     from hoapstack.wholebody.controller import Controller
 
     inbox = Inbox()
@@ -185,13 +186,12 @@ def test_a_loop_that_never_blocks_still_lets_the_commands_in(bus, spawn):
     robot = DartBackend()
     robot.configure()
     robot.activate()
-    yield_after_each_tick(robot)
+    loop = TickLoop(robot, [YieldGil()])
     controller = Controller(robot.model)
     child = spawn("stream", "--count", "40")
     try:
         for _ in range(60_000):  # bounded: 60 s of robot time
-            robot.write(controller.tick(robot.read()))
-            robot.step()
+            loop.tick(controller.tick)
             if child.poll() is not None:
                 break
     finally:

@@ -95,7 +95,7 @@ class _Contact(PunchEnv):
     first_contact: int | None = None
 
     def after_tick(self):
-        if self.first_contact is None and self._touching:
+        if self.first_contact is None and self.ball.touching:
             self.first_contact = self.ticks
 
 

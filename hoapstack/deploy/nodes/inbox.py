@@ -9,8 +9,12 @@ waits, on purpose, for the command that answers a given tick (:meth:`Inbox.wait_
 The callbacks need the GIL, and a loop that never blocks (lock-stepped between decisions,
 or real-time and behind) starves them: CPython makes the holder drop the GIL only after a
 waiter has seen no switch for 5 ms, and a loop whose DART and numpy calls release and retake
-it every few microseconds resets that clock each time. :func:`yield_after_each_tick` gives
-the GIL away once a tick instead.
+it every few microseconds resets that clock each time. :class:`YieldGil`, a hook of the
+tick loop, gives the GIL away once a tick instead.
+
+Whoever must see each receipt (the run's recording) is the inbox's :class:`InboxListener`,
+given to its constructor; a receipt is counted and passed on under one lock, and once the
+run has stopped (:meth:`Inbox.close`) none is taken: the summary's counts are the file's.
 """
 
 from __future__ import annotations
@@ -19,26 +23,45 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
-from typing import Any
+from typing import Protocol
 
 import numpy as np
 
 from hoapstack.deploy.errors import PayloadRejected
 from hoapstack.deploy.messages import ComVelocityCommand, EStop
+from hoapstack.runtime.loop import Hook, StopLoop, Tick
+
+
+class InboxListener(Protocol):
+    """Sees every receipt the inbox takes (called on Zenoh's threads, under its gate)."""
+
+    def command(self, cmd: ComVelocityCommand) -> None:
+        """A valid command, after the inbox stored it."""
+
+    def rejected(self, what: str, err: PayloadRejected, count: int) -> None:
+        """A rejected ``what`` ("command" or "estop") payload; ``count`` such so far."""
 
 
 class Inbox:
     """Commands and stops received by the robot node, with their counters.
 
+    Args:
+        listener: sees every receipt taken (e.g. to record it), or None.
+
     Attributes:
         received: valid commands received.
         rejected: rejected command payloads by :class:`~hoapstack.deploy.errors.Reject` code.
         estop_rejected: rejected stop payloads by code (they are not acted on either).
+        after_close: valid commands that arrived after :meth:`close` (not taken).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, listener: InboxListener | None = None) -> None:
         self._lock = threading.Condition()
+        self._gate = threading.Lock()  # a receipt is taken and passed on as one
+        self._closed = False
+        self._listener = listener
         self.received = 0
+        self.after_close = 0
         self.rejected: Counter[str] = Counter()
         self.estop_rejected: Counter[str] = Counter()
         self._latest: ComVelocityCommand | None = None
@@ -48,20 +71,31 @@ class Inbox:
         """``time.monotonic()`` when the first valid stop arrived [s]."""
         self.interrupted = False  # set by the signal handler (from the main thread)
 
+    def close(self) -> None:
+        """The run has stopped: take no more commands or rejections (counted in
+        ``after_close``); stops are still taken."""
+        with self._gate:
+            self._closed = True
+
     # -- Zenoh threads --------------------------------------------------------------
     def on_command(self, cmd: ComVelocityCommand) -> None:
         now = time.time()
-        with self._lock:
-            self.received += 1
-            # same host: the sender's stamp and our clock are the same clock
-            self._latencies.append(now - cmd.stamp)
-            if self._latest is None or cmd.observed_tick >= self._latest.observed_tick:
-                self._latest = cmd
-            self._lock.notify_all()
+        with self._gate:
+            if self._closed:
+                self.after_close += 1
+                return
+            with self._lock:
+                self.received += 1
+                # same host: the sender's stamp and our clock are the same clock
+                self._latencies.append(now - cmd.stamp)
+                if self._latest is None or cmd.observed_tick >= self._latest.observed_tick:
+                    self._latest = cmd
+                self._lock.notify_all()
+            if self._listener is not None:
+                self._listener.command(cmd)
 
     def on_command_rejected(self, err: PayloadRejected) -> None:
-        with self._lock:
-            self.rejected[str(err.code)] += 1
+        self._rejected("command", self.rejected, err)
 
     def on_estop(self, stop: EStop) -> None:
         with self._lock:
@@ -70,8 +104,17 @@ class Inbox:
             self._lock.notify_all()
 
     def on_estop_rejected(self, err: PayloadRejected) -> None:
-        with self._lock:
-            self.estop_rejected[str(err.code)] += 1
+        self._rejected("estop", self.estop_rejected, err)
+
+    def _rejected(self, what: str, counts: Counter[str], err: PayloadRejected) -> None:
+        with self._gate:
+            if self._closed:
+                return
+            with self._lock:
+                counts[str(err.code)] += 1
+                total = sum(counts.values())
+            if self._listener is not None:
+                self._listener.rejected(what, err, total)
 
     def interrupt(self) -> None:
         """Ask the loop to stop (signal handler). Never blocks."""
@@ -117,18 +160,28 @@ class Inbox:
         return float(np.percentile(lat, 50)), float(np.percentile(lat, 99))
 
 
-def yield_after_each_tick(backend: Any) -> None:
-    """Let Zenoh's callbacks run after each ``backend.step()`` (the module docstring).
+class YieldGil(Hook):
+    """Let Zenoh's callbacks run after each tick (the module docstring).
 
-    Wraps ``step`` on the instance. Measured on this 2-core machine, a DART + whole-body
-    controller loop at full speed held a 20 Hz subscriber's callbacks back 271 ms at the
-    median (522 ms at most, 49 of 60 messages not delivered within 3 s); with
-    ``time.sleep(0)`` after each tick, 1.3 ms (15 ms at most), for a syscall of a few us.
+    Measured on this 2-core machine, a DART + whole-body controller loop at full speed held
+    a 20 Hz subscriber's callbacks back 271 ms at the median (522 ms at most, 49 of 60
+    messages not delivered within 3 s); with ``time.sleep(0)`` after each tick, 1.3 ms
+    (15 ms at most), for a syscall of a few us.
     """
-    step = backend.step
 
-    def step_then_yield() -> None:
-        step()
+    def after_tick(self, tick: Tick) -> None:
         time.sleep(0)  # releases the GIL to a waiting thread
 
-    backend.step = step_then_yield
+
+class StopRequests(Hook):
+    """Ends the run between two ticks when a stop is asked (an estop or a signal): its
+    ``before_tick`` raises :class:`~hoapstack.runtime.loop.StopLoop` with the reason, and
+    the loop's owner runs its stop. The e-stop check of the loop, as a hook."""
+
+    def __init__(self, inbox: Inbox):
+        self.inbox = inbox
+
+    def before_tick(self, k: int) -> None:
+        reason = self.inbox.stop_reason()
+        if reason is not None:
+            raise StopLoop(reason)

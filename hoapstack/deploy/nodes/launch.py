@@ -21,8 +21,10 @@ from typing import Any
 
 from hoapstack.deploy.bus import Bus, make_config
 from hoapstack.deploy.errors import DeployError
+from hoapstack.deploy.nodes.noball import run_no_ball
 from hoapstack.deploy.nodes.policy import PolicyNode
-from hoapstack.deploy.nodes.robot import RobotNode, RobotNodeConfig
+from hoapstack.deploy.nodes.punch import run_punch
+from hoapstack.deploy.nodes.robot import RobotNode, RobotNodeConfig, stop_on_signals
 from hoapstack.learning.export import load_learned
 
 POLICY_NICE = 5
@@ -82,9 +84,21 @@ def run_robot(plan: DeployPlan) -> dict[str, Any]:
         # the file read here is the one hashed into the recording (policy_sha256)
         node = RobotNode(bus, learned.task, replace(plan.robot, policy=str(plan.policy)))
         try:
-            return node.run()
+            return run_task(node)
         finally:
             node.wire.close()
+
+
+def run_task(node: RobotNode) -> dict[str, Any]:
+    """Run the node's task, then stop; return the summary (``fell``, ``ticks``,
+    ``overruns``, ``commands_received``, ``commands_rejected``, ``stale_events``,
+    ``ball_momentum``, ``handover_max_force_step_n``, ``latency_us_p50``/``p99``, ...):
+    the ball punch where the backend holds a ball, else the no-ball task."""
+    with stop_on_signals(node.inbox):
+        punch = node.config.resolved_task() == "punch"
+        if punch and node.config.has_ball():
+            return run_punch(node)
+        return run_no_ball(node, punch=punch)
 
 
 def run_policy(plan: DeployPlan, duration: float | None = None) -> dict[str, Any]:

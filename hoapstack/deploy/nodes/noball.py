@@ -31,22 +31,20 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from hoapstack.constants import TICK
-from hoapstack.deploy.nodes.inbox import yield_after_each_tick
+from hoapstack.deploy.nodes.robot import RobotNode
 from hoapstack.deploy.nodes.robot_wire import IDLE, SAFE_HOLD, TRACKING, lifecycle_code
 from hoapstack.hal.capabilities import Paced, feed_forward_lead
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.registry import make_backend
 from hoapstack.model import Hoap2Model
+from hoapstack.runtime.decisions import DecisionClock
 from hoapstack.runtime.falls import FallDetector, run_criteria
 from hoapstack.runtime.sequence import PhaseEvent, RobotSequence, SequenceConfig
 from hoapstack.wholebody.controller import Controller
-
-if TYPE_CHECKING:
-    from hoapstack.deploy.nodes.robot import RobotNode
 
 # sequence event -> the node's hand-over name (force steps) or phase name
 _NAMES = {"handover": "start", "stale": "stale", "resume": "resume", "stop": "stop"}
@@ -57,8 +55,7 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
     summary (``ball_momentum`` None: nothing on this robot measures what the fist hit)."""
     cfg, f = node.config, node.figures
     T = node.task_dict["task"]
-    first, every = round(T["t_start"] / TICK), round(T["decision_dt"] / TICK)
-    end = round(T["t_end"] / TICK)
+    clock = DecisionClock.of(T)
     duration = cfg.duration if cfg.duration is not None else T["t_end"] + cfg.hold_after
     options: dict[str, Any] = dict(cfg.backend_options)
     if cfg.clock == "realtime":
@@ -92,9 +89,9 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
             node.forces.forget()
 
     stopped_by, stop_ms, a, fault, active = None, None, None, None, False
-    # built here rather than by the sequence, so that the recording taps it from the start
+    # built here rather than by the sequence, so that the recording has it from the start
     controller = Controller(model, seq_cfg.controller)
-    seq = RobotSequence(robot, seq_cfg, on_event=on_event, controller=controller)
+    seq: RobotSequence | None = None
     node.t0_wall = time.monotonic()
     try:
         if punch:
@@ -104,8 +101,9 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
                 node.wire.event("WARN", "no policy node: the robot will punch with its CoM "
                                         "held")
         robot.configure()
-        yield_after_each_tick(robot)  # commands and stops get in between two ticks
-        node.start_recording(robot, controller)  # ramp included: every tick is recorded
+        # ramp included: every tick is recorded; commands and stops get in between ticks
+        seq = RobotSequence(robot, seq_cfg, on_event=on_event, controller=controller,
+                            hooks=node.loop_hooks(robot, controller))
         node.t0_wall = time.monotonic()  # the rate is the loop's, not the recorder's start
         f.lifecycle = lifecycle_code(State.ACTIVE)
         task = "punch, nothing sensed of the target" if punch else "no-ball task"
@@ -128,20 +126,20 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
                     state["t0"] = _t(robot)
                     node.phase("task", _t(robot), "the task clock starts")
             k = seq.ticks - k0 if k0 is not None else -1
-            if not (first <= k < end and state["stop"] is None):
+            if not (clock.in_window(k) and state["stop"] is None):
                 a = None
             elif cfg.clock == "lockstep":  # held for the decision interval
-                if (k - first) % every == 0:
+                if clock.is_decision(k):
                     a = node.decide(k)
             else:
                 a = node.fresh_velocity(_t(robot))
-            if k == end and seq.phase in ("task", "stale", "hold"):
+            if k == clock.end and seq.phase in ("task", "stale", "hold"):
                 seq.hold()
             if k >= round(duration / TICK) and state["stop"] is None:
                 state["stop"] = "end"
                 seq.stop()
             seq.tick(a)
-            _after(node, seq, robot, state, max(k + 1, 0), first, end, every)
+            _after(node, seq, robot, state, max(k + 1, 0), clock)
         received = node.inbox.estop_received_at
         stop_ms = None if received is None else (time.monotonic() - received) * 1e3
     except HalError as err:  # the backend is in its error state: it holds or damps
@@ -157,6 +155,7 @@ def run_no_ball(node: RobotNode, punch: bool = False) -> dict[str, Any]:
         robot.close()
         f.lifecycle = lifecycle_code(State.FINALIZED)
         node.wire.event("INFO", "finalized")
+    assert seq is not None  # built before the first tick; a failed configure raised
     k_task = seq.ticks - state["k0"] if state["k0"] is not None else 0
     # the task's length by the frames' stamps (the robot's clock), not by ticks counted
     t_task = t_last - state["t0"] if state["t0"] is not None else 0.0
@@ -177,8 +176,8 @@ def _t(robot) -> float:
     return frame.t if frame is not None else 0.0
 
 
-def _after(node: RobotNode, seq: RobotSequence, robot, state: dict, k: int, first: int,
-           end: int, every: int) -> None:
+def _after(node: RobotNode, seq: RobotSequence, robot, state: dict, k: int,
+           clock: DecisionClock) -> None:
     """After a tick: falls, force steps, status figures, the state at the state rate."""
     frame, f = robot.last_frame, node.figures
     if frame is None:
@@ -195,7 +194,7 @@ def _after(node: RobotNode, seq: RobotSequence, robot, state: dict, k: int, firs
         return  # no CoM estimate before the hand-over; the frozen targets after it
     started = state["k0"] is not None
     task_k = k if started else 0  # before the task clock: tick 0, no decision answered
-    decision = started and first <= task_k < end and (task_k - first) % every == 0
+    decision = started and clock.is_decision(task_k)
     if (seq.ticks if not started else task_k) % node.every == 0 or decision:
         s = c.state
         node.wire.publish_state(task_k * TICK, task_k, s.com, s.com_velocity, s.zmp, frame.q)

@@ -17,17 +17,18 @@ criteria and the capture point at ``t_end``), so it compares with the nominal ru
 
 from __future__ import annotations
 
-import math
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import zenoh
 
 from hoapstack.constants import TICK
 from hoapstack.deploy.errors import PayloadRejected
-from hoapstack.deploy.nodes.inbox import yield_after_each_tick
+from hoapstack.deploy.nodes.inbox import YieldGil
+from hoapstack.deploy.nodes.robot import RobotNode
 from hoapstack.deploy.nodes.robot_wire import TRACKING, lifecycle_code
+from hoapstack.deploy.nodes.scenario import DeployedPunch
 from hoapstack.deploy.trajectory import (
     JointTrajectoryChunk,
     TrajectoryRefused,
@@ -41,11 +42,9 @@ from hoapstack.hal.lifecycle import State
 from hoapstack.hal.registry import make_backend
 from hoapstack.hal.types import JointCommand
 from hoapstack.learning.task import fall_criteria
+from hoapstack.runtime.ball import BallSpeed
 from hoapstack.runtime.falls import FallDetector
-
-if TYPE_CHECKING:
-    from hoapstack.deploy.nodes.robot import RobotNode
-    from hoapstack.deploy.nodes.scenario import DeployedPunch
+from hoapstack.runtime.loop import TickLoop
 
 FETCH_TIMEOUT = 2.0
 """Longest wait for the served trajectory's replies [s, wall]."""
@@ -93,14 +92,14 @@ class TrajectoryPlayer:
             except TrajectoryRefused as err:
                 self.refused = str(err)
         if self.refused is not None or self.q is None:
-            return self._refused(env, 0)
+            return self._refused()
         q = self.q
         duration = cfg.duration if cfg.duration is not None else T.t_end + cfg.hold_after
         b = make_backend(env.backend_name, model, **env.backend_fields)
-        yield_after_each_tick(b)  # commands and stops get in between two ticks
+        loop = TickLoop(b, [YieldGil()])  # commands and stops get in between two ticks
         falls = FallDetector(fall_criteria(T), model, polygon=env.polygon)
         figures, ended, stopped_by, stop_ms = node.figures, None, None, None
-        s_max, touching, k, t0 = 0.0, False, 0, time.monotonic()
+        ball, k, t0 = BallSpeed(), 0, time.monotonic()
         try:
             b.configure()
             b.activate()
@@ -111,7 +110,7 @@ class TrajectoryPlayer:
                                  start=frame.q)
             except TrajectoryRefused as err:
                 self.refused = str(err)
-                return self._refused(env, 0)
+                return self._refused()
             figures.lifecycle, figures.mode = lifecycle_code(State.ACTIVE), TRACKING
             wire.event("INFO", f"playing a joint trajectory of {len(q)} ticks without the "
                                "whole-body controller")
@@ -119,21 +118,17 @@ class TrajectoryPlayer:
             while k * TICK < duration - 1e-9:
                 reason = node.inbox.stop_reason()
                 if reason is not None:
-                    stopped_by, stop_ms = reason, self._stop(b, q[min(k, len(q) - 1)], reason)
+                    stopped_by = reason
+                    stop_ms = self._stop(loop, q[min(k, len(q) - 1)], reason)
                     break
+                loop.between()
                 if k:
-                    frame = b.read()
-                b.write(JointCommand(q[min(k, len(q) - 1)].copy()))
-                b.step()
+                    frame = loop.read()
+                loop.write(frame, JointCommand(q[min(k, len(q) - 1)].copy()))
                 if ended is None:
                     ended = falls.see(frame)
-                truth = frame.truth
-                if truth is not None:  # the task's rule: only speed the fist gives
-                    now_touching = "ball" in truth.contacts
-                    if now_touching or touching:
-                        s_max = max(s_max, float(truth.ball_velocity[0] ** 2
-                                                 + truth.ball_velocity[1] ** 2))
-                    touching = now_touching
+                if frame.truth is not None:  # the task's rule: only speed the fist gives
+                    ball.see(frame.truth)
                 k += 1
                 if k == end_tick and ended is None:
                     ended = falls.cannot_stop()
@@ -146,43 +141,32 @@ class TrajectoryPlayer:
             b.close()
             figures.lifecycle = lifecycle_code(State.FINALIZED)
             wire.event("INFO", "finalized")
-        rate = k / wall if wall > 0 else 0.0
-        return self._summary(env, k) | {
-            "fell": ended is not None, "ended_held": ended is None, "overruns": overruns,
-            "tick_rate": rate, "rate_fraction": rate * TICK, "t": k * TICK,
-            "ball_momentum": mass * math.sqrt(s_max), "end_reason": ended or "time",
-            "stopped_by": stopped_by, "estop_receipt_to_stop_ms": stop_ms}
+        return self._summary(
+            k, wall=wall, fell=ended is not None, ended_held=ended is None,
+            overruns=overruns, ball_momentum=ball.momentum(mass), end_reason=ended or "time",
+            stopped_by=stopped_by, estop_receipt_to_stop_ms=stop_ms)
 
-    def _stop(self, b, hold: np.ndarray, reason: str) -> float | None:
+    def _stop(self, loop: TickLoop, hold: np.ndarray, reason: str) -> float | None:
         """Hold the last target for ``stop_hold``, then deactivate; receipt -> stop [ms]."""
         node = self.node
         node.wire.event("WARN", f"{reason}: holding the last target, then deactivate")
         for _ in range(max(1, round(node.config.stop_hold / TICK))):
-            b.read()
-            b.write(JointCommand(hold.copy()))
-            b.step()
-        b.deactivate()
+            loop.write(loop.read(), JointCommand(hold.copy()))
+        loop.backend.deactivate()
         node.figures.lifecycle = lifecycle_code(State.INACTIVE)
         received = node.inbox.estop_received_at
         return None if received is None else (time.monotonic() - received) * 1e3
 
-    def _refused(self, env: DeployedPunch, ticks: int) -> dict[str, Any]:
+    def _refused(self) -> dict[str, Any]:
         self.node.wire.event("ERROR", f"{self.refused}; nothing moved")
-        return self._summary(env, ticks) | {"fell": None, "ended_held": False}
+        return self._summary(0, ended_held=False)
 
-    def _summary(self, env: DeployedPunch, ticks: int) -> dict[str, Any]:
-        node, cfg = self.node, self.node.config
-        p50, p99 = node.inbox.latency_us()
-        return {"fell": None, "ticks": ticks, "t": ticks * TICK, "overruns": 0,
-                "tick_rate": 0.0, "rate_fraction": 0.0,
-                "commands_received": node.inbox.received,
-                "commands_rejected": sum(node.inbox.rejected.values()),
-                "commands_rejected_by": dict(node.inbox.rejected),
-                "estops_rejected_by": dict(node.inbox.estop_rejected),
-                "stale_events": 0, "ball_momentum": None, "end_reason": None,
-                "stopped_by": None, "estop_receipt_to_stop_ms": None,
-                "latency_us_p50": p50, "latency_us_p99": p99, "clock": cfg.clock,
-                "backend": cfg.backend, "robot_id": node.wire.robot_id,
-                "mode": "joint-trajectory",
-                "trajectory_ticks": 0 if self.q is None else len(self.q),
-                "trajectory_refused": self.refused}
+    def _summary(self, ticks: int, wall: float = 0.0, **run: Any) -> dict[str, Any]:
+        """The node's summary of a play of ``ticks`` ticks in ``wall`` seconds."""
+        figures = {"fell": None, "ticks": ticks, "t": ticks * TICK, "robot_ticks": ticks,
+                   "wall": wall, "overruns": 0, "ball_momentum": None, "end_reason": None,
+                   "stopped_by": None, "estop_receipt_to_stop_ms": None,
+                   "mode": "joint-trajectory",
+                   "trajectory_ticks": 0 if self.q is None else len(self.q),
+                   "trajectory_refused": self.refused}
+        return self.node.summary(**(figures | run))

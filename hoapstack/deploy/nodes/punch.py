@@ -9,24 +9,23 @@ the state published after it. Then the hold after the task and the stop.
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from hoapstack.constants import TICK
-from hoapstack.deploy.nodes.inbox import yield_after_each_tick
+from hoapstack.deploy.nodes.inbox import StopRequests
 from hoapstack.deploy.nodes.playback import TrajectoryPlayer
+from hoapstack.deploy.nodes.robot import RobotNode
 from hoapstack.deploy.nodes.robot_wire import SAFE_HOLD, TRACKING, lifecycle_code
-from hoapstack.deploy.nodes.scenario import DeployedPunch, StopRun
+from hoapstack.deploy.nodes.scenario import DeployedPunch
 from hoapstack.deploy.nodes.startup import StartUp, freeze_then_deactivate, ramp_to_stance
 from hoapstack.hal.capabilities import Paced
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.types import SensorFrame
 from hoapstack.runtime.blend import FadeIn, HoldBlend, feed_forward
+from hoapstack.runtime.loop import Hook, StopLoop
 from hoapstack.wholebody.references import PSI_DIR, ComReference
-
-if TYPE_CHECKING:
-    from hoapstack.deploy.nodes.robot import RobotNode
 
 
 class PunchHooks:
@@ -41,17 +40,21 @@ class PunchHooks:
         self.stale = False  # the hold is a stale stream's (not the wait for the first command)
 
     # -- the start ------------------------------------------------------------------------
+    def episode_hooks(self, env: DeployedPunch) -> list[Hook]:
+        # ramp included: every tick is recorded; commands and stops get in between ticks,
+        # and a stop asked ends the run there (StopLoop)
+        node = self.node
+        return [StopRequests(node.inbox), *node.loop_hooks(env.robot, env.ctrl)]
+
     def before_start(self, env: DeployedPunch) -> np.ndarray | None:
         node, cfg = self.node, self.node.config
-        yield_after_each_tick(env.robot)  # commands and stops get in between two ticks
-        node.start_recording(env.robot, env.ctrl)  # ramp included: every tick is recorded
         node.t0_wall = time.monotonic()
         if cfg.clock == "lockstep":
             node.phase("start", 0.0, "controller from the measured posture (PunchEnv's start)")
             return None
         start = StartUp(ramp=cfg.ramp, settle=cfg.settle, wait_policy=cfg.wait_policy)
-        q = ramp_to_stance(env.robot, start, lambda: bool(node.wire.policies.alive),
-                           self._before_controller, lambda p: self._startup_phase(env, p))
+        q = ramp_to_stance(env.tick_loop, start, lambda: bool(node.wire.policies.alive),
+                           _nothing, lambda p: self._startup_phase(env, p))
         node.phase("start", _frame_t(env), "the controller takes over from the stance targets")
         return q
 
@@ -62,17 +65,9 @@ class PunchHooks:
         elif name != "ready":
             node.phase(name, _frame_t(env))
 
-    def _before_controller(self, frame: SensorFrame) -> None:
-        reason = self.node.inbox.stop_reason()
-        if reason is not None:
-            raise StopRun(reason)
-
     # -- each tick ------------------------------------------------------------------------
     def before_tick(self, env: DeployedPunch, ref: ComReference | None) -> ComReference | None:
-        node = self.node
-        reason = node.inbox.stop_reason()
-        if reason is not None:
-            raise StopRun(reason)
+        node = self.node  # a stop asked has ended the run before this (StopRequests)
         if not env.in_decisions():
             return ref
         if node.config.clock == "lockstep":
@@ -130,7 +125,7 @@ class PunchHooks:
         f.health, f.link = int(frame.health), frame.link
         held = self.hold is not None or env.ctrl.tripped is not None
         f.mode = SAFE_HOLD if held else TRACKING
-        if tick % node.every == 0 or _is_decision(env, tick):
+        if tick % node.every == 0 or env.decisions.is_decision(tick):
             s, t = env.ctrl.state, env.ctrl.time(frame)  # task time of this tick's frame
             node.wire.publish_state(t, tick, s.com, s.com_velocity, s.zmp, frame.q)
         if tick % 100 == 0:
@@ -139,15 +134,13 @@ class PunchHooks:
                           if isinstance(robot, Paced) else 0)
 
 
+def _nothing(frame: SensorFrame) -> None:
+    """The ramp's per-tick callback: the loop's hooks do what each tick needs."""
+
+
 def _frame_t(env: DeployedPunch) -> float:
     frame = env.robot.last_frame
     return frame.t if frame is not None else 0.0
-
-
-def _is_decision(env: DeployedPunch, tick: int) -> bool:
-    T = env.task
-    first, every = round(T.t_start / TICK), round(T.decision_dt / TICK)
-    return first <= tick < round(T.t_end / TICK) and (tick - first) % every == 0
 
 
 def run_punch(node: RobotNode) -> dict[str, Any]:
@@ -190,7 +183,7 @@ def run_punch(node: RobotNode) -> dict[str, Any]:
             else:
                 env.advance(after[1].at((env.ticks - after[0]) * TICK))
         _stop(node, env, hooks, "end of the task")
-    except StopRun as stop:
+    except StopLoop as stop:
         stopped_by = stop.reason
         estop_times = _stop(node, env, hooks, stop.reason)
     finally:
@@ -245,9 +238,9 @@ def _stop(node: RobotNode, env: DeployedPunch, hooks: PunchHooks,
             robot.deactivate()
         else:
             node.phase("held", _frame_t(env), "frozen targets")
-            freeze_then_deactivate(robot, cfg.held_time, node.forces.see)
+            freeze_then_deactivate(env.tick_loop, cfg.held_time, node.forces.see)
     else:
-        freeze_then_deactivate(robot, cfg.stop_hold, node.forces.see)
+        freeze_then_deactivate(env.tick_loop, cfg.stop_hold, node.forces.see)
     node.forces.forget()
     received = node.inbox.estop_received_at
     stopped = time.monotonic()

@@ -41,16 +41,14 @@ from typing import Any
 
 from hoapstack.constants import TICK
 from hoapstack.deploy.bus import Bus
-from hoapstack.deploy.errors import PayloadRejected
-from hoapstack.deploy.messages import LEVELS, ComVelocityCommand, Event, RobotState
 from hoapstack.deploy.nodes.handovers import ForceSteps
-from hoapstack.deploy.nodes.inbox import Inbox
+from hoapstack.deploy.nodes.inbox import Inbox, YieldGil
 from hoapstack.deploy.nodes.robot_wire import LoopFigures, RobotWire
-from hoapstack.deploy.record import channels as ch
-from hoapstack.deploy.record.tap import RecordedPublisher, recording
+from hoapstack.deploy.record.node import RunRecording
 from hoapstack.deploy.watchdog import StalenessWatchdog
 from hoapstack.hal.capabilities import HasBall
 from hoapstack.hal.registry import backend_class
+from hoapstack.runtime.loop import Hook
 
 CLOCKS = ("realtime", "lockstep")
 TASKS = ("auto", "punch", "no-ball")
@@ -119,7 +117,7 @@ class RobotNodeConfig:
 
 
 @contextlib.contextmanager
-def _signals(inbox: Inbox) -> Iterator[None]:
+def stop_on_signals(inbox: Inbox) -> Iterator[None]:
     """SIGINT/SIGTERM ask the loop to stop (a controlled hold) instead of killing it."""
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -144,25 +142,12 @@ class RobotNode:
 
     def __init__(self, bus: Bus, task: dict, config: RobotNodeConfig):
         self.config, self.task_dict = config, task
-        self.inbox = Inbox()
-        self._recording: Any = None  # (context, RecordingTap) while recording
-        # a received payload is counted and recorded under one lock, and none is taken once
-        # the run has stopped (stop_recording): the summary's counts are the file's
-        self._rx = threading.Lock()
-        self._rx_closed = False
-        self.commands_after_stop = 0  # valid commands that arrived after the run stopped
-        self._clock: Any = lambda: 0.0  # robot clock [s] for the recorded messages
-        self._inbox_command = self.inbox.on_command
-        self.inbox.on_command = self._on_command  # type: ignore[method-assign]  # recorded
-        self._inbox_rejected = {"command": self.inbox.on_command_rejected,
-                                "estop": self.inbox.on_estop_rejected}
-        self._rejections = 0  # rejected payloads recorded
-        self.inbox.on_command_rejected = (  # type: ignore[method-assign]
-            lambda err: self._on_rejected("command", err))
-        self.inbox.on_estop_rejected = (  # type: ignore[method-assign]
-            lambda err: self._on_rejected("estop", err))
+        conf = {"command": "deploy", "robot_node": dict(vars(config)), "task": task}
+        policy = Path(config.policy) if config.policy is not None else None
+        self.recording = RunRecording(config.record, bus.keys.robot_id, conf, policy)
+        self.inbox = Inbox(self.recording)  # every receipt taken is recorded
         self.figures = LoopFigures()
-        self.wire = RobotWire(bus, self.inbox, self.figures)
+        self.wire = RobotWire(bus, self.inbox, self.figures, self.recording)
         self.watchdog = StalenessWatchdog(config.stale_timeout)
         self.forces = ForceSteps()
         self.phases: list[dict[str, Any]] = []
@@ -172,79 +157,18 @@ class RobotNode:
         self._last_progress = -1.0
 
     # -- recording (docs/recording.md) ----------------------------------------------------
-    def start_recording(self, backend: Any, controller: Any) -> None:
-        """Record every tick of ``backend`` (and ``controller``'s inputs) to ``config.record``.
-        Call once the backend is active, before its first write."""
-        if self.config.record is None or self._recording is not None:
-            return
-        conf = {"command": "deploy", "robot_node": dict(vars(self.config)),
-                "task": self.task_dict}
-        policy = Path(self.config.policy) if self.config.policy is not None else None
-        ctx = recording(self.config.record, backend, controller, robot_id=self.wire.robot_id,
-                        configuration=conf, policy=policy)
-        tap = ctx.__enter__()
-        self._recording = (ctx, tap)
-
-        def clock() -> float:  # robot clock: the frame the backend last read
-            frame = backend.last_frame
-            return float(frame.t) if frame is not None else 0.0
-
-        self._clock = clock
-        # the bytes published are recorded as sent (RobotWire builds and puts them)
-        wire = self.wire
-        wire._state_pub = RecordedPublisher(  # type: ignore[assignment]
-            wire._state_pub, tap.recorder, ch.STATE, RobotState.NAME, clock)
-        wire._event_pub = RecordedPublisher(  # type: ignore[assignment]
-            wire._event_pub, tap.recorder, ch.EVENTS, Event.NAME, clock)
-        # every Status made: the queryable's replies and the loop's 10 Hz (progress)
-        wire.on_status = lambda msg: tap.recorder.record(ch.STATUS, msg, clock())
-
-    def _on_command(self, cmd: ComVelocityCommand) -> None:
-        """A valid command from Zenoh's thread: to the inbox, and recorded with its receipt
-        (after the run has stopped: only counted in ``commands_after_stop``)."""
-        with self._rx:
-            if self._rx_closed:
-                self.commands_after_stop += 1
-                return
-            self._inbox_command(cmd)
-            rec = self._recording
-            if rec is not None:
-                rec[1].recorder.command(cmd.encode(), cmd, self._clock(),
-                                        age=time.time() - cmd.stamp)  # stamps are wall clock
-
-    def _on_rejected(self, what: str, err: PayloadRejected) -> None:
-        """A rejected payload from Zenoh's thread: counted by the inbox and, recording, an
-        event on ``/rejected`` (code, size, the count so far; logged at the receipt's robot
-        clock, stamped with the wall clock). Not published: a flood of garbage must not
-        become a flood of events on the network."""
-        with self._rx:
-            if self._rx_closed:
-                return
-            self._inbox_rejected[what](err)
-            rec = self._recording
-            if rec is None:
-                return
-            counts = self.inbox.rejected if what == "command" else self.inbox.estop_rejected
-            self._rejections += 1
-            text = (f"rejected {what} payload: code={err.code} size={err.size} bytes, "
-                    f"{sum(counts.values())} {what} payloads rejected so far: {err.reason}")
-            rec[1].recorder.record(ch.REJECTED, Event(
-                self.wire.robot_id, self._rejections, time.time(), level=LEVELS["WARN"],
-                source="robot/inbox", text=text[:Event.MAX_STRING]), self._clock())
+    def loop_hooks(self, backend: Any, controller: Any) -> list[Hook]:
+        """The hooks of every tick loop of the run on ``backend``: the recording's tap
+        (``config.record``; opened now, ``controller``'s configuration in it), then the
+        GIL hand-over (commands and stops get in between two ticks). Call once the backend
+        is configured, before its first write."""
+        tap = self.recording.start(backend, controller)
+        return [*([tap] if tap is not None else []), YieldGil()]
 
     def stop_recording(self) -> None:
         """The run has stopped: take no more payloads, then finish the file (idempotent)."""
-        with self._rx:
-            self._rx_closed = True
-        if self._recording is not None:
-            ctx, self._recording = self._recording[0], None
-            wire = self.wire
-            wire.on_status = None
-            for name in ("_state_pub", "_event_pub"):
-                pub = getattr(wire, name)
-                if isinstance(pub, RecordedPublisher):
-                    setattr(wire, name, pub.inner)
-            ctx.__exit__(None, None, None)
+        self.inbox.close()
+        self.recording.stop()
 
     # -- shared by both tasks -------------------------------------------------------------
     def phase(self, name: str, t: float, detail: str = "", level: str = "INFO") -> None:
@@ -288,8 +212,8 @@ class RobotNode:
         wall = time.monotonic() - self.t0_wall
         f.tick_rate = ticks / wall if wall > 0 else 0.0
         f.overruns = overruns
-        if self._recording is not None:
-            self.wire.status()  # recorded at 10 Hz (on_status)
+        if self.recording.active:
+            self.wire.status()  # recorded at 10 Hz (the wire's listener)
         if t - self._last_progress >= 0.5 - 1e-9:
             self._last_progress = t
             self.wire.event("DEBUG", f"t={t:.2f} s, {f.tick_rate:.0f} ticks/s, commands "
@@ -305,7 +229,7 @@ class RobotNode:
         return run | {
             "tick_rate": rate, "rate_fraction": rate * TICK,
             "commands_received": self.inbox.received,
-            "commands_after_stop": self.commands_after_stop,
+            "commands_after_stop": self.inbox.after_close,
             "commands_rejected": sum(self.inbox.rejected.values()),
             "commands_rejected_by": dict(self.inbox.rejected),
             "estops_rejected_by": dict(self.inbox.estop_rejected),
@@ -316,16 +240,3 @@ class RobotNode:
             "backend": self.config.backend, "robot_id": self.wire.robot_id,
             "recording": self.config.record,
         }
-
-    # -- the run --------------------------------------------------------------------------
-    def run(self) -> dict[str, Any]:
-        """Run the task, then stop; return the summary (``fell``, ``ticks``, ``overruns``,
-        ``commands_received``, ``commands_rejected``, ``stale_events``, ``ball_momentum``,
-        ``handover_max_force_step_n``, ``latency_us_p50``/``p99``, ...)."""
-        with _signals(self.inbox):
-            punch = self.config.resolved_task() == "punch"
-            if punch and self.config.has_ball():
-                from hoapstack.deploy.nodes.punch import run_punch
-                return run_punch(self)
-            from hoapstack.deploy.nodes.noball import run_no_ball
-            return run_no_ball(self, punch=punch)

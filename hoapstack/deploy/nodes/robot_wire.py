@@ -2,14 +2,15 @@
 
 Everything the robot node sends goes through :class:`RobotWire`; the control loop calls
 its ``publish_*`` methods (a Zenoh ``put`` queues the sample and returns: the loop does
-not wait on the network) and the :class:`~.inbox.Inbox` receives.
+not wait on the network) and the :class:`~.inbox.Inbox` receives. Whoever must see what is
+sent (the run's recording: the bytes as published) is its :class:`WireListener`.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -30,6 +31,16 @@ from hoapstack.hal.lifecycle import State
 IDLE, TRACKING, SAFE_HOLD = (MODES.index(m) for m in MODES)
 # The serial link's counters that mean a rejected frame (hoapstack.hal.wire.link).
 _LINK_ERRORS = ("crc_errors", "framing_errors", "overflows", "protocol_errors", "version_errors")
+
+
+class WireListener(Protocol):
+    """Sees what the robot node sends."""
+
+    def published(self, kind: type[RobotState] | type[Event], data: bytes) -> None:
+        """The bytes of a ``kind`` message just put (on the loop's thread)."""
+
+    def status(self, msg: Status) -> None:
+        """A Status made (a query's reply on a Zenoh thread, or the loop's own)."""
 
 
 def lifecycle_code(state: State) -> int:
@@ -66,12 +77,13 @@ class RobotWire:
         bus: the node's open bus.
         inbox: where received commands and stops go.
         figures: the loop's figures, read by the status queryable.
+        listener: sees every message sent and Status made (e.g. to record them), or None.
     """
 
-    def __init__(self, bus: Bus, inbox: Inbox, figures: LoopFigures):
+    def __init__(self, bus: Bus, inbox: Inbox, figures: LoopFigures,
+                 listener: WireListener | None = None):
         self.bus, self.inbox, self.figures = bus, inbox, figures
-        self.on_status: Callable[[Status], None] | None = None
-        """Called with every Status made (queried or not), e.g. to record it."""
+        self._listener = listener
         k = bus.keys
         self.robot_id = k.robot_id
         self._state_pub = bus.publisher(k.state, RobotState)
@@ -101,7 +113,10 @@ class RobotWire:
                          zmp=np.asarray(zmp, dtype=float).tolist(),
                          q=np.asarray(q, dtype=float).tolist(),
                          health=f.health, lifecycle=f.lifecycle, mode=f.mode)
-        self._state_pub.put(msg.encode())
+        data = msg.encode()
+        self._state_pub.put(data)
+        if self._listener is not None:
+            self._listener.published(RobotState, data)
 
     def event(self, level: str, text: str) -> None:
         """Publish an Event and print it on stderr (progress)."""
@@ -109,11 +124,14 @@ class RobotWire:
         print(f"robot[{self.robot_id}] {level.lower()}: {text}", file=sys.stderr, flush=True)
         msg = Event(self.robot_id, self._next("event"), time.time(), level=LEVELS[level],
                     source="robot", text=text[:Event.MAX_STRING])
-        self._event_pub.put(msg.encode())
+        data = msg.encode()
+        self._event_pub.put(data)
+        if self._listener is not None:
+            self._listener.published(Event, data)
 
     def status(self) -> Status:
         """The reply of the status queryable (runs on a Zenoh thread), also made by the
-        recording robot node at 10 Hz; every one goes to :attr:`on_status`."""
+        recording robot node at 10 Hz; every one goes to the listener."""
         f, inbox = self.figures, self.inbox
         msg = Status(self.robot_id, self._next("status"), time.time(), lifecycle=f.lifecycle,
                      mode=f.mode, tick_rate=f.tick_rate, overruns=f.overruns, health=f.health,
@@ -122,8 +140,8 @@ class RobotWire:
                      link_timeouts=int(f.link.get("timeouts", 0)),
                      commands_rejected=sum(inbox.rejected.values()),
                      commands_stale=f.stale_events)
-        if self.on_status is not None:
-            self.on_status(msg)
+        if self._listener is not None:
+            self._listener.status(msg)
         return msg
 
     def close(self) -> None:

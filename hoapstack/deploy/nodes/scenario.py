@@ -4,9 +4,9 @@ The scenario is :class:`hoapstack.learning.task.PunchEnv`'s, not a copy: settle 
 until ``t_start``, CoM velocity commands every 50 ms until ``t_end``, the ball's momentum
 and the fall criteria as ``hoapstack eval`` computes them. :class:`DeployedPunch` plugs
 the robot node into PunchEnv's public hooks (``before_start``, ``before_tick``,
-``after_tick``), so the node can ramp to the stance before the controller takes over,
-publish state, follow the newest command, fall back to a hold and stop between any two
-ticks (``PunchEnv.step`` runs 50 ticks at once).
+``after_tick``, and ``episode_hooks``: the tick loop's hooks), so the node can ramp to the
+stance before the controller takes over, publish state, follow the newest command, fall
+back to a hold and stop between any two ticks (``PunchEnv.step`` runs 50 ticks at once).
 """
 
 from __future__ import annotations
@@ -18,30 +18,23 @@ import numpy as np
 from hoapstack.constants import TICK
 from hoapstack.hal.backend import Backend
 from hoapstack.learning.task import PunchEnv, env_options
+from hoapstack.runtime.decisions import DecisionClock
+from hoapstack.runtime.loop import Hook, TickLoop
 from hoapstack.wholebody.controller import Controller
 from hoapstack.wholebody.references import ComReference
-
-
-class StopRun(Exception):
-    """Raised by a tick hook to leave the scenario before the next tick (estop, signal).
-
-    Attributes:
-        reason: "estop" or "signal" (what the summary reports).
-    """
-
-    def __init__(self, reason: str):
-        self.reason = reason
-        super().__init__(reason)
 
 
 class TickHook(Protocol):
     """What the robot node does around each 1 ms tick of the scenario."""
 
+    def episode_hooks(self, env: DeployedPunch) -> list[Hook]:
+        """The episode's tick-loop hooks, once its backend and controller exist."""
+
     def before_start(self, env: DeployedPunch) -> np.ndarray | None:
         """Before the controller's first tick: the targets in force [rad] (or None)."""
 
     def before_tick(self, env: DeployedPunch, ref: ComReference | None) -> ComReference | None:
-        """The reference to use this tick (``ref`` is the scenario's); may raise StopRun."""
+        """The reference to use this tick (``ref`` is the scenario's); may raise StopLoop."""
 
     def after_tick(self, env: DeployedPunch) -> None:
         """Called after each tick (publish state, count)."""
@@ -61,26 +54,25 @@ class DeployedPunch(PunchEnv):
                  backend_options: dict | None = None):
         super().__init__(**env_options(task_dict, "nominal", backend_options), backend=backend)
         self.hook = hook
-        self._hooked = True
+        self.decisions = DecisionClock.of(self.task)  # the ticks the policy decides at
 
     # PunchEnv's public hooks
+    def episode_hooks(self) -> list[Hook]:
+        return self.hook.episode_hooks(self)
+
     def before_start(self) -> np.ndarray | None:
         return self.hook.before_start(self)
 
     def before_tick(self, ref: ComReference | None) -> ComReference | None:
-        return self.hook.before_tick(self, ref) if self._hooked else ref
+        return self.hook.before_tick(self, ref)
 
     def after_tick(self) -> None:
-        if self._hooked:
-            self.hook.after_tick(self)
+        self.hook.after_tick(self)
 
     def plain_tick(self, ref: ComReference | None) -> None:
-        """One tick without the hook (the controlled stop after StopRun)."""
-        self._hooked = False
-        try:
-            self.advance(ref)
-        finally:
-            self._hooked = True
+        """One tick without the node's hooks and the loop's ``before_tick`` (the controlled
+        stop after StopLoop: a stop is not interrupted); the loop's ``after_tick`` runs."""
+        self._tick_task(ref)
 
     # -- read-only views for the node ---------------------------------------------
     @property
@@ -93,6 +85,12 @@ class DeployedPunch(PunchEnv):
         if self.backend is None:
             raise RuntimeError("no backend before reset")
         return self.backend
+
+    @property
+    def tick_loop(self) -> TickLoop:
+        if self.loop is None:
+            raise RuntimeError("no tick loop before reset")
+        return self.loop
 
     @property
     def ctrl(self) -> Controller:
@@ -109,8 +107,7 @@ class DeployedPunch(PunchEnv):
 
     def in_decisions(self) -> bool:
         """Whether the next tick is in the decision window [t_start, t_end)."""
-        T = self.task
-        return T.t_start - 1e-9 <= self.t < T.t_end - 1e-9
+        return self.decisions.in_window(self.ticks)
 
     def result(self) -> dict[str, Any]:
         """Momentum [kg m/s] and fall of the run so far, as ``PunchEnv`` reports them."""

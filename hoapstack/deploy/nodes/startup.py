@@ -17,8 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from hoapstack.calibration import load_calibration
-from hoapstack.hal.backend import Backend
+from hoapstack.constants import TICK
 from hoapstack.hal.types import JointCommand, SensorFrame
+from hoapstack.runtime.loop import TickLoop
 from hoapstack.runtime.ramp import make_ramp, targets_in_force
 
 MAX_RAMP_SPEED = 0.5  # [rad/s] the largest target speed of the start-up ramp
@@ -41,13 +42,13 @@ class StartUp:
     wait_policy: float = 20.0
 
 
-def ramp_to_stance(backend: Backend, cfg: StartUp, ready: Callable[[], bool],
+def ramp_to_stance(loop: TickLoop, cfg: StartUp, ready: Callable[[], bool],
                    on_tick: Callable[[SensorFrame], None],
                    on_phase: Callable[[str], None]) -> np.ndarray:
     """Ramp, settle and wait on an ACTIVE backend; the targets in force at the end [rad].
 
     Args:
-        backend: the active backend (nothing written yet).
+        loop: the tick loop on the active backend (nothing written yet).
         cfg: the numbers.
         ready: whether the policy node is there (polled while waiting; never blocks).
         on_tick: called with each tick's frame (may raise to stop: the caller then holds
@@ -57,6 +58,7 @@ def ramp_to_stance(backend: Backend, cfg: StartUp, ready: Callable[[], bool],
     Raises:
         SequenceError: the ramp would be too fast, or the stance is outside the limits.
     """
+    backend = loop.backend
     q_to = load_calibration(backend.joint_names).posture(cfg.posture)
     ramp = make_ramp(backend.model, targets_in_force(backend), q_to, cfg.ramp, MAX_RAMP_SPEED)
     on_phase("ramp")
@@ -65,7 +67,8 @@ def ramp_to_stance(backend: Backend, cfg: StartUp, ready: Callable[[], bool],
     deadline = None
     applied = ramp.q_from
     while True:
-        frame = backend.read()
+        loop.between()
+        frame = loop.read()
         t0 = frame.t if t0 is None else t0
         tau = frame.t - t0
         if phase == "ramp" and tau >= ramp.duration:
@@ -78,22 +81,22 @@ def ramp_to_stance(backend: Backend, cfg: StartUp, ready: Callable[[], bool],
             on_phase("ready")
             return np.array(applied, dtype=float)
         q, dq = ramp.at(tau) if phase == "ramp" else (q_to, np.zeros_like(q_to))
-        applied = backend.write(JointCommand(q, dq)).q_target
-        backend.step()
+        applied = loop.write(frame, JointCommand(q, dq)).q_target
         on_tick(frame)
 
 
-def freeze_then_deactivate(backend: Backend, seconds: float,
+def freeze_then_deactivate(loop: TickLoop, seconds: float,
                            on_tick: Callable[[SensorFrame], None]) -> None:
     """Send the last applied targets, no velocity, for ``seconds`` [s], then deactivate.
 
     The end of every stop: the controller has brought the CoM to rest; its last targets,
     frozen, let the servos settle before they go off (or hold, by the backend's choice).
+    A stop is not interrupted: its ticks do not run the ``before_tick`` hooks.
     """
+    backend = loop.backend
     frozen = JointCommand(np.array(backend.hold_command().q_target))
-    for _ in range(max(1, round(seconds / 1e-3))):
-        frame = backend.read()
-        backend.write(frozen)
-        backend.step()
+    for _ in range(max(1, round(seconds / TICK))):
+        frame = loop.read()
+        loop.write(frame, frozen)
         on_tick(frame)
     backend.deactivate()

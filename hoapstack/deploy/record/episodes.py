@@ -15,20 +15,19 @@ from typing import Any
 
 import numpy as np
 
-from hoapstack.deploy.record.tap import recording
+from hoapstack.deploy.record.tap import RecordingTap, recording
 
 
 def _tapped(env, path: Path, stack: contextlib.ExitStack, configuration: dict,
             policy_file: Path | None = None) -> None:
-    """Record ``env``'s next episode: its backend and controller exist from ``before_start``."""
-    inner = env.before_start
+    """Record ``env``'s next episode: a hook of its tick loop, made at the reset, once its
+    backend and controller exist."""
 
-    def before_start():  # instance attribute: PunchEnv.reset calls self.before_start()
-        stack.enter_context(recording(path, env.backend, env.controller,
-                                      configuration=configuration, policy=policy_file))
-        return inner()
+    def tap(env) -> RecordingTap:
+        return stack.enter_context(recording(path, env.backend, env.controller,
+                                             configuration=configuration, policy=policy_file))
 
-    env.before_start = before_start
+    env.hook_factories.append(tap)
 
 
 def record_episodes(out_dir: str | Path, policy, spec, runs: int, spread: float,

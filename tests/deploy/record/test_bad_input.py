@@ -26,6 +26,7 @@ from hoapstack.deploy.record.tap import recording
 from hoapstack.exceptions import HoapError
 from hoapstack.hal.capabilities import lock_stepped
 from hoapstack.hal.registry import make_backend
+from hoapstack.runtime.loop import TickLoop
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -172,7 +173,7 @@ def test_a_lockstepped_loop_that_waits_for_the_writer_drops_nothing(tmp_path, mo
 
 def test_the_tap_on_a_lockstepped_backend_waits_instead_of_dropping(tmp_path):
     """A recording of a lock-stepped backend (the mock) through the tap, on the tiny ring:
-    the tap waits for the writer after each write, so no tick drops; the backend knows it
+    the tap waits for the writer after each tick, so no tick drops; the backend knows it
     may (DART paced to the wall clock does not)."""
     backend = make_backend("mock")
     assert lock_stepped(backend)
@@ -184,10 +185,10 @@ def test_the_tap_on_a_lockstepped_backend_waits_instead_of_dropping(tmp_path):
     try:
         config = RecorderConfig(mode="process", ring_ticks=4, tf_rate=0)
         with recording(path, backend, config=config) as tap:
+            loop = TickLoop(backend, [tap])
+            hold = backend.hold_command()
             for _ in range(400):
-                backend.read()
-                backend.write(backend.hold_command())
-                backend.step()
+                loop.tick(lambda frame: hold)
         stats = tap.recorder.stats
     finally:
         backend.close()

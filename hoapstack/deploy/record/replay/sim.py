@@ -25,6 +25,7 @@ from hoapstack.deploy.record.logs.export import load_arrays
 from hoapstack.deploy.record.replay.controller import NotReplayable
 from hoapstack.hal.registry import make_backend
 from hoapstack.hal.types import JointCommand
+from hoapstack.runtime.loop import TickLoop
 
 
 def replay_sim(path: str | Path, png: str | Path | None = None,
@@ -55,11 +56,12 @@ def replay_sim(path: str | Path, png: str | Path | None = None,
     error = None
     with robot:
         robot.activate()
+        loop = TickLoop(robot)  # the recorded targets as the law, tick by tick
         try:
             for k in range(n):
-                q_sim[k] = robot.read().q
-                robot.write(JointCommand(q_set[k].copy(), ff[k].copy()))
-                robot.step()
+                frame = loop.read()
+                q_sim[k] = frame.q
+                loop.write(frame, JointCommand(q_set[k].copy(), ff[k].copy()))
         except Exception as err:  # a fault ends the replay; the ticks so far are compared
             error = robot.error_reason or str(err)
         names = robot.joint_names
