@@ -44,7 +44,7 @@ from hoapstack.deploy.bus import Bus
 from hoapstack.deploy.nodes.handovers import ForceSteps
 from hoapstack.deploy.nodes.inbox import Inbox, YieldGil
 from hoapstack.deploy.nodes.robot_wire import LoopFigures, RobotWire
-from hoapstack.deploy.record.node import RunRecording
+from hoapstack.deploy.record.tap import RunRecording
 from hoapstack.deploy.watchdog import StalenessWatchdog
 from hoapstack.hal.capabilities import HasBall
 from hoapstack.hal.registry import backend_class
