@@ -44,7 +44,7 @@ The backend knows its lead (``hal.capabilities.feed_forward_lead``: a
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -54,9 +54,9 @@ from hoapstack.hal.backend import Backend
 from hoapstack.hal.lifecycle import State
 from hoapstack.hal.types import JointCommand, SensorFrame
 from hoapstack.runtime.blend import FadeIn, HoldBlend, feed_forward
+from hoapstack.runtime.loop import ControlStep, Hook, TickLoop
 from hoapstack.runtime.ramp import Ramp, SequenceError, make_ramp, targets_in_force
 from hoapstack.wholebody.controller import Controller, ControllerConfig
-from hoapstack.wholebody.governor import ReferenceGovernor
 from hoapstack.wholebody.references import ComReference
 
 __all__ = ["PhaseEvent", "RobotSequence", "SequenceConfig", "SequenceError"]
@@ -125,16 +125,18 @@ class RobotSequence:
         controller: a fresh controller to hand over to, built now (default: the sequence
             builds it here). Building one loads the model and compiles the IK kernels,
             hundreds of ms on a cold process: a hardware loop cannot spend that in a tick.
-        governor: a reference governor every controlled tick's CoM reference passes
-            through (:mod:`hoapstack.wholebody.governor`); None: none.
+        hooks: the tick loop's (:class:`~hoapstack.runtime.loop.Hook`: a recording tap,
+            the GIL hand-over, a reference governor, whose ``reference`` every controlled
+            tick's CoM reference passes through); each :class:`PhaseEvent` goes to their
+            ``on_event`` too.
     """
 
     def __init__(self, backend: Backend, config: SequenceConfig = SequenceConfig(),
                  on_event: Callable[[PhaseEvent], None] | None = None,
-                 controller: Controller | None = None,
-                 governor: ReferenceGovernor | None = None):
+                 controller: Controller | None = None, hooks: Sequence[Hook] = ()):
         self.backend, self.config, self.on_event = backend, config, on_event
-        self.governor = governor
+        self.loop = TickLoop(backend, hooks)
+        self._step: ControlStep | None = None  # how the controller ran this tick
         self._fresh = controller or Controller(backend.model, config.controller)
         self.phase = "idle"
         self.events: list[PhaseEvent] = []
@@ -195,12 +197,13 @@ class RobotSequence:
         """
         if self.phase in ("idle", "done"):
             raise SequenceError(f"tick: the sequence is {self.phase} (call begin first)")
-        b = self.backend
-        frame = b.read()
+        b, loop = self.backend, self.loop
+        loop.between()
+        frame = loop.read()
         a = self._accept(command)
+        self._step = None
         out = self._decide(frame, a)
-        self.last = b.write(self._folded(out))
-        b.step()
+        self.last = loop.write(frame, self._folded(out), self._step)
         self.ticks += 1
         if self.phase == "held" and frame.t - self._t_phase >= self.config.held_time:
             b.deactivate()
@@ -246,7 +249,8 @@ class RobotSequence:
         c = self.controller = self._fresh
         q_in_force = self.last.q_target if self.last is not None else targets_in_force(
             self.backend)
-        command = c.take_over(frame, q_in_force)
+        self._step = self.loop.control(c, frame, None, q_in_force)
+        command = self._step.command
         self._ref = c.start.hold if c.start is not None else None
         self._blend = None
         self._enter(frame, "hold", "handover")
@@ -273,9 +277,9 @@ class RobotSequence:
             self._ref = self._blend.at(tau, a if a is not None else 0.0)
         elif isinstance(self._blend, HoldBlend):
             self._ref = self._blend.at(tau)
-        if self.governor is not None:
-            self._ref = self.governor.govern(self._ref, c.polygon)
-        command = c.tick(frame, self._ref)
+        self._step = self.loop.control(c, frame, self._ref)
+        self._ref = self._step.reference  # as tracked (governed): a hold starts from it
+        command = self._step.command
         if c.tripped is not None:
             self._enter(frame, "fault", "fault", c.tripped)
         return command
@@ -307,6 +311,7 @@ class RobotSequence:
         self.events.append(event)
         if self.on_event is not None:
             self.on_event(event)
+        self.loop.event(event)
 
     def _require_ramp(self) -> Ramp:
         if self._ramp is None:

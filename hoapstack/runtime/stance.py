@@ -34,7 +34,7 @@ from typing import Any
 from hoapstack.hal.exceptions import HalError
 from hoapstack.hal.registry import make_backend
 from hoapstack.runtime.controllers import ControllerOptions, make_controller
-from hoapstack.runtime.loop import backend_counts, run_loop
+from hoapstack.runtime.loop import Hook, backend_counts, run_loop
 from hoapstack.runtime.scenario import WholeBodyRun
 
 logger = logging.getLogger(__name__)
@@ -67,7 +67,7 @@ def said_if_slow(what: str, after: float = SLOW_SETUP_S) -> Iterator[None]:
 def run_stance(backend: str, backend_options: dict[str, Any], controller: str,
                options: ControllerOptions, log: str | Path | None = None,
                progress: Any = None,
-               record: Callable[[Any, Any], AbstractContextManager[Any]] | None = None
+               record: Callable[[Any, Any], AbstractContextManager[Hook]] | None = None
                ) -> dict[str, Any]:
     """Run ``controller`` on a new ``backend`` for ``options.duration`` [s].
 
@@ -79,9 +79,10 @@ def run_stance(backend: str, backend_options: dict[str, Any], controller: str,
         log: write the run log (.npz) here; only a controller that keeps one (wholebody).
         progress: optional tqdm-like object, reset when the first tick starts, then
             updated in ticks.
-        record: the recorder hook: called with the active backend and the control law
-            before the first tick, its context held around the loop (``hoapstack sim
-            --record``; the runtime does not import the recorder, which is in deploy).
+        record: the recorder: called with the active backend and the control law before
+            the first tick, its context held around the loop and the :class:`Hook` it
+            gives passed to the loop (``hoapstack sim --record``; the runtime does not
+            import the recorder, which is in deploy).
 
     Returns:
         The report (see the module docstring); ``error`` is the backend's error reason.
@@ -95,11 +96,11 @@ def run_stance(backend: str, backend_options: dict[str, Any], controller: str,
             law = make_controller(controller, robot, options)
             if log and not isinstance(law, WholeBodyRun):
                 raise HalError(f"--log needs --controller wholebody, not {controller!r}")
-            if record is not None:
-                running.enter_context(record(robot, law))
+            tap = running.enter_context(record(robot, law)) if record is not None else None
         if progress is not None:
             progress.reset()  # its rate counts ticks from the first one, not the set-up
-        result = run_loop(robot, law, options.duration, progress)
+        result = run_loop(robot, law, options.duration, progress,
+                          hooks=(tap,) if tap is not None else ())
     out = {"backend": backend, "controller": controller,
            "model_error": options.model_error,
            "plant_error": backend_options.get("plant_error", "nominal"), **asdict(result),
