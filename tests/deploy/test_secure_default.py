@@ -274,6 +274,27 @@ def test_status_lists_no_fake_node(sessions, capsys):
     assert result["status"] is not None and result["status"]["lifecycle"] == "active"
 
 
+@pytest.mark.timeout(60)
+def test_status_names_a_session_that_is_not_the_robot(sessions, capsys):
+    """A status client linked to a fake peer as well (a wrong endpoint given): the fake's
+    status reply is never shown as the robot's, its session is named, and status exits 1."""
+    from hoapstack.deploy.messages import Status
+
+    ep, fake_ep = loopback(), loopback()
+    with Bus(make_config(listen=[ep]), "test") as robot:
+        robot.serve_status(lambda: Status("test", 1, 0.0, 2, 1, 1000.0, 0, 0, 0, 0, 0, 0, 0))
+        fake = sessions(plain([fake_ep]))
+        fake_status = Status("test", 1, 0.0, 4, 0, 1.0, 0, 0, 0, 0, 0, 0, 0).encode()
+        key = robot.keys.status
+        fake.declare_queryable(key, lambda q: q.reply(key, fake_status))
+        assert main(["status", "--robot-id", "test", "--connect", ep, "--connect", fake_ep,
+                     "--robot-session", str(robot.session.zid()), "--wait", "1.5",
+                     "--json"]) == 1
+        result = json.loads(capsys.readouterr().out)
+    assert result["other_repliers"] == [str(fake.zid())], result
+    assert result["status"] is not None and result["status"]["lifecycle"] == "active", result
+
+
 # ---- the documented two-host recipe ----------------------------------------------------
 
 def recipe_lines() -> list[str]:

@@ -104,7 +104,7 @@ def deploy(role: str, *args: str) -> list[str]:
             "--policy", str(LEARNED), "--backend", "dart", "--no-record", *args]
 
 
-def test_no_command_of_an_intruder_is_obeyed_and_status_names_it(procs, eval_momentum):
+def test_no_command_of_an_intruder_is_obeyed_and_status_shows_only_the_robot(procs, eval_momentum):
     ep, policy_ep = (f"tcp/127.0.0.1:{free_port()}" for _ in range(2))
     robot = procs(deploy("robot", "--listen", ep, "--clock", "lockstep"))
     intruder = procs([sys.executable, str(INTRUDER), "--connect", ep, "--sniff", policy_ep,
@@ -113,11 +113,15 @@ def test_no_command_of_an_intruder_is_obeyed_and_status_names_it(procs, eval_mom
     assert pinned is not None, intruder.lines
     intruder_zid = pinned.split()[1]
     policy = procs(deploy("policy", "--listen", policy_ep, "--connect", ep))
-    # while the run goes on: hoapstack status shows the robot's own status, names the fake
+    # while the run goes on: hoapstack status shows the robot's own status; the intruder's
+    # fake reply and token never reach it (status links to the robot only, which forwards no
+    # other peer's replies or tokens; a reply that did arrive would be named:
+    # test_secure_default.py, test_status_names_a_session_that_is_not_the_robot)
     status = procs([sys.executable, "-m", "hoapstack.cli", "status", "--connect", ep, "--json"])
     st = status.json(60)
-    assert status.popen.returncode == 1, st  # another session answered
-    assert intruder_zid in st["other_repliers"] and st["robot_session"] != intruder_zid, st
+    assert status.popen.returncode == 0, st
+    assert st["robot_session"] != intruder_zid and intruder_zid not in st["other_repliers"], st
+    assert st["nodes"] == ["robot"], st
     assert st["status"] is not None and st["status"]["lifecycle"] != "finalized", st
 
     out = robot.json()
