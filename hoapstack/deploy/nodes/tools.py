@@ -4,6 +4,7 @@ nodes and a robot's status."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import threading
 import time
 from collections.abc import Iterable
@@ -76,6 +77,13 @@ def _matching(pub: zenoh.Publisher) -> bool:
     return bool(pub.matching_status.matching)  # type: ignore[attr-defined]
 
 
+def _connects(config: zenoh.Config) -> list[str]:
+    """The endpoints ``config`` connects to (a ``--zenoh-config`` file's, when no
+    ``--connect`` was given), as a list; [] when the file gives them per mode."""
+    endpoints = json.loads(config.get_json("connect/endpoints") or "[]")
+    return [str(e) for e in endpoints] if isinstance(endpoints, list) else []
+
+
 def robot_status(config: zenoh.Config, robot_id: str, wait: float = 1.0,
                  connect: Iterable[str] = (), robot_session: str | None = None
                  ) -> dict[str, Any]:
@@ -83,14 +91,15 @@ def robot_status(config: zenoh.Config, robot_id: str, wait: float = 1.0,
 
     Only a reply from the robot's own session is taken: ``robot_session`` (a Zenoh id) if
     given, else the peer this session linked to at one of the ``connect`` endpoints (the
-    transport's fact, see :meth:`Bus.peer_at`). A reply from any other session is never
+    config's own when none are given, e.g. a node's zenoh.json5 from ``hoapstack certs``;
+    the transport's fact, see :meth:`Bus.peer_at`). A reply from any other session is never
     shown as the status; its id is listed under ``other_repliers``. ``status`` is None when
     the robot did not answer or its session is not known (``robot_session`` None).
     """
     with Bus(config, robot_id) as bus:
         alive = bus.watch(bus.keys.alive_any)
         time.sleep(min(wait, 0.5))  # tokens of peers arrive once the link is up
-        robot_session = robot_session or bus.peer_at(connect)
+        robot_session = robot_session or bus.peer_at(list(connect) or _connects(config))
         replies = bus.status_replies(timeout=wait)
         nodes = sorted(k.removeprefix(bus.keys.prefix + "/alive/") for k in alive.alive)
     ours = [s for zid, s in replies if zid is not None and zid == robot_session]
