@@ -98,7 +98,10 @@ def test_link_loss_holds_the_simulated_robot_standing(tmp_path, model, calibrati
         emu.stop()
     truth = json.loads(emu.stdout)
     assert truth["disconnects"] == 1
-    assert truth["ticks"] - truth["commands"] > 100  # the plant ran on during the loss
+    # the plant ran on during the 0.5 s loss: its ticks are the emulator's wall clock, which a
+    # loaded 2-core machine runs at a fraction of real time (96 ticks once in a rehearsal
+    # with a second test run beside it), so "ran on" is a tenth of the loss, not a fifth
+    assert truth["ticks"] - truth["commands"] > 50
     start = np.array(truth["start_truth"]["torso_pose"])
     end = np.array(truth["truth"]["torso_pose"])
     assert abs(end[2] - start[2]) < 0.005  # [m]: held, not collapsed
